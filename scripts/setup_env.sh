@@ -1,0 +1,30 @@
+# Sourced by scripts/test.sh (and usable by hand: `source scripts/setup_env.sh`).
+# Makes what the tests need available and exports where it is:
+#   GSGTRACK_PYTHON  a Python with the pinned gtsam and numpy (scripts/requirements.txt),
+#                    in .venv/ unless GSGTRACK_PYTHON is already set.
+# Outside CI a failed install only warns (the cross-check tests then say they
+# are skipped); with CI=true it is an error.
+
+_gsg_fail() {
+    if [ "${CI:-}" = "true" ]; then
+        echo "setup: $1" >&2
+        return 1
+    fi
+    echo "setup: warning: $1 (the tests that need it will be skipped)" >&2
+}
+
+_gsg_setup_python() {
+    if [ -n "${GSGTRACK_PYTHON:-}" ]; then
+        return 0
+    fi
+    local venv="${GSGTRACK_VENV:-$PWD/.venv}"
+    if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import gtsam, numpy" 2>/dev/null; then
+        echo "setup: creating $venv from scripts/requirements.txt" >&2
+        python3 -m venv "$venv" || { _gsg_fail "python3 -m venv failed"; return; }
+        "$venv/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt \
+            || { _gsg_fail "pip install -r scripts/requirements.txt failed"; return; }
+    fi
+    export GSGTRACK_PYTHON="$venv/bin/python"
+}
+
+_gsg_setup_python
