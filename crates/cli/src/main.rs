@@ -1,15 +1,37 @@
 //! `gsgtrack`: the command-line front end of gsgtrack-rs (6-DoF object
 //! tracking from RGB video with 3D Gaussians and a geometric structure
-//! graph). Subcommands join as the crates under them are built.
+//! graph, and the factor-graph framework under it).
 
-use clap::Parser;
+mod solve_g2o;
+
+use clap::{Parser, Subcommand};
 
 /// Track the 6-DoF pose of an unknown object through an RGB video while
-/// reconstructing it as 3D Gaussians (after GSGTrack, CVPR 2025).
+/// reconstructing it as 3D Gaussians (after GSGTrack, CVPR 2025), and the
+/// tools of the framework under it.
 #[derive(Parser)]
 #[command(name = "gsgtrack", version, about, long_about = None)]
-struct Cli {}
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
 
-fn main() {
-    let Cli {} = Cli::parse();
+#[derive(Subcommand)]
+enum Command {
+    /// Optimise a g2o pose graph (SE2 or SE3) with the sparse GN/LM solver.
+    SolveG2o(solve_g2o::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::SolveG2o(args) => solve_g2o::run(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
 }

@@ -54,12 +54,19 @@ impl<T: Real> SO3<T> {
         if !q.iter().all(|v| v.is_finite()) {
             return Err(LieError::NonFinite { what: "quaternion" });
         }
-        let norm = quat.norm();
-        if norm <= T::default_epsilon() {
+        let norm2 = quat.norm_squared();
+        if norm2.sqrt() <= T::default_epsilon() {
             return Err(LieError::ZeroNorm { what: "quaternion" });
         }
+        // A quaternion that is unit to rounding is kept bit for bit, so that
+        // write-then-read round trips are exact.
+        let q = if (norm2 - T::one()).abs() <= c::<T>(4.0) * T::default_epsilon() {
+            quat
+        } else {
+            quat / norm2.sqrt()
+        };
         Ok(Self {
-            q: UnitQuaternion::new_unchecked(quat / norm),
+            q: UnitQuaternion::new_unchecked(q),
         })
     }
 

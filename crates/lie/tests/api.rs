@@ -1,5 +1,7 @@
 //! Conversions, serde, checked constructors and their error messages.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
 use std::f64::consts::PI;
 
 use gsgtrack_lie::{Action, LieError, LieGroup, SE2, SE3, SO2, SO3, Sim3};

@@ -3,6 +3,8 @@
 //! cases (seed from the clock, or `$GSGTRACK_CROSSCHECK_SEED`) and checks
 //! each to 1e-9. Without `GSGTRACK_PYTHON` it is skipped, unless `CI=true`.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
 mod common;
 
 use std::path::Path;

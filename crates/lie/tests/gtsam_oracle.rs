@@ -2,6 +2,8 @@
 //! fixture shipped with the crate and every `*.json` in
 //! `$GSGTRACK_ORACLE_DIR/lie/` when that variable is set.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
 mod common;
 
 use gsgtrack_lie::testing::extra_oracle_files;

@@ -2,6 +2,8 @@
 //! and every Jacobian against central finite differences, for all groups,
 //! with rotation angles near 0 and near pi among the cases.
 
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
 use std::f64::consts::PI;
 
 use gsgtrack_lie::testing::{check_action, check_group, check_matrix_form};

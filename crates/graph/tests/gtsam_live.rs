@@ -1,0 +1,202 @@
+//! Live cross-check against the Python `gtsam` package: runs
+//! `scripts/gtsam_g2o.py --per-factor` on the g2o fixtures, for LM and GN
+//! and with a Huber loss, and compares the initial, per-factor and final
+//! errors and the iteration counts. Skipped without `GSGTRACK_PYTHON`,
+//! unless `CI=true`.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use gsgtrack_graph::factor::{BetweenFactor, Noise};
+use gsgtrack_graph::g2o::{G2oGraph, G2oPose};
+use gsgtrack_graph::optimizer::{GaussNewton, LevenbergMarquardt, Optimizer};
+use gsgtrack_graph::robust::Huber;
+use gsgtrack_graph::{FactorGraph, Key, NoiseModel, Values};
+use gsgtrack_lie::testing::external_required;
+use gsgtrack_lie::{SE2, SE3};
+use serde_json::Value;
+
+fn python() -> Option<std::ffi::OsString> {
+    let p = std::env::var_os("GSGTRACK_PYTHON");
+    if p.is_none() {
+        assert!(
+            !external_required(),
+            "CI=true but GSGTRACK_PYTHON is not set: the live GTSAM cross-check must run in CI"
+        );
+        eprintln!("skipped: set GSGTRACK_PYTHON to a Python with gtsam (scripts/test.sh does)");
+    }
+    p
+}
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
+
+fn gtsam(python: &std::ffi::OsStr, file: &Path, extra: &[&str]) -> Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/gtsam_g2o.py");
+    let out = Command::new(python)
+        .arg(&script)
+        .arg(file)
+        .args(["--per-factor"])
+        .args(extra)
+        .output()
+        .expect("cannot run the Python interpreter");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("script prints JSON")
+}
+
+/// Relative comparison, with an absolute floor of 1e-12 for factors whose
+/// error is near zero (there the last digits of the relative pose dominate).
+fn close(a: f64, b: f64, rel: f64) -> bool {
+    (a - b).abs() <= (rel * b.abs()).max(1e-12)
+}
+
+fn compare(what: &str, ours: &[f64], theirs: &Value, rel: f64) {
+    let theirs: Vec<f64> = theirs
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(ours.len(), theirs.len(), "{what}: factor count");
+    for (i, (a, b)) in ours.iter().zip(&theirs).enumerate() {
+        assert!(
+            close(*a, *b, rel),
+            "{what}: factor {i}: ours {a} vs GTSAM {b}"
+        );
+    }
+}
+
+/// The fixture's graph with every edge's noise wrapped in `Huber(k)`, plus
+/// the plain GTSAM-style prior.
+fn robust_graph(g2o: &G2oGraph, k: f64) -> (FactorGraph, Values) {
+    let (plain, values) = g2o.to_factor_graph().unwrap();
+    drop(plain);
+    let mut graph = FactorGraph::new();
+    for e in &g2o.edges {
+        let noise = Noise::from(NoiseModel::from_information(&e.information).unwrap())
+            .with_robust(Huber(k));
+        match e.measurement {
+            G2oPose::SE2(z) => graph
+                .add(BetweenFactor::<SE2<f64>, 3>::new(Key(e.from), Key(e.to), z, noise).unwrap()),
+            G2oPose::SE3(z) => graph
+                .add(BetweenFactor::<SE3<f64>, 6>::new(Key(e.from), Key(e.to), z, noise).unwrap()),
+        };
+    }
+    g2o.add_gtsam_prior(&mut graph, &values).unwrap();
+    (graph, values)
+}
+
+#[test]
+fn g2o_fixtures_match_live_gtsam() {
+    let Some(py) = python() else { return };
+    for name in [
+        "tinyGrid3D.g2o",
+        "smallGrid3D.g2o",
+        "w100_30.g2o",
+        "intel.g2o",
+    ] {
+        let file = fixture(name);
+        let g2o = G2oGraph::read(&file).unwrap();
+        let (mut graph, values) = g2o.to_factor_graph().unwrap();
+        g2o.add_gtsam_prior(&mut graph, &values).unwrap();
+        for (opt, extra) in [("lm", ["--optimizer", "lm"]), ("gn", ["--optimizer", "gn"])] {
+            let g = gtsam(&py, &file, &extra);
+            assert_eq!(
+                g["factors"].as_u64().unwrap() as usize,
+                graph.len(),
+                "{name}"
+            );
+            let e0 = graph.error(&values).unwrap();
+            assert!(
+                close(e0, g["initial_error"].as_f64().unwrap(), 1e-9),
+                "{name}: initial {e0} vs {}",
+                g["initial_error"]
+            );
+            compare(
+                &format!("{name} initial"),
+                &graph.factor_errors(&values).unwrap(),
+                &g["initial_factor_errors"],
+                1e-9,
+            );
+            let (out, report) = if opt == "lm" {
+                LevenbergMarquardt::new()
+                    .optimize(&graph, values.clone())
+                    .unwrap()
+            } else {
+                GaussNewton::new().optimize(&graph, values.clone()).unwrap()
+            };
+            let gf = g["final_error"].as_f64().unwrap();
+            assert!(
+                close(report.final_error, gf, 1e-6),
+                "{name} {opt}: final {} vs GTSAM {gf}",
+                report.final_error
+            );
+            assert_eq!(
+                report.iterations as u64,
+                g["iterations"].as_u64().unwrap(),
+                "{name} {opt}: iterations"
+            );
+            // Per-factor errors at the optimum: absolute 1e-6 of the total
+            // (tiny factors are dominated by the solution's last digits).
+            let ours = graph.factor_errors(&out).unwrap();
+            let theirs: Vec<f64> = g["final_factor_errors"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            for (i, (a, b)) in ours.iter().zip(&theirs).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-6 * gf,
+                    "{name} {opt}: final factor {i}: {a} vs {b}"
+                );
+            }
+            eprintln!(
+                "{name} {opt}: initial {e0:.9} final {:.9} ({} iterations) = GTSAM",
+                report.final_error, report.iterations
+            );
+        }
+    }
+}
+
+#[test]
+fn huber_weighting_matches_live_gtsam() {
+    let Some(py) = python() else { return };
+    for (name, k) in [("smallGrid3D.g2o", 1.0), ("intel.g2o", 0.5)] {
+        let file = fixture(name);
+        let g2o = G2oGraph::read(&file).unwrap();
+        let (graph, values) = robust_graph(&g2o, k);
+        let g = gtsam(&py, &file, &["--robust", &format!("huber:{k}")]);
+        compare(
+            &format!("{name} huber initial"),
+            &graph.factor_errors(&values).unwrap(),
+            &g["initial_factor_errors"],
+            1e-9,
+        );
+        let (_, report) = LevenbergMarquardt::new().optimize(&graph, values).unwrap();
+        let gf = g["final_error"].as_f64().unwrap();
+        assert!(
+            close(report.final_error, gf, 1e-6),
+            "{name} huber: final {} vs GTSAM {gf}",
+            report.final_error
+        );
+        assert_eq!(
+            report.iterations as u64,
+            g["iterations"].as_u64().unwrap(),
+            "{name} huber iterations"
+        );
+        eprintln!(
+            "{name} huber({k}): final {:.9} = GTSAM {gf:.9}",
+            report.final_error
+        );
+    }
+}
