@@ -110,10 +110,12 @@ impl FactorGraph {
                 r.resize(f.residual_dim(), 0.0);
                 let vars = FactorVars::new(f.keys(), values.slots(), pos);
                 f.evaluate(&vars, r, None).map_err(|e| with_factor(e, i))?;
-                if !r.iter().all(|v| v.is_finite()) {
-                    return Err(GraphError::NonFinite { factor: i });
+                let e = f.noise().error_in_place(r);
+                if e.is_finite() {
+                    Ok(e)
+                } else {
+                    Err(GraphError::NonFinite { factor: i })
                 }
-                Ok(f.noise().error(r))
             })
             .collect()
     }

@@ -57,6 +57,6 @@ mod variable;
 pub use error::GraphError;
 pub use graph::FactorGraph;
 pub use key::Key;
-pub use noise::NoiseModel;
+pub use noise::{NoiseModel, SqrtInformation};
 pub use values::Values;
 pub use variable::{DynVariable, Variable, VariableSlot};

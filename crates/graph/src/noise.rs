@@ -32,10 +32,34 @@ pub enum NoiseModel {
     },
     /// A full covariance, stored as the upper-triangular square-root
     /// information `R` (`R^T R = Sigma^-1`).
-    Gaussian {
-        /// Upper-triangular `R`.
-        sqrt_information: DMatrix<f64>,
-    },
+    Gaussian(SqrtInformation),
+}
+
+/// An upper-triangular square-root information matrix `R`, kept both as a
+/// matrix and packed by rows for fast whitening.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SqrtInformation {
+    r: DMatrix<f64>,
+    /// Row `i` holds `R[i, i..n]`.
+    packed: Vec<f64>,
+}
+
+impl SqrtInformation {
+    fn new(r: DMatrix<f64>) -> Self {
+        let n = r.nrows();
+        let mut packed = Vec::with_capacity(n * (n + 1) / 2);
+        for i in 0..n {
+            for j in i..n {
+                packed.push(r[(i, j)]);
+            }
+        }
+        Self { r, packed }
+    }
+
+    /// The matrix `R`.
+    pub fn matrix(&self) -> &DMatrix<f64> {
+        &self.r
+    }
 }
 
 fn positive_finite(v: f64, what: &str) -> Result<f64, GraphError> {
@@ -116,9 +140,7 @@ impl NoiseModel {
             GraphError::InvalidNoise("information matrix is not positive definite".into())
         })?;
         // information = L L^T, so R = L^T.
-        Ok(Self::Gaussian {
-            sqrt_information: chol.l().transpose(),
-        })
+        Ok(Self::Gaussian(SqrtInformation::new(chol.l().transpose())))
     }
 
     /// From a covariance matrix (symmetric positive definite).
@@ -146,9 +168,7 @@ impl NoiseModel {
                 }
             }
         }
-        Ok(Self::Gaussian {
-            sqrt_information: r,
-        })
+        Ok(Self::Gaussian(SqrtInformation::new(r)))
     }
 
     /// Residual dimension.
@@ -156,7 +176,7 @@ impl NoiseModel {
         match self {
             Self::Unit { dim } | Self::Isotropic { dim, .. } => *dim,
             Self::Diagonal { inv_sigmas } => inv_sigmas.len(),
-            Self::Gaussian { sqrt_information } => sqrt_information.nrows(),
+            Self::Gaussian(r) => r.r.nrows(),
         }
     }
 
@@ -174,21 +194,29 @@ impl NoiseModel {
                     }
                 }
             }
-            Self::Gaussian {
-                sqrt_information: r,
-            } => {
-                // y_i = sum_{j >= i} R_ij x_j, in place in increasing i.
-                for col in data.chunks_exact_mut(n) {
-                    for i in 0..n {
-                        let mut acc = 0.0;
-                        for j in i..n {
-                            acc += r[(i, j)] * col[j];
+            Self::Gaussian(r) => match n {
+                // Fixed sizes unroll: the common pose residuals.
+                3 => whiten_upper::<3>(&r.packed, data),
+                6 => whiten_upper::<6>(&r.packed, data),
+                7 => whiten_upper::<7>(&r.packed, data),
+                _ => {
+                    for col in data.chunks_exact_mut(n) {
+                        let mut off = 0;
+                        for i in 0..n {
+                            let row = &r.packed[off..off + n - i];
+                            col[i] = row.iter().zip(&col[i..]).map(|(a, b)| a * b).sum();
+                            off += n - i;
                         }
-                        col[i] = acc;
                     }
                 }
-            }
+            },
         }
+    }
+
+    /// Whitens `r` in place and returns `|R r|^2`.
+    pub fn whiten_squared_norm(&self, r: &mut [f64]) -> f64 {
+        self.whiten(r);
+        r.iter().map(|v| v * v).sum()
     }
 
     /// Whitens a residual in place: `r <- R r`.
@@ -212,6 +240,25 @@ impl NoiseModel {
     }
 }
 
+/// `y = R x` for every `N`-column of `data`, `R` upper triangular packed
+/// by rows: `y_i = sum_{j >= i} R_ij x_j` (in place, increasing `i`).
+#[inline]
+fn whiten_upper<const N: usize>(packed: &[f64], data: &mut [f64]) {
+    for col in data.chunks_exact_mut(N) {
+        let mut x = [0.0; N];
+        x.copy_from_slice(col);
+        let mut off = 0;
+        for i in 0..N {
+            let mut acc = 0.0;
+            for j in i..N {
+                acc += packed[off + j - i] * x[j];
+            }
+            col[i] = acc;
+            off += N - i;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,6 +279,22 @@ mod tests {
         assert!((iso.squared_mahalanobis(&[1.0, 0.0]) - 100.0).abs() < 1e-9);
         let cov = NoiseModel::from_covariance(&info.clone().try_inverse().unwrap()).unwrap();
         assert!((cov.information() - &info).amax() < 1e-9);
+    }
+
+    #[test]
+    fn fixed_size_whitening_matches_the_matrix_product() {
+        for n in [2usize, 3, 4, 6, 7] {
+            let a = DMatrix::from_fn(n, n, |i, j| ((i * 5 + j * 3) as f64).cos());
+            let info = &a * a.transpose() + DMatrix::identity(n, n);
+            let m = NoiseModel::from_information(&info).unwrap();
+            let NoiseModel::Gaussian(r) = &m else {
+                panic!("expected a full model")
+            };
+            let x = DMatrix::from_fn(n, 4, |i, j| (i as f64) - 0.5 * j as f64);
+            let mut y = x.clone();
+            m.whiten_columns(y.as_mut_slice(), 4);
+            assert!((y - r.matrix() * &x).amax() < 1e-12, "n = {n}");
+        }
     }
 
     #[test]

@@ -38,18 +38,29 @@ fn split<T: Real>(xi: &Vector6<T>) -> (Vector3<T>, Vector3<T>) {
 }
 
 /// Barfoot's `Q(rho, phi)`, the off-diagonal block of the SE(3) left
-/// Jacobian `Jl = [[Jl(phi), Q], [0, Jl(phi)]]`.
+/// Jacobian `Jl = [[Jl(phi), Q], [0, Jl(phi)]]`:
+///
+/// `Q = [rho]x / 2 + b (P R + R P + P R P) + c (P P R + R P P - 3 P R P)
+///      + e (P R P P + P P R P)`, `P = [phi]x`, `R = [rho]x`,
+///
+/// evaluated with `[a]x [b]x = b a^T - (a.b) I`, which reduces the products
+/// to outer products: with `d = phi.rho` and `w = phi x rho`,
+/// `P R + R P + P R P = rho phi^T + phi rho^T - 2 d I - d P`,
+/// `P P R + R P P - 3 P R P = w phi^T - phi w^T + d P`,
+/// `P R P P + P P R P = -2 d P^2`.
 pub(crate) fn q_block<T: Real>(rho: &Vector3<T>, phi: &Vector3<T>) -> Matrix3<T> {
     let theta = phi.norm();
-    let rx = skew(rho);
-    let px = skew(phi);
-    let pxrx = px * rx;
-    let rxpx = rx * px;
-    let pxrxpx = pxrx * px;
-    rx * c::<T>(0.5)
-        + (pxrx + rxpx + pxrxpx) * t_minus_sin_over_t3(theta)
-        + (px * pxrx + rxpx * px - pxrxpx * c::<T>(3.0)) * se3_q_coeff2(theta)
-        + (pxrxpx * px + px * pxrxpx) * se3_q_coeff3(theta)
+    let p = skew(phi);
+    let d = phi.dot(rho);
+    let w = phi.cross(rho);
+    let id = Matrix3::<T>::identity();
+    let t1 = rho * phi.transpose() + phi * rho.transpose() - id * (d * c::<T>(2.0)) - p * d;
+    let t2 = w * phi.transpose() - phi * w.transpose() + p * d;
+    let t3 = p * p * (-d * c::<T>(2.0));
+    skew(rho) * c::<T>(0.5)
+        + t1 * t_minus_sin_over_t3(theta)
+        + t2 * se3_q_coeff2(theta)
+        + t3 * se3_q_coeff3(theta)
 }
 
 impl<T: Real> SE3<T> {

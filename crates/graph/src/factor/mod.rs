@@ -46,7 +46,12 @@ impl Noise {
     /// Error of an unwhitened residual: `rho(|R r|)`, or `|R r|^2 / 2`
     /// without a robust loss (GTSAM's `NoiseModelFactor::error`).
     pub fn error(&self, residual: &[f64]) -> f64 {
-        let d2 = self.model.squared_mahalanobis(residual);
+        self.error_in_place(&mut residual.to_vec())
+    }
+
+    /// [`error`](Self::error) without allocating; whitens `residual` in place.
+    pub fn error_in_place(&self, residual: &mut [f64]) -> f64 {
+        let d2 = self.model.whiten_squared_norm(residual);
         match &self.robust {
             Some(l) => l.loss(d2.sqrt()),
             None => 0.5 * d2,

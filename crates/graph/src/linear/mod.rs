@@ -27,6 +27,16 @@ pub trait LinearSolver: Send {
     /// Short name for reports.
     fn name(&self) -> &'static str;
 
+    /// Called once per problem, before the matrix is built, with its block
+    /// pattern in variable order (`rows[j]`: the sorted blocks `i >= j`
+    /// coupled to block `j`). A solver that wants the blocks assembled in
+    /// another order (a fill-reducing one, so that it need not permute the
+    /// matrix at every factorisation) returns it as `perm[new] = old`.
+    fn block_ordering(&mut self, rows: &[Vec<usize>]) -> Result<Option<Vec<usize>>, GraphError> {
+        let _ = rows;
+        Ok(None)
+    }
+
     /// Prepares for matrices with `a`'s pattern (ordering, symbolic
     /// factorisation). Called once per problem structure.
     fn analyze(&mut self, a: &BlockSparseMatrix) -> Result<(), GraphError>;

@@ -26,6 +26,8 @@ use crate::GraphError;
 /// dissection was tried and gave 20-70% more fill than AMD there.)
 pub struct SparseCholesky {
     threads: usize,
+    /// The caller assembles the matrix in the order `block_ordering` gave.
+    preordered: bool,
     state: Option<State>,
 }
 
@@ -48,6 +50,7 @@ impl SparseCholesky {
     pub fn new() -> Self {
         Self {
             threads: 1,
+            preordered: false,
             state: None,
         }
     }
@@ -56,6 +59,7 @@ impl SparseCholesky {
     pub fn with_threads(threads: usize) -> Self {
         Self {
             threads,
+            preordered: false,
             state: None,
         }
     }
@@ -90,6 +94,29 @@ fn block_ordering(a: &BlockSparseMatrix) -> Result<(Vec<usize>, Vec<usize>), Gra
     Ok((fwd, inv))
 }
 
+/// The upper-triangle pattern `(col_ptr, row_idx)` of the symmetric matrix
+/// whose lower triangle `a` stores.
+fn upper_pattern(a: &BlockSparseMatrix) -> (Vec<usize>, Vec<usize>) {
+    let n = a.n();
+    let mut count = vec![0usize; n + 1];
+    for &r in a.row_idx() {
+        count[r + 1] += 1;
+    }
+    for i in 0..n {
+        count[i + 1] += count[i];
+    }
+    let col_ptr = count.clone();
+    let mut next = count;
+    let mut row_idx = vec![0usize; a.row_idx().len()];
+    for c in 0..n {
+        for &r in &a.row_idx()[a.col_ptr()[c]..a.col_ptr()[c + 1]] {
+            row_idx[next[r]] = c;
+            next[r] += 1;
+        }
+    }
+    (col_ptr, row_idx)
+}
+
 fn symbolic_of(a: &BlockSparseMatrix) -> SymbolicSparseColMatRef<'_, usize> {
     SymbolicSparseColMatRef::new_checked(a.n(), a.n(), a.col_ptr(), None, a.row_idx())
 }
@@ -99,13 +126,36 @@ impl LinearSolver for SparseCholesky {
         "sparse-cholesky"
     }
 
+    fn block_ordering(&mut self, rows: &[Vec<usize>]) -> Result<Option<Vec<usize>>, GraphError> {
+        self.preordered = true;
+        Ok(Some(super::ordering::amd_blocks(rows)?))
+    }
+
     fn analyze(&mut self, a: &BlockSparseMatrix) -> Result<(), GraphError> {
         let par = self.par();
-        let (fwd, inv) = block_ordering(a)?;
+        let (fwd, inv);
+        let upper;
+        let (pattern, side, ordering) = if self.preordered {
+            // Already in AMD order: analyse as is. The symbolic analysis
+            // reads an upper pattern when it does not permute.
+            upper = upper_pattern(a);
+            (
+                SymbolicSparseColMatRef::new_checked(a.n(), a.n(), &upper.0, None, &upper.1),
+                Side::Upper,
+                SymmetricOrdering::Identity,
+            )
+        } else {
+            (fwd, inv) = block_ordering(a)?;
+            (
+                symbolic_of(a),
+                Side::Lower,
+                SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, a.n())),
+            )
+        };
         let symbolic = factorize_symbolic_cholesky(
-            symbolic_of(a),
-            Side::Lower,
-            SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, a.n())),
+            pattern,
+            side,
+            ordering,
             CholeskySymbolicParams {
                 // Large block-structured matrices factor faster
                 // supernodally even where faer's flop heuristic picks the

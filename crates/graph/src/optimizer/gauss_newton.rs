@@ -61,7 +61,7 @@ impl<S: LinearSolver> Optimizer for GaussNewton<S> {
     ) -> Result<(Values, Report), GraphError> {
         let start = Instant::now();
         let mut t = Timings::default();
-        let mut problem = Problem::new(graph, &initial)?;
+        let mut problem = Problem::new(graph, &initial, &mut self.solver)?;
         self.solver.analyze(&problem.h)?;
         let positions = problem.positions();
         t.setup = start.elapsed();

@@ -111,7 +111,7 @@ impl<S: LinearSolver> Optimizer for LevenbergMarquardt<S> {
         let p = self.params.clone();
         let start = Instant::now();
         let mut t = Timings::default();
-        let mut problem = Problem::new(graph, &initial)?;
+        let mut problem = Problem::new(graph, &initial, &mut self.solver)?;
         self.solver.analyze(&problem.h)?;
         let mut damped = problem.h.clone();
         let positions = problem.positions();
@@ -159,9 +159,13 @@ impl<S: LinearSolver> Optimizer for LevenbergMarquardt<S> {
                 let mut stop_searching = false;
                 if let Ok(delta) = solved {
                     // Predicted decrease of the linearised (for robust
-                    // factors: reweighted) system, as GTSAM computes it.
-                    let new_lin = problem.linear_error(lin0, &delta);
-                    let lin_change = lin0 - new_lin;
+                    // factors: reweighted) system, GTSAM's
+                    // `linear.error(0) - linear.error(delta)`:
+                    // -(g.d + d.H.d / 2), where (H + D) d = -g gives
+                    // d.H.d = -g.d - d.D.d, hence (d.D.d - g.d) / 2.
+                    let gd: f64 = problem.g.iter().zip(&delta).map(|(a, b)| a * b).sum();
+                    let ddd: f64 = d.iter().zip(&delta).map(|(a, b)| a * b * b).sum();
+                    let lin_change = 0.5 * (ddd - gd);
                     if lin_change >= 0.0 {
                         let t0 = Instant::now();
                         let trial = problem.retract(&values, &delta);

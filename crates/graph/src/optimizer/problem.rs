@@ -8,14 +8,17 @@
 //! arena, and scatters the arena into `H` and `g` in factor order (so the
 //! result does not depend on the thread count).
 
-use std::collections::HashMap;
-
 use rayon::prelude::*;
 
 use crate::factor::{FactorVars, Jacobians};
 use crate::graph::with_factor;
-use crate::linear::{BlockSparseMatrix, BlockStructure};
+use crate::linear::{BlockSparseMatrix, BlockStructure, LinearSolver};
 use crate::{FactorGraph, GraphError, Values};
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
 
 /// A factor's pair of free variables and where their block goes.
 #[derive(Clone, Copy, Debug)]
@@ -53,8 +56,14 @@ pub(crate) struct Problem {
 }
 
 impl Problem {
-    /// Plans the system for `graph` at the layout of `values`.
-    pub fn new(graph: &FactorGraph, values: &Values) -> Result<Self, GraphError> {
+    /// Plans the system for `graph` at the layout of `values`, with the
+    /// blocks in the order the solver asks for (see
+    /// [`LinearSolver::block_ordering`]).
+    pub fn new(
+        graph: &FactorGraph,
+        values: &Values,
+        solver: &mut dyn LinearSolver,
+    ) -> Result<Self, GraphError> {
         let positions = graph.factor_positions(values)?;
         let fixed = graph.fixed_keys();
         // Free blocks in values order.
@@ -83,14 +92,12 @@ impl Problem {
         let mut rows: Vec<Vec<usize>> = (0..nb).map(|j| vec![j]).collect();
         let mut plans = Vec::with_capacity(graph.len());
         for (fi, (f, pos)) in graph.factors().iter().zip(positions).enumerate() {
-            let mut seen = HashMap::new();
-            for (k, &key) in f.keys().iter().enumerate() {
-                if seen.insert(key, k).is_some() {
-                    return Err(GraphError::InvalidFactor {
-                        factor: fi,
-                        message: format!("key {key} appears twice"),
-                    });
-                }
+            let keys = f.keys();
+            if let Some(k) = (1..keys.len()).find(|&a| keys[..a].contains(&keys[a])) {
+                return Err(GraphError::InvalidFactor {
+                    factor: fi,
+                    message: format!("key {} appears twice", keys[k]),
+                });
             }
             let mut jac_offsets = vec![0];
             for &p in &pos {
@@ -126,6 +133,47 @@ impl Problem {
         for r in &mut rows {
             r.sort_unstable();
             r.dedup();
+        }
+        if let Some(perm) = solver.block_ordering(&rows)? {
+            // perm[new] = old: relabel the blocks and rebuild the pattern.
+            if perm.len() != nb {
+                return Err(GraphError::LinearSolver(
+                    "block ordering has the wrong length".into(),
+                ));
+            }
+            let mut new_of_old = vec![usize::MAX; nb];
+            for (new, &old) in perm.iter().enumerate() {
+                new_of_old[old] = new;
+            }
+            if new_of_old.contains(&usize::MAX) {
+                return Err(GraphError::LinearSolver(
+                    "block ordering is not a permutation".into(),
+                ));
+            }
+            block_positions = perm.iter().map(|&o| block_positions[o]).collect();
+            keys = perm.iter().map(|&o| keys[o]).collect();
+            dims = perm.iter().map(|&o| dims[o]).collect();
+            offsets = vec![0];
+            for d in &dims {
+                offsets.push(offsets[offsets.len() - 1] + d);
+            }
+            rows = (0..nb).map(|j| vec![j]).collect();
+            for plan in &mut plans {
+                for b in plan.blocks.iter_mut().flatten() {
+                    *b = new_of_old[*b];
+                }
+                for a in plan.blocks.iter().flatten() {
+                    for b in plan.blocks.iter().flatten() {
+                        if a > b {
+                            rows[*b].push(*a);
+                        }
+                    }
+                }
+            }
+            for r in &mut rows {
+                r.sort_unstable();
+                r.dedup();
+            }
         }
         let h = BlockSparseMatrix::new(BlockStructure {
             keys,
@@ -233,25 +281,25 @@ impl Problem {
                     for pair in &plan.pairs {
                         let (dr, dc) = (dims[pair.row], dims[pair.col]);
                         let (or, oc) = (plan.jac_offsets[pair.k_row], plan.jac_offsets[pair.k_col]);
-                        for c in 0..dc {
-                            let jc = &jbuf[(oc + c) * rows..(oc + c + 1) * rows];
-                            for rr in 0..dr {
-                                let jr = &jbuf[(or + rr) * rows..(or + rr + 1) * rows];
-                                let dot: f64 = jr.iter().zip(jc).map(|(a, b)| a * b).sum();
-                                chunk[out + c * dr + rr] = w * dot;
+                        let j_row = &jbuf[or * rows..(or + dr) * rows];
+                        let j_col = &jbuf[oc * rows..(oc + dc) * rows];
+                        let block = &mut chunk[out..out + dr * dc];
+                        for (jc, dst) in j_col.chunks_exact(rows).zip(block.chunks_exact_mut(dr)) {
+                            for (jr, d) in j_row.chunks_exact(rows).zip(dst.iter_mut()) {
+                                *d = w * dot(jr, jc);
                             }
                         }
                         out += dr * dc;
                     }
                     for (k, b) in plan.blocks.iter().enumerate() {
                         if let Some(b) = b {
-                            for c in 0..dims[*b] {
-                                let o = plan.jac_offsets[k] + c;
-                                let jc = &jbuf[o * rows..(o + 1) * rows];
-                                let dot: f64 = jc.iter().zip(r.iter()).map(|(a, b)| a * b).sum();
-                                chunk[out + c] = w * dot;
+                            let d = dims[*b];
+                            let o = plan.jac_offsets[k];
+                            let jk = &jbuf[o * rows..(o + d) * rows];
+                            for (jc, g) in jk.chunks_exact(rows).zip(&mut chunk[out..out + d]) {
+                                *g = w * dot(jc, r);
                             }
-                            out += dims[*b];
+                            out += d;
                         }
                     }
                     Ok(())
@@ -293,13 +341,5 @@ impl Problem {
             slots[p].retract_in_place(&delta[st.offsets[b]..st.offsets[b + 1]]);
         }
         out
-    }
-
-    /// Linear error at `delta`: `lin0 + g.d + 0.5 d.H.d` for the undamped `H`.
-    pub fn linear_error(&self, lin0: f64, delta: &[f64]) -> f64 {
-        let hd = self.h.mul_vec(delta);
-        let gd: f64 = self.g.iter().zip(delta).map(|(a, b)| a * b).sum();
-        let dhd: f64 = hd.iter().zip(delta).map(|(a, b)| a * b).sum();
-        lin0 + gd + 0.5 * dhd
     }
 }
