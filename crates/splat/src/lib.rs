@@ -1,4 +1,30 @@
-//! Differentiable 3D Gaussian splatting: the Gaussian model, the
-//! `Renderer` trait with CPU and wgpu backends (forward and backward),
-//! losses, Adam, density control and PLY I/O. Not built yet: see the
-//! project's issues.
+//! Differentiable 3D Gaussian splatting.
+//!
+//! * [`GaussianModel`]: means, rotations (quaternions `[w, x, y, z]`),
+//!   log-scales, opacity logits, RGB colours and optional spherical
+//!   harmonics up to degree 3.
+//! * [`Camera`]: pinhole intrinsics in continuous pixel coordinates (pixel
+//!   `(i, j)` has its centre at `(i + 0.5, j + 0.5)`), image size,
+//!   `cam_from_world` and near plane.
+//! * [`Renderer`]: `render` (RGB over a background, alpha, expected
+//!   depth) and `backward` (gradients for every parameter and for the camera pose
+//!   under the **left** perturbation `cam_from_world <- exp(xi) *
+//!   cam_from_world`, `xi = (rho, phi)`). [`CpuRenderer`] is the reference
+//!   backend, exact to gsplat's rules.
+
+#![deny(missing_docs)]
+// The kernels index several arrays with one loop variable.
+#![allow(clippy::needless_range_loop)]
+
+mod camera;
+mod cpu;
+mod error;
+mod model;
+mod renderer;
+pub mod sh;
+
+pub use camera::{Camera, Intrinsics};
+pub use cpu::CpuRenderer;
+pub use error::SplatError;
+pub use model::{GaussianModel, logit, sh_coeffs, sigmoid};
+pub use renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};

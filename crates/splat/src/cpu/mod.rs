@@ -1,0 +1,174 @@
+//! The CPU backend: rayon over Gaussians for projection and over bands of
+//! 16x16 tiles for compositing.
+
+mod project;
+mod raster;
+
+use rayon::prelude::*;
+
+use project::{CamParams, RasterGrad, Splat, project, project_backward};
+use raster::{Binning, Forward, bin};
+
+use crate::renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};
+use crate::{Camera, GaussianModel, SplatError};
+
+/// The reference rasterizer, exact to gsplat's rules and the oracles.
+///
+/// It keeps what the backward pass needs from the last `render` (the
+/// projected Gaussians, the tile lists, per-pixel transmittance and the
+/// last Gaussian composited), so `backward` must follow a `render` of the
+/// same model and camera.
+#[derive(Default)]
+pub struct CpuRenderer {
+    state: Option<State>,
+}
+
+struct State {
+    n: usize,
+    camera: Camera,
+    settings: RenderSettings,
+    cam: CamParams,
+    /// Visible splats in depth order, and their Gaussian indices.
+    splats: Vec<Splat>,
+    ids: Vec<u32>,
+    bins: Binning,
+    fwd: Forward,
+}
+
+impl CpuRenderer {
+    /// A renderer using rayon's current thread pool.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+fn check_grads(name: &str, v: Option<&[f32]>, len: usize) -> Result<(), SplatError> {
+    match v {
+        Some(v) if v.len() != len => Err(SplatError::Size(format!(
+            "{name} gradient has {} values, the image {len}",
+            v.len()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+impl Renderer for CpuRenderer {
+    fn name(&self) -> String {
+        format!("cpu ({} threads)", rayon::current_num_threads())
+    }
+
+    fn render(
+        &mut self,
+        model: &GaussianModel,
+        camera: &Camera,
+        settings: &RenderSettings,
+    ) -> Result<RenderOutput, SplatError> {
+        model.validate()?;
+        camera.validate()?;
+        let cam = CamParams::new(camera, settings.eps2d);
+        let mut visible: Vec<(u32, Splat)> = (0..model.len())
+            .into_par_iter()
+            .filter_map(|i| project(model, i, &cam).map(|s| (i as u32, s)))
+            .collect();
+        visible.sort_by(|a, b| a.1.depth.total_cmp(&b.1.depth).then(a.0.cmp(&b.0)));
+        let (ids, splats): (Vec<u32>, Vec<Splat>) = visible.into_iter().unzip();
+        let order: Vec<u32> = (0..splats.len() as u32).collect();
+        let bins = bin(&splats, &order, camera.width, camera.height);
+        let mut fwd = raster::forward(
+            &splats,
+            &bins,
+            camera.width,
+            camera.height,
+            settings.background,
+        );
+        let out = RenderOutput {
+            width: camera.width,
+            height: camera.height,
+            rgb: std::mem::take(&mut fwd.rgb),
+            alpha: std::mem::take(&mut fwd.alpha),
+            depth: std::mem::take(&mut fwd.depth),
+            visible: splats.len(),
+        };
+        self.state = Some(State {
+            n: model.len(),
+            camera: *camera,
+            settings: *settings,
+            cam,
+            splats,
+            ids,
+            bins,
+            fwd,
+        });
+        Ok(out)
+    }
+
+    fn backward(
+        &mut self,
+        model: &GaussianModel,
+        camera: &Camera,
+        settings: &RenderSettings,
+        grads: &OutputGrads<'_>,
+    ) -> Result<Gradients, SplatError> {
+        let st = self
+            .state
+            .as_ref()
+            .ok_or_else(|| SplatError::NoForward("no render has been done".into()))?;
+        if st.n != model.len() || st.camera != *camera || st.settings != *settings {
+            return Err(SplatError::NoForward(
+                "the last render was of another model size, camera or settings".into(),
+            ));
+        }
+        let np = camera.pixels();
+        check_grads("rgb", grads.rgb, 3 * np)?;
+        check_grads("alpha", grads.alpha, np)?;
+        check_grads("depth", grads.depth, np)?;
+        let raster = raster::backward(
+            &st.splats,
+            &st.bins,
+            &st.fwd,
+            camera.width,
+            camera.height,
+            settings.background,
+            grads.rgb,
+            grads.alpha,
+            grads.depth,
+        );
+        let k = model.sh_rest_len();
+        let per_splat: Vec<(project::SplatGrad, Vec<f32>)> = st
+            .ids
+            .par_iter()
+            .zip(raster.par_iter())
+            .map(|(&i, g): (&u32, &RasterGrad)| {
+                let mut sh = vec![0.0; k];
+                let sg = project_backward(model, i as usize, &st.cam, g, &mut sh);
+                (sg, sh)
+            })
+            .collect();
+        let n = model.len();
+        let mut out = Gradients {
+            means: vec![[0.0; 3]; n],
+            rotations: vec![[0.0; 4]; n],
+            scales: vec![[0.0; 3]; n],
+            opacities: vec![0.0; n],
+            colors: vec![[0.0; 3]; n],
+            sh_rest: vec![0.0; n * k],
+            pose: [0.0; 6],
+            mean2d_norm: vec![0.0; n],
+        };
+        let (hw, hh) = (0.5 * camera.width as f32, 0.5 * camera.height as f32);
+        for ((&i, (g, sh)), rg) in st.ids.iter().zip(&per_splat).zip(&raster) {
+            let i = i as usize;
+            out.means[i] = g.mean;
+            out.rotations[i] = g.rotation;
+            out.scales[i] = g.scale;
+            out.opacities[i] = g.opacity;
+            out.colors[i] = g.color;
+            out.sh_rest[i * k..(i + 1) * k].copy_from_slice(sh);
+            for (p, v) in out.pose.iter_mut().zip(g.pose) {
+                *p += v;
+            }
+            out.mean2d_norm[i] = ((rg.mean2d[0] * hw).powi(2) + (rg.mean2d[1] * hh).powi(2)).sqrt();
+        }
+        Ok(out)
+    }
+}

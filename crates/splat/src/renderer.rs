@@ -1,0 +1,130 @@
+//! The renderer interface shared by the CPU and GPU backends.
+
+use crate::{Camera, GaussianModel, SplatError};
+
+/// Options of a render.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderSettings {
+    /// Colour composited behind the Gaussians.
+    pub background: [f32; 3],
+    /// Dilation added to every 2D covariance (gsplat's `eps2d`, 0.3).
+    pub eps2d: f32,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            background: [0.0; 3],
+            eps2d: 0.3,
+        }
+    }
+}
+
+/// Rendered images, row-major (`y * width + x`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RenderOutput {
+    /// Image width.
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+    /// RGB over the background, `3 * width * height` values.
+    pub rgb: Vec<f32>,
+    /// Accumulated opacity `1 - T_final`.
+    pub alpha: Vec<f32>,
+    /// Expected depth `sum_i w_i z_i` (not normalised by alpha).
+    pub depth: Vec<f32>,
+    /// Gaussians that passed culling.
+    pub visible: usize,
+}
+
+/// Gradients of a scalar loss with respect to the rendered images (any may
+/// be absent: zero).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct OutputGrads<'a> {
+    /// `dL/d rgb`, `3 * width * height`.
+    pub rgb: Option<&'a [f32]>,
+    /// `dL/d alpha`, `width * height`.
+    pub alpha: Option<&'a [f32]>,
+    /// `dL/d depth`, `width * height`.
+    pub depth: Option<&'a [f32]>,
+}
+
+/// Gradients of the loss with respect to the model and the camera pose.
+///
+/// Quaternion gradients are with respect to the stored (unnormalised)
+/// quaternion, scale gradients with respect to the **linear** scales,
+/// opacity gradients with respect to the opacity **after** the sigmoid (use
+/// [`log_scale`](Self::log_scale) and [`opacity_logit`](Self::opacity_logit)
+/// for the stored parameters). The pose gradient is for the **left**
+/// perturbation `cam_from_world <- exp(xi) * cam_from_world`,
+/// `xi = (rho, phi)`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Gradients {
+    /// `dL/d mean`.
+    pub means: Vec<[f32; 3]>,
+    /// `dL/d quaternion` (`[w, x, y, z]`).
+    pub rotations: Vec<[f32; 4]>,
+    /// `dL/d scale` (linear).
+    pub scales: Vec<[f32; 3]>,
+    /// `dL/d opacity` (after sigmoid).
+    pub opacities: Vec<f32>,
+    /// `dL/d colour`.
+    pub colors: Vec<[f32; 3]>,
+    /// `dL/d sh_rest`.
+    pub sh_rest: Vec<f32>,
+    /// `dL/d xi`, left perturbation of `cam_from_world`.
+    pub pose: [f64; 6],
+    /// Norm of `dL/d mean2d` in normalised device coordinates
+    /// (pixels scaled by `(width / 2, height / 2)`, as gsplat and 3DGS
+    /// accumulate for densification); 0 for culled Gaussians.
+    pub mean2d_norm: Vec<f32>,
+}
+
+impl Gradients {
+    /// `dL/d log_scale = dL/d scale * scale`.
+    pub fn log_scale(&self, model: &GaussianModel, i: usize) -> [f32; 3] {
+        let s = model.scale(i);
+        [
+            self.scales[i][0] * s[0],
+            self.scales[i][1] * s[1],
+            self.scales[i][2] * s[2],
+        ]
+    }
+
+    /// `dL/d logit = dL/d opacity * o (1 - o)`.
+    pub fn opacity_logit(&self, model: &GaussianModel, i: usize) -> f32 {
+        let o = model.opacity(i);
+        self.opacities[i] * o * (1.0 - o)
+    }
+}
+
+/// A differentiable Gaussian rasterizer.
+///
+/// `render` composites the model front to back (gsplat's rules: EWA
+/// projection with `eps2d` dilation, alpha `= min(0.999, o exp(-sigma))`,
+/// skip alpha `< 1/255`, stop before transmittance would reach `1e-4`);
+/// `backward` differentiates the last `render` of the same model and
+/// camera.
+pub trait Renderer {
+    /// Backend name, for logs.
+    fn name(&self) -> String;
+
+    /// Renders `model` seen by `camera`.
+    fn render(
+        &mut self,
+        model: &GaussianModel,
+        camera: &Camera,
+        settings: &RenderSettings,
+    ) -> Result<RenderOutput, SplatError>;
+
+    /// Gradients of a loss, given its gradients with respect to the images
+    /// of the last `render`, which must have been of this model and camera.
+    fn backward(
+        &mut self,
+        model: &GaussianModel,
+        camera: &Camera,
+        settings: &RenderSettings,
+        grads: &OutputGrads<'_>,
+    ) -> Result<Gradients, SplatError>;
+}
