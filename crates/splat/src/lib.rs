@@ -16,13 +16,19 @@
 // The kernels index several arrays with one loop variable.
 #![allow(clippy::needless_range_loop)]
 
+pub mod adam;
 mod camera;
 mod cpu;
+pub mod density;
 mod error;
+pub mod loss;
 mod model;
+pub mod ply;
 mod renderer;
+pub mod rng;
 pub mod sh;
 
+pub use adam::{Adam, LearningRates};
 pub use camera::{Camera, Intrinsics};
 pub use cpu::CpuRenderer;
 pub use error::SplatError;

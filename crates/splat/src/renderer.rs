@@ -36,6 +36,9 @@ pub struct RenderOutput {
     pub depth: Vec<f32>,
     /// Gaussians that passed culling.
     pub visible: usize,
+    /// Screen radius of each Gaussian in pixels (the larger axis of its
+    /// 3-sigma box; 0 if culled), for density control.
+    pub radii: Vec<f32>,
 }
 
 /// Gradients of a scalar loss with respect to the rendered images (any may

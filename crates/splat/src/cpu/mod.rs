@@ -81,6 +81,10 @@ impl Renderer for CpuRenderer {
             camera.height,
             settings.background,
         );
+        let mut radii = vec![0.0; model.len()];
+        for (&i, s) in ids.iter().zip(&splats) {
+            radii[i as usize] = s.radius;
+        }
         let out = RenderOutput {
             width: camera.width,
             height: camera.height,
@@ -88,6 +92,7 @@ impl Renderer for CpuRenderer {
             alpha: std::mem::take(&mut fwd.alpha),
             depth: std::mem::take(&mut fwd.depth),
             visible: splats.len(),
+            radii,
         };
         self.state = Some(State {
             n: model.len(),

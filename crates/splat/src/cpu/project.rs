@@ -141,6 +141,8 @@ pub(crate) struct Splat {
     /// Pixel rectangle `[x0, x1) x [y0, y1)` that holds every pixel where
     /// the Gaussian's alpha can reach 1/255.
     pub bbox: [u32; 4],
+    /// Larger axis of the 3-sigma box, pixels.
+    pub radius: f32,
 }
 
 /// Projects Gaussian `i`; `None` when culled (behind the near plane,
@@ -203,6 +205,7 @@ pub(crate) fn project(model: &GaussianModel, i: usize, cam: &CamParams) -> Optio
         opacity,
         color,
         bbox: [x0 as u32, y0 as u32, x1 as u32, y1 as u32],
+        radius: rad_x.max(rad_y),
     })
 }
 
