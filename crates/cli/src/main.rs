@@ -2,6 +2,7 @@
 //! tracking from RGB video with 3D Gaussians and a geometric structure
 //! graph, and the factor-graph framework under it).
 
+mod bench;
 mod solve_g2o;
 
 use clap::{Parser, Subcommand};
@@ -20,12 +21,16 @@ struct Cli {
 enum Command {
     /// Optimise a g2o pose graph (SE2 or SE3) with the sparse GN/LM solver.
     SolveG2o(solve_g2o::Args),
+    /// Benchmarks (not tests): timings of the building blocks.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::SolveG2o(args) => solve_g2o::run(args),
+        Command::Bench(cmd) => bench::run(cmd),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -40,6 +40,12 @@ impl CpuRenderer {
     pub fn new() -> Self {
         Self::default()
     }
+
+    /// Pixel-Gaussian pairs the last render examined (the work of the
+    /// compositing loop, for throughput figures).
+    pub fn last_pixel_evaluations(&self) -> u64 {
+        self.state.as_ref().map_or(0, |s| s.fwd.evaluations)
+    }
 }
 
 fn check_grads(name: &str, v: Option<&[f32]>, len: usize) -> Result<(), SplatError> {

@@ -143,6 +143,10 @@ pub(crate) struct Splat {
     pub bbox: [u32; 4],
     /// Larger axis of the 3-sigma box, pixels.
     pub radius: f32,
+    /// `ln(255 o)` plus a margin: beyond this `sigma` the alpha is surely
+    /// below 1/255 (a pre-test before the exponential; the exact test
+    /// follows it, so results do not change).
+    pub sigma_cut: f32,
 }
 
 /// Projects Gaussian `i`; `None` when culled (behind the near plane,
@@ -206,6 +210,7 @@ pub(crate) fn project(model: &GaussianModel, i: usize, cam: &CamParams) -> Optio
         color,
         bbox: [x0 as u32, y0 as u32, x1 as u32, y1 as u32],
         radius: rad_x.max(rad_y),
+        sigma_cut: tau + 1e-3 * tau.max(1.0),
     })
 }
 

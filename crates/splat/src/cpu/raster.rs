@@ -3,10 +3,13 @@
 //! Visible Gaussians are sorted by depth once (ties by index) and then
 //! binned into 16x16 tiles by a counting sort, which keeps every tile's
 //! list in depth order. Tiles are processed in rows of tiles ("bands"),
-//! one rayon task per band, each writing its own rows of the images; the
-//! backward pass accumulates per (tile, Gaussian) partial gradients in a
-//! buffer parallel to the tile lists and reduces them in list order, so the
-//! result does not depend on the number of threads.
+//! one rayon task per band. Inside a tile every Gaussian is applied to the
+//! rows of its pixel box,  with a polynomial `exp`;
+//! forward and backward evaluate alpha with the same function, so their
+//! decisions agree bit for bit. The backward pass accumulates per (tile,
+//! Gaussian) partial gradients in a buffer parallel to the tile lists and
+//! reduces them in list order, so the result does not depend on the number
+//! of threads.
 
 use rayon::prelude::*;
 
@@ -88,25 +91,99 @@ pub(crate) struct Forward {
     /// Per pixel: one past the tile-list position of the last Gaussian
     /// composited (0 if none).
     pub last: Vec<u32>,
+    /// Pixel-Gaussian pairs examined.
+    pub evaluations: u64,
 }
 
-/// Evaluates `sigma` and `alpha` of splat `s` at the pixel centre
-/// `(px, py)`; `None` when the pixel is skipped (gsplat's rules).
+/// `e^(-x)` for `x` in `[0, 30]` (clamped), relative error below 6e-7 on
+/// `[0, 6]` (the range of `sigma` that can pass the alpha test):
+/// `2^y` with `y = -x log2(e)` split into `n + f`, `|f| <= 1/2`, a degree-7
+/// Taylor polynomial of `2^f` and the exponent added to the bits.
 #[inline(always)]
-fn alpha_at(s: &Splat, px: f32, py: f32) -> Option<(f32, f32, f32, f32)> {
-    let dx = px - s.mean2d[0];
-    let dy = py - s.mean2d[1];
-    let [a, b, c] = s.conic;
-    let sigma = 0.5 * (a * dx * dx + c * dy * dy) + b * dx * dy;
-    if sigma < 0.0 {
-        return None;
-    }
-    let g = (-sigma).exp();
+fn exp_neg(x: f32) -> f32 {
+    let y = -x.clamp(0.0, 30.0) * std::f32::consts::LOG2_E;
+    // Round to nearest without a branch (valid for |y| < 2^22).
+    let n = (y + 12_582_912.0) - 12_582_912.0;
+    let f = (y - n) * std::f32::consts::LN_2;
+    let p = 1.0
+        + f * (1.0
+            + f * (0.5
+                + f * (1.0 / 6.0
+                    + f * (1.0 / 24.0
+                        + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
+    f32::from_bits((p.to_bits() as i32 + ((n as i32) << 23)) as u32)
+}
+
+/// Alpha and `exp(-sigma)` of splat `s` at the centre of pixel column `x`
+/// with vertical offset `dy`, and whether gsplat's rules let it composite
+/// (`sigma >= 0`, alpha at least 1/255), without branches (the tests are
+/// data-dependent and mispredict). Forward and backward call this one
+/// function, so their decisions agree bit for bit.
+#[inline(always)]
+fn alpha_lane(s: &Splat, r: &RowTerms, i: usize) -> (f32, f32, bool) {
+    let dx = r.dx0 + i as i32 as f32;
+    let sigma = r.half_a * dx * dx + r.b_dy * dx + r.c_term;
+    let g = exp_neg(sigma);
     let alpha = (s.opacity * g).min(ALPHA_MAX);
-    if alpha < ALPHA_MIN {
-        return None;
+    (
+        alpha,
+        g,
+        (sigma >= 0.0) & (sigma <= s.sigma_cut) & (alpha >= ALPHA_MIN),
+    )
+}
+
+/// Per-row constants of `sigma = a dx^2 / 2 + b dx dy + c dy^2 / 2`.
+struct RowTerms {
+    /// `dx` of tile column 0.
+    dx0: f32,
+    half_a: f32,
+    b_dy: f32,
+    c_term: f32,
+}
+
+impl RowTerms {
+    #[inline(always)]
+    fn new(s: &Splat, x_base: usize, dy: f32) -> Self {
+        let [a, b, c] = s.conic;
+        Self {
+            dx0: x_base as i32 as f32 + 0.5 - s.mean2d[0],
+            half_a: 0.5 * a,
+            b_dy: b * dy,
+            c_term: 0.5 * c * dy * dy,
+        }
     }
-    Some((alpha, g, dx, dy))
+}
+
+/// Columns `[lo, hi)` (tile-relative) of row offset `dy` where `s` can pass
+/// the alpha test: the chord of the ellipse `sigma <= sigma_cut`, widened by
+/// a pixel (the exact per-pixel test still decides), within `[lo, hi)`.
+#[inline(always)]
+fn row_span(s: &Splat, x_base: usize, dy: f32, lo: usize, hi: usize) -> (usize, usize) {
+    let [a, b, c] = s.conic;
+    // 0.5 a dx^2 + b dy dx + 0.5 c dy^2 - cut = 0.
+    let disc = b * b * dy * dy - a * (c * dy * dy - 2.0 * s.sigma_cut);
+    if disc < 0.0 || a <= 0.0 {
+        return (lo, lo);
+    }
+    let sq = disc.sqrt();
+    let x0 = s.mean2d[0] + (-b * dy - sq) / a - 1.0;
+    let x1 = s.mean2d[0] + (-b * dy + sq) / a + 1.0;
+    // Pixel i has its centre at x_base + i + 0.5.
+    let first = (x0 - 0.5 - x_base as f32).ceil().max(lo as f32);
+    let last = (x1 - 0.5 - x_base as f32).floor().min(hi as f32 - 1.0);
+    if last < first {
+        (lo, lo)
+    } else {
+        (first as usize, last as usize + 1)
+    }
+}
+
+/// Lane range `[lo, hi)` of `s`'s box in the tile row starting at `x_base`.
+#[inline]
+fn lane_range(s: &Splat, x_base: usize, x_end: usize) -> (usize, usize) {
+    let lo = (s.bbox[0] as usize).max(x_base) - x_base;
+    let hi = (s.bbox[2] as usize).min(x_end).max(x_base) - x_base;
+    (lo, hi)
 }
 
 /// Composites every tile.
@@ -124,73 +201,101 @@ pub(crate) fn forward(
         depth: vec![0.0; n],
         t_final: vec![0.0; n],
         last: vec![0; n],
+        evaluations: 0,
     };
     let band = TILE * width;
-    out.rgb
+    out.evaluations = out
+        .rgb
         .par_chunks_mut(3 * band)
         .zip(out.alpha.par_chunks_mut(band))
         .zip(out.depth.par_chunks_mut(band))
         .zip(out.t_final.par_chunks_mut(band))
         .zip(out.last.par_chunks_mut(band))
         .enumerate()
-        .for_each(|(ty, ((((rgb, alpha), depth), t_final), last))| {
+        .map(|(ty, ((((rgb, alpha), depth), t_final), last))| {
+            let mut evaluations = 0u64;
             let y_base = ty * TILE;
-            let rows = rgb.len() / (3 * width);
-            // Per-pixel state of the whole band.
-            let mut t = vec![1.0f32; rows * width];
-            let mut done = vec![false; rows * width];
+            let rows = alpha.len() / width;
             for tx in 0..bins.tiles_x {
                 let tile = ty * bins.tiles_x + tx;
                 let x_base = tx * TILE;
                 let x_end = (x_base + TILE).min(width);
+                // Tile-local state, row-major 16x16.
+                let mut t = [1.0f32; TILE * TILE];
+                let mut cr = [0.0f32; TILE * TILE];
+                let mut cg = [0.0f32; TILE * TILE];
+                let mut cb = [0.0f32; TILE * TILE];
+                let mut cd = [0.0f32; TILE * TILE];
+                let mut done = [false; TILE * TILE];
+                let mut lastk = [0u32; TILE * TILE];
                 let mut remaining = (x_end - x_base) * rows;
-                let range = bins.offsets[tile]..bins.offsets[tile + 1];
-                for (k, &g) in bins.list[range.clone()].iter().enumerate() {
-                    let s = &splats[g as usize];
-                    let xa = (s.bbox[0] as usize).max(x_base);
-                    let xb = (s.bbox[2] as usize).min(x_end);
+                let mut row_left = [x_end - x_base; TILE];
+                let list = &bins.list[bins.offsets[tile]..bins.offsets[tile + 1]];
+                for (k, &gi) in list.iter().enumerate() {
+                    let s = &splats[gi as usize];
+                    let (lo, hi) = lane_range(s, x_base, x_end);
                     let ya = (s.bbox[1] as usize).max(y_base);
                     let yb = (s.bbox[3] as usize).min(y_base + rows);
+                    let mut stopped = 0;
                     for y in ya..yb {
-                        let ly = y - y_base;
-                        let py = y as f32 + 0.5;
-                        for x in xa..xb {
-                            let p = ly * width + x;
+                        let row = (y - y_base) * TILE;
+                        let dy = y as f32 + 0.5 - s.mean2d[1];
+                        let (rlo, rhi) = row_span(s, x_base, dy, lo, hi);
+                        evaluations += (rhi - rlo) as u64;
+                        let terms = RowTerms::new(s, x_base, dy);
+                        // Branch-free: the tests are data-dependent and
+                        // mispredict; selects keep the pipeline full.
+                        if row_left[y - y_base] == 0 {
+                            continue;
+                        }
+                        for i in rlo..rhi {
+                            let p = row + i;
                             if done[p] {
                                 continue;
                             }
-                            let Some((a, _, _, _)) = alpha_at(s, x as f32 + 0.5, py) else {
-                                continue;
-                            };
-                            let next_t = t[p] * (1.0 - a);
-                            if next_t <= T_MIN {
-                                done[p] = true;
-                                remaining -= 1;
+                            let (a, _, valid) = alpha_lane(s, &terms, i);
+                            if !valid {
                                 continue;
                             }
-                            let w = a * t[p];
-                            rgb[3 * p] += w * s.color[0];
-                            rgb[3 * p + 1] += w * s.color[1];
-                            rgb[3 * p + 2] += w * s.color[2];
-                            depth[p] += w * s.depth;
-                            t[p] = next_t;
-                            last[p] = (k + 1) as u32;
+                            let tp = t[p];
+                            let next_t = tp * (1.0 - a);
+                            let stop = valid & (next_t <= T_MIN);
+                            let used = valid & !stop;
+                            let w = if used { a * tp } else { 0.0 };
+                            cr[p] += w * s.color[0];
+                            cg[p] += w * s.color[1];
+                            cb[p] += w * s.color[2];
+                            cd[p] += w * s.depth;
+                            t[p] = if used { next_t } else { tp };
+                            lastk[p] = if used { (k + 1) as u32 } else { lastk[p] };
+                            done[p] |= stop;
+                            row_left[y - y_base] -= usize::from(stop);
+                            stopped += usize::from(stop);
                         }
                     }
+                    remaining -= stopped;
                     if remaining == 0 {
                         break;
                     }
                 }
-            }
-            for p in 0..rows * width {
-                let tp = t[p];
-                t_final[p] = tp;
-                alpha[p] = 1.0 - tp;
-                for ch in 0..3 {
-                    rgb[3 * p + ch] += tp * background[ch];
+                for ly in 0..rows {
+                    for lx in 0..x_end - x_base {
+                        let (lp, p) = (ly * TILE + lx, ly * width + x_base + lx);
+                        let tp = t[lp];
+                        t_final[p] = tp;
+                        alpha[p] = 1.0 - tp;
+                        depth[p] = cd[lp];
+                        last[p] = lastk[lp];
+                        rgb[3 * p] = cr[lp] + tp * background[0];
+                        rgb[3 * p + 1] = cg[lp] + tp * background[1];
+                        rgb[3 * p + 2] = cb[lp] + tp * background[2];
+                    }
                 }
             }
-        });
+            evaluations
+        })
+        .sum();
+    let _ = height;
     out
 }
 
@@ -208,7 +313,6 @@ pub(crate) fn backward(
     v_alpha: Option<&[f32]>,
     v_depth: Option<&[f32]>,
 ) -> Vec<RasterGrad> {
-    let _ = height;
     // One partial gradient per tile-list entry, split by bands.
     let mut partial = vec![RasterGrad::default(); bins.list.len()];
     let mut band_chunks: Vec<&mut [RasterGrad]> = Vec::with_capacity(bins.tiles_y);
@@ -225,35 +329,43 @@ pub(crate) fn backward(
         .enumerate()
         .for_each(|(ty, chunk)| {
             let y_base = ty * TILE;
-            let y_end = (y_base + TILE).min(fwd.t_final.len() / width);
+            let y_end = (y_base + TILE).min(height);
             let band_start = bins.offsets[ty * bins.tiles_x];
             for tx in 0..bins.tiles_x {
                 let tile = ty * bins.tiles_x + tx;
                 let x_base = tx * TILE;
                 let x_end = (x_base + TILE).min(width);
-                let lo = bins.offsets[tile];
-                let list = &bins.list[lo..bins.offsets[tile + 1]];
-                // Per-pixel running state, tile-local.
-                let tw = x_end - x_base;
-                let th = y_end - y_base;
+                let lo_list = bins.offsets[tile];
+                let list = &bins.list[lo_list..bins.offsets[tile + 1]];
+                // Per-pixel running state and image gradients, tile-local.
                 let mut t_run = [0.0f32; TILE * TILE];
                 let mut s_acc = [0.0f32; TILE * TILE];
                 let mut last = [0u32; TILE * TILE];
+                let mut vr = [0.0f32; TILE * TILE];
+                let mut vg = [0.0f32; TILE * TILE];
+                let mut vb = [0.0f32; TILE * TILE];
+                let mut vd = [0.0f32; TILE * TILE];
                 let mut max_last = 0u32;
-                for ly in 0..th {
-                    for lx in 0..tw {
-                        let p = (y_base + ly) * width + x_base + lx;
-                        let lp = ly * TILE + lx;
+                for y in y_base..y_end {
+                    for x in x_base..x_end {
+                        let p = y * width + x;
+                        let lp = (y - y_base) * TILE + (x - x_base);
                         let tf = fwd.t_final[p];
                         t_run[lp] = tf;
                         let mut g_t = 0.0;
                         if let Some(v) = v_rgb {
-                            g_t += background[0] * v[3 * p]
-                                + background[1] * v[3 * p + 1]
-                                + background[2] * v[3 * p + 2];
+                            vr[lp] = v[3 * p];
+                            vg[lp] = v[3 * p + 1];
+                            vb[lp] = v[3 * p + 2];
+                            g_t += background[0] * vr[lp]
+                                + background[1] * vg[lp]
+                                + background[2] * vb[lp];
                         }
                         if let Some(v) = v_alpha {
                             g_t -= v[p];
+                        }
+                        if let Some(v) = v_depth {
+                            vd[lp] = v[p];
                         }
                         s_acc[lp] = tf * g_t;
                         last[lp] = fwd.last[p];
@@ -262,55 +374,66 @@ pub(crate) fn backward(
                 }
                 for k in (0..max_last as usize).rev() {
                     let s = &splats[list[k] as usize];
-                    let xa = (s.bbox[0] as usize).max(x_base);
-                    let xb = (s.bbox[2] as usize).min(x_end);
+                    let (lo, hi) = lane_range(s, x_base, x_end);
                     let ya = (s.bbox[1] as usize).max(y_base);
                     let yb = (s.bbox[3] as usize).min(y_end);
-                    let mut acc = RasterGrad::default();
-                    let mut touched = false;
+                    let [ca, cb, cc] = s.conic;
+                    // Lane accumulators, reduced once per Gaussian.
+                    let mut a_col = [[0.0f32; TILE]; 3];
+                    let mut a_depth = [0.0f32; TILE];
+                    let mut a_op = [0.0f32; TILE];
+                    let mut a_conic = [[0.0f32; TILE]; 3];
+                    let mut a_mean = [[0.0f32; TILE]; 2];
+                    let mut any = false;
                     for y in ya..yb {
-                        let py = y as f32 + 0.5;
-                        for x in xa..xb {
-                            let lp = (y - y_base) * TILE + (x - x_base);
-                            if k as u32 >= last[lp] {
-                                continue;
-                            }
-                            let Some((a, g, dx, dy)) = alpha_at(s, x as f32 + 0.5, py) else {
-                                continue;
-                            };
-                            let p = y * width + x;
+                        let row = (y - y_base) * TILE;
+                        let dy = y as f32 + 0.5 - s.mean2d[1];
+                        let (rlo, rhi) = row_span(s, x_base, dy, lo, hi);
+                        let terms = RowTerms::new(s, x_base, dy);
+                        for i in rlo..rhi {
+                            let p = row + i;
+                            let (a, g, ok) = alpha_lane(s, &terms, i);
+                            let used = ok & ((k as u32) < last[p]);
+                            any |= used;
                             let one_minus = 1.0 - a;
-                            let t_k = t_run[lp] / one_minus;
-                            let w = a * t_k;
-                            let (vr, vg, vb) = match v_rgb {
-                                Some(v) => (v[3 * p], v[3 * p + 1], v[3 * p + 2]),
-                                None => (0.0, 0.0, 0.0),
+                            let t_k = t_run[p] / one_minus;
+                            let w = if used { a * t_k } else { 0.0 };
+                            a_col[0][i] += w * vr[p];
+                            a_col[1][i] += w * vg[p];
+                            a_col[2][i] += w * vb[p];
+                            a_depth[i] += w * vd[p];
+                            let f = s.color[0] * vr[p]
+                                + s.color[1] * vg[p]
+                                + s.color[2] * vb[p]
+                                + s.depth * vd[p];
+                            s_acc[p] += f * w;
+                            let v_a = f * t_k - (s_acc[p] - f * w) / one_minus;
+                            t_run[p] = if used { t_k } else { t_run[p] };
+                            // No gradient through alpha where it is clamped at 0.999.
+                            let v_a = if used & (s.opacity * g <= ALPHA_MAX) {
+                                v_a
+                            } else {
+                                0.0
                             };
-                            let vd = v_depth.map_or(0.0, |v| v[p]);
-                            acc.color[0] += w * vr;
-                            acc.color[1] += w * vg;
-                            acc.color[2] += w * vb;
-                            acc.depth += w * vd;
-                            let f =
-                                s.color[0] * vr + s.color[1] * vg + s.color[2] * vb + s.depth * vd;
-                            let v_a = f * t_k - s_acc[lp] / one_minus;
-                            s_acc[lp] += f * w;
-                            t_run[lp] = t_k;
-                            if s.opacity * g <= ALPHA_MAX {
-                                acc.opacity += v_a * g;
-                                let v_sigma = -v_a * a;
-                                let [ca, cb, cc] = s.conic;
-                                acc.conic[0] += 0.5 * dx * dx * v_sigma;
-                                acc.conic[1] += dx * dy * v_sigma;
-                                acc.conic[2] += 0.5 * dy * dy * v_sigma;
-                                acc.mean2d[0] -= v_sigma * (ca * dx + cb * dy);
-                                acc.mean2d[1] -= v_sigma * (cb * dx + cc * dy);
-                            }
-                            touched = true;
+                            a_op[i] += v_a * g;
+                            let v_sigma = -v_a * a;
+                            let dx = terms.dx0 + i as i32 as f32;
+                            a_conic[0][i] += 0.5 * dx * dx * v_sigma;
+                            a_conic[1][i] += dx * dy * v_sigma;
+                            a_conic[2][i] += 0.5 * dy * dy * v_sigma;
+                            a_mean[0][i] -= v_sigma * (ca * dx + cb * dy);
+                            a_mean[1][i] -= v_sigma * (cb * dx + cc * dy);
                         }
                     }
-                    if touched {
-                        chunk[lo - band_start + k] = acc;
+                    if any {
+                        let sum = |v: &[f32; TILE]| v.iter().sum::<f32>();
+                        chunk[lo_list - band_start + k] = RasterGrad {
+                            mean2d: [sum(&a_mean[0]), sum(&a_mean[1])],
+                            conic: [sum(&a_conic[0]), sum(&a_conic[1]), sum(&a_conic[2])],
+                            depth: sum(&a_depth),
+                            opacity: sum(&a_op),
+                            color: [sum(&a_col[0]), sum(&a_col[1]), sum(&a_col[2])],
+                        };
                     }
                 }
             }
@@ -328,4 +451,24 @@ pub(crate) fn backward(
         o.opacity += pg.opacity;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_exp_is_accurate() {
+        let mut worst = 0.0f64;
+        // The range in use: sigma up to ln(255) and a margin.
+        for i in 0..200_000 {
+            let x = i as f32 * 6.0 / 200_000.0;
+            let got = f64::from(exp_neg(x));
+            let want = (-f64::from(x)).exp();
+            worst = worst.max((got - want).abs() / want);
+        }
+        assert!(worst < 6e-7, "relative error {worst}");
+        assert_eq!(exp_neg(-1.0), 1.0);
+        assert!(exp_neg(100.0) > 0.0 && exp_neg(100.0) < 1e-12);
+    }
 }

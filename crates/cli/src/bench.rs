@@ -1,0 +1,145 @@
+//! `gsgtrack bench render`: forward and backward timings of the CPU
+//! rasterizer on synthetic object-like scenes.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use gsgtrack_lie::{LieGroup, SE3};
+use gsgtrack_splat::rng::Rng;
+use gsgtrack_splat::{
+    Camera, CpuRenderer, GaussianModel, Intrinsics, OutputGrads, RenderSettings, Renderer,
+};
+use nalgebra::Vector6;
+
+/// Benchmarks.
+#[derive(clap::Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Time forward and backward of the CPU rasterizer for several model
+    /// sizes and resolutions on an object-like scene (a textured shell of
+    /// Gaussians 0.1 m in radius, 0.5 m from the camera, filling the crop).
+    Render(RenderArgs),
+}
+
+/// Options of `bench render`.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// Gaussian counts.
+    #[arg(long, value_delimiter = ',', default_value = "10000,50000,200000")]
+    counts: Vec<usize>,
+    /// Resolutions as WIDTHxHEIGHT.
+    #[arg(long, value_delimiter = ',', default_value = "320x240,640x480")]
+    sizes: Vec<String>,
+    /// Timed repetitions (the median is reported), after one warm-up.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    /// Worker threads (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+}
+
+pub fn run(cmd: BenchCommand) -> Result<()> {
+    match cmd {
+        BenchCommand::Render(a) => render(a),
+    }
+}
+
+/// A shell of `n` Gaussians around the origin, sized so that neighbours
+/// overlap like a trained object model.
+pub fn object_scene(n: usize, seed: u64) -> GaussianModel {
+    let mut rng = Rng::new(seed);
+    let mut m = GaussianModel::new(0).expect("degree 0");
+    let spacing = (4.0 * std::f64::consts::PI * 0.1 * 0.1 / n as f64).sqrt() as f32;
+    for _ in 0..n {
+        let (x, y, z) = (rng.normal(), rng.normal(), rng.normal());
+        let r = (x * x + y * y + z * z).sqrt().max(1e-9);
+        let rad = 0.1 * (1.0 + 0.05 * rng.normal());
+        let p = [
+            (x / r * rad) as f32,
+            (y / r * rad) as f32,
+            (z / r * rad) as f32,
+        ];
+        let s = spacing * (0.6 + 0.8 * rng.uniform() as f32);
+        let q = [
+            rng.normal() as f32,
+            rng.normal() as f32,
+            rng.normal() as f32,
+            rng.normal() as f32,
+        ];
+        let c = [
+            rng.uniform() as f32,
+            rng.uniform() as f32,
+            rng.uniform() as f32,
+        ];
+        m.push(
+            p,
+            q,
+            [s, s * 0.7, s * 0.3],
+            0.3 + 0.6 * rng.uniform() as f32,
+            c,
+        );
+    }
+    m
+}
+
+fn parse_size(s: &str) -> Result<(usize, usize)> {
+    let (w, h) = s
+        .split_once('x')
+        .with_context(|| format!("size '{s}' is not WIDTHxHEIGHT"))?;
+    Ok((
+        w.parse().with_context(|| format!("bad width in '{s}'"))?,
+        h.parse().with_context(|| format!("bad height in '{s}'"))?,
+    ))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn render(a: RenderArgs) -> Result<()> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()?;
+    let threads = pool.current_num_threads();
+    pool.install(|| -> Result<()> {
+        println!("CPU rasterizer, {threads} threads, median of {} runs (forward = projection + binning + compositing).", a.repeat);
+        println!();
+        println!("| Gaussians | resolution | forward ms | backward ms | total ms | visible | pixel-Gaussian evals/s |");
+        println!("|---|---|---|---|---|---|---|");
+        for &n in &a.counts {
+            let model = object_scene(n, 42);
+            for size in &a.sizes {
+                let (w, h) = parse_size(size)?;
+                let f = 0.95 * w as f32 / (2.0 * 0.12 / 0.5);
+                let pose = SE3::from_parts(SE3::<f32>::exp(&Vector6::new(0.0, 0.0, 0.0, 0.3, 0.2, 0.0)).rotation().to_owned(), nalgebra::Vector3::new(0.0, 0.0, 0.5));
+                let cam = Camera::new(Intrinsics { fx: f, fy: f, cx: w as f32 / 2.0, cy: h as f32 / 2.0 }, w, h, pose)?;
+                let settings = RenderSettings::default();
+                let mut r = CpuRenderer::new();
+                let v: Vec<f32> = (0..w * h * 3).map(|i| ((i % 7) as f32 - 3.0) * 0.01).collect();
+                let va: Vec<f32> = (0..w * h).map(|i| ((i % 5) as f32 - 2.0) * 0.01).collect();
+                let grads = OutputGrads { rgb: Some(&v), alpha: Some(&va), depth: Some(&va) };
+                let mut tf = Vec::new();
+                let mut tb = Vec::new();
+                let mut out = r.render(&model, &cam, &settings)?;
+                r.backward(&model, &cam, &settings, &grads)?;
+                for _ in 0..a.repeat.max(1) {
+                    let t0 = Instant::now();
+                    out = r.render(&model, &cam, &settings)?;
+                    tf.push(t0.elapsed().as_secs_f64() * 1e3);
+                    let t0 = Instant::now();
+                    r.backward(&model, &cam, &settings, &grads)?;
+                    tb.push(t0.elapsed().as_secs_f64() * 1e3);
+                }
+                let (f_ms, b_ms) = (median(tf), median(tb));
+                let evals = r.last_pixel_evaluations() as f64;
+                println!(
+                    "| {n} | {w}x{h} | {f_ms:.1} | {b_ms:.1} | {:.1} | {} | {:.2e} |",
+                    f_ms + b_ms,
+                    out.visible,
+                    evals / ((f_ms + b_ms) * 1e-3)
+                );
+            }
+        }
+        Ok(())
+    })
+}
