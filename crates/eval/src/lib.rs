@@ -1,3 +1,10 @@
-//! Evaluation: ADD/ADD-S and their AUCs, PSNR/SSIM, Chamfer, APE/RPE,
-//! synthetic YCB sequences with ground truth, dataset readers and writers,
-//! and reports. Not built yet: see the project's issues.
+//! Evaluation of object pose tracking and reconstruction: metrics equal to
+//! the community's tools, synthetic sequences with ground truth, dataset
+//! readers and writers, and reports.
+
+#![deny(missing_docs)]
+
+mod error;
+pub mod metrics;
+
+pub use error::EvalError;

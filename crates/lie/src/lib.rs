@@ -47,6 +47,7 @@
 
 #![deny(missing_docs)]
 
+pub mod align;
 mod error;
 pub mod gtsam;
 pub mod matfun;

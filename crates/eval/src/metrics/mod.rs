@@ -1,0 +1,14 @@
+//! Metrics, each reproducing a reference implementation (the oracles in
+//! `tests/fixtures/metrics`): ADD/ADD-S and their AUCs (BundleSDF /
+//! PoseCNN), PSNR and SSIM (scikit-image), Chamfer (scipy cKDTree), APE and
+//! RPE (evo).
+
+mod cloud;
+mod image;
+mod pose;
+mod trajectory;
+
+pub use cloud::{chamfer, voxel_downsample};
+pub use image::{psnr, ssim};
+pub use pose::{PointTree, add, adds, align_first_frame, auc_trapezoid, auc_vocap};
+pub use trajectory::{Alignment, ape_translation_rmse, rpe_translation_rmse};
