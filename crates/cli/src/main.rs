@@ -4,6 +4,7 @@
 
 mod bench;
 mod solve_g2o;
+mod synth;
 
 use clap::{Parser, Subcommand};
 
@@ -21,6 +22,8 @@ struct Cli {
 enum Command {
     /// Optimise a g2o pose graph (SE2 or SE3) with the sparse GN/LM solver.
     SolveG2o(solve_g2o::Args),
+    /// Render a synthetic sequence with ground truth (ho3d or onepose preset).
+    Synth(synth::Args),
     /// Benchmarks (not tests): timings of the building blocks.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -31,6 +34,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::SolveG2o(args) => solve_g2o::run(args),
         Command::Bench(cmd) => bench::run(cmd),
+        Command::Synth(args) => synth::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -5,6 +5,8 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod io;
 pub mod metrics;
+pub mod synth;
 
 pub use error::EvalError;

@@ -1,0 +1,80 @@
+//! `gsgtrack synth`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use gsgtrack_eval::synth::mesh::Mesh;
+use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
+
+/// Render a synthetic sequence with ground truth from a textured mesh.
+///
+/// Writes the BundleSDF / FoundationPose layout: rgb/, masks/ (visible
+/// object), depth/ (uint16 millimetres, the object's own depth), cam_K.txt,
+/// annotated_poses/ (4x4 cam_from_obj), model_points.txt and synth.json.
+/// The same arguments give the same bytes.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Textured mesh (glTF 2.0 with a PNG texture), e.g.
+    /// assets/ycb/006_mustard_bottle_textured.gltf.
+    #[arg(long)]
+    object: PathBuf,
+    /// ho3d (in-hand with a hand occluder) or onepose (table, orbiting camera).
+    #[arg(long, default_value = "ho3d")]
+    preset: String,
+    /// Number of frames.
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    /// Random seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Image width.
+    #[arg(long, default_value_t = 640)]
+    width: usize,
+    /// Image height.
+    #[arg(long, default_value_t = 480)]
+    height: usize,
+    /// Focal length in pixels (scaled with the width if not given).
+    #[arg(long)]
+    focal: Option<f32>,
+    /// Pixel noise standard deviation.
+    #[arg(long, default_value_t = 0.01)]
+    noise: f32,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let mesh = Mesh::read_gltf(&a.object)?;
+    let preset: Preset = a.preset.parse()?;
+    let mut params = SynthParams::new(preset, a.frames, a.seed);
+    params.width = a.width;
+    params.height = a.height;
+    params.focal = a.focal.unwrap_or(614.0 * a.width as f32 / 640.0);
+    params.noise = a.noise;
+    let synth = Synthesizer::new(&mesh, params)?;
+    let name = a.object.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let t0 = Instant::now();
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let mut occ = Vec::new();
+    synth.write(&a.out, &name, |i, f| {
+        occ.push(f.occluded);
+        eprint!("\rsynth: frame {}/{} ({:.1} s)", i + 1, a.frames, t0.elapsed().as_secs_f64());
+    })?;
+    eprintln!();
+    let poses = synth.poses();
+    let total_rot: f64 = poses.windows(2).map(|w| w[0].rotation_distance(&w[1]).to_degrees()).sum();
+    let mean_occ = occ.iter().sum::<f64>() / occ.len().max(1) as f64 * 100.0;
+    println!(
+        "wrote {} frames of {} ({:?}) to {}: {:.1} deg of rotation ({:.2} deg/frame), occluded {:.0}% on average",
+        a.frames,
+        name,
+        preset,
+        a.out.display(),
+        total_rot,
+        total_rot / (a.frames.max(2) - 1) as f64,
+        mean_occ
+    );
+    Ok(())
+}

@@ -1,0 +1,257 @@
+//! The BundleSDF / FoundationPose sequence layout, and BOP scenes.
+//!
+//! ```text
+//! DIR/cam_K.txt                   3x3 intrinsics (OpenCV convention)
+//! DIR/rgb/NNNNNN.png              colour frames (8-bit RGB or grey)
+//! DIR/masks/NNNNNN.png            object masks (non-zero = object; a
+//!                                 missing file means "no mask": lost)
+//! DIR/depth/NNNNNN.png            optional, uint16 millimetres
+//! DIR/annotated_poses/NNNNNN.txt  optional 4x4 cam_from_obj
+//! ```
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use gsgtrack_lie::{SE3, SO3};
+use gsgtrack_splat::Intrinsics;
+use nalgebra::{Matrix3, Vector3};
+
+use super::image::{Image, read_png, write_gray16, write_gray8, write_rgb8};
+use super::text::{read_cam_k, read_pose, write_atomic, write_cam_k, write_pose};
+use crate::EvalError;
+
+/// A sequence folder, opened and checked.
+#[derive(Clone, Debug)]
+pub struct Sequence {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Frame ids (file stems), in order.
+    pub frames: Vec<String>,
+    /// Intrinsics in continuous pixel coordinates.
+    pub intrinsics: Intrinsics,
+    /// Image width.
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+}
+
+fn frame_ids(dir: &Path, ext: &str) -> Result<Vec<String>, EvalError> {
+    let rd = std::fs::read_dir(dir).map_err(|e| EvalError::io(dir, e))?;
+    let mut ids: Vec<String> = rd
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let p = e.path();
+            (p.extension().and_then(|x| x.to_str()) == Some(ext)).then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned())).flatten()
+        })
+        .collect();
+    ids.sort();
+    Ok(ids)
+}
+
+impl Sequence {
+    /// Opens `dir`: `cam_K.txt` and `rgb/` must exist; frame ids must be
+    /// consecutive numbers (a gap is an error naming the first missing id,
+    /// since the tracker assumes a video); all frames must have one size.
+    pub fn open(dir: impl AsRef<Path>) -> Result<Self, EvalError> {
+        let dir = dir.as_ref().to_path_buf();
+        if !dir.is_dir() {
+            return Err(EvalError::io(&dir, "sequence folder does not exist"));
+        }
+        let intrinsics = read_cam_k(&dir.join("cam_K.txt"))?;
+        let rgb = dir.join("rgb");
+        let frames = frame_ids(&rgb, "png")?;
+        if frames.is_empty() {
+            return Err(EvalError::io(&rgb, "no .png frames"));
+        }
+        let nums: Vec<u64> = frames
+            .iter()
+            .map(|f| f.parse::<u64>().map_err(|_| EvalError::io(&rgb.join(format!("{f}.png")), "frame name is not a number (expected NNNNNN.png)")))
+            .collect::<Result<_, _>>()?;
+        for (i, w) in nums.windows(2).enumerate() {
+            if w[1] != w[0] + 1 {
+                return Err(EvalError::io(
+                    &rgb,
+                    format!("frames are not consecutive: {} is followed by {} (frame {} missing)", frames[i], frames[i + 1], w[0] + 1),
+                ));
+            }
+        }
+        let first = read_png(&rgb.join(format!("{}.png", frames[0])))?;
+        Ok(Self { dir, frames, intrinsics, width: first.width, height: first.height })
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Whether there are no frames.
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    fn path(&self, sub: &str, i: usize, ext: &str) -> PathBuf {
+        self.dir.join(sub).join(format!("{}.{ext}", self.frames[i]))
+    }
+
+    fn sized(&self, path: &Path, img: Image) -> Result<Image, EvalError> {
+        if (img.width, img.height) != (self.width, self.height) {
+            return Err(EvalError::io(path, format!("image is {}x{}, the sequence {}x{}", img.width, img.height, self.width, self.height)));
+        }
+        Ok(img)
+    }
+
+    /// RGB of frame `i` in `[0, 1]`.
+    pub fn rgb(&self, i: usize) -> Result<Vec<f32>, EvalError> {
+        let p = self.path("rgb", i, "png");
+        let img = self.sized(&p, read_png(&p)?)?;
+        Ok(img.to_rgb_f32())
+    }
+
+    /// Mask of frame `i` (any non-zero sample of the first channel is
+    /// object); `None` if the file does not exist.
+    pub fn mask(&self, i: usize) -> Result<Option<Vec<bool>>, EvalError> {
+        let p = self.path("masks", i, "png");
+        if !p.exists() {
+            return Ok(None);
+        }
+        let img = self.sized(&p, read_png(&p)?)?;
+        Ok(Some(img.first_channel().iter().map(|&v| v > 0).collect()))
+    }
+
+    /// Depth of frame `i` in metres (0 = none); `None` without a depth file.
+    pub fn depth(&self, i: usize) -> Result<Option<Vec<f32>>, EvalError> {
+        let p = self.path("depth", i, "png");
+        if !p.exists() {
+            return Ok(None);
+        }
+        let img = self.sized(&p, read_png(&p)?)?;
+        if img.channels != 1 || img.bit_depth != 16 {
+            return Err(EvalError::io(&p, "depth must be a 16-bit single-channel PNG (millimetres)"));
+        }
+        Ok(Some(img.data.iter().map(|&v| f32::from(v) / 1000.0).collect()))
+    }
+
+    /// Annotated `cam_from_obj` of frame `i`, if present.
+    pub fn pose(&self, i: usize) -> Result<Option<SE3<f64>>, EvalError> {
+        let p = self.path("annotated_poses", i, "txt");
+        if !p.exists() {
+            return Ok(None);
+        }
+        read_pose(&p).map(Some)
+    }
+
+    /// All annotated poses; an error if any frame lacks one.
+    pub fn poses(&self) -> Result<Vec<SE3<f64>>, EvalError> {
+        (0..self.len())
+            .map(|i| self.pose(i)?.ok_or_else(|| EvalError::io(&self.path("annotated_poses", i, "txt"), "missing ground-truth pose")))
+            .collect()
+    }
+}
+
+/// Writes frames in the sequence layout.
+pub struct SequenceWriter {
+    dir: PathBuf,
+    width: usize,
+    height: usize,
+}
+
+impl SequenceWriter {
+    /// Creates the folders and `cam_K.txt`.
+    pub fn create(dir: impl AsRef<Path>, intrinsics: &Intrinsics, width: usize, height: usize) -> Result<Self, EvalError> {
+        let dir = dir.as_ref().to_path_buf();
+        for sub in ["rgb", "masks", "depth", "annotated_poses"] {
+            std::fs::create_dir_all(dir.join(sub)).map_err(|e| EvalError::io(&dir.join(sub), e))?;
+        }
+        write_cam_k(&dir.join("cam_K.txt"), intrinsics)?;
+        Ok(Self { dir, width, height })
+    }
+
+    /// Writes frame `i`: RGB in `[0, 1]`, mask, depth in metres (0 = none)
+    /// as uint16 millimetres, and the pose.
+    pub fn write(&self, i: usize, rgb: &[f32], mask: &[bool], depth: &[f32], cam_from_obj: &SE3<f64>) -> Result<(), EvalError> {
+        let id = format!("{i:06}");
+        let (w, h) = (self.width, self.height);
+        write_rgb8(&self.dir.join("rgb").join(format!("{id}.png")), w, h, rgb)?;
+        let m: Vec<u8> = mask.iter().map(|&b| if b { 255 } else { 0 }).collect();
+        write_gray8(&self.dir.join("masks").join(format!("{id}.png")), w, h, &m)?;
+        let d: Vec<u16> = depth.iter().map(|&z| (z * 1000.0).round().clamp(0.0, 65535.0) as u16).collect();
+        write_gray16(&self.dir.join("depth").join(format!("{id}.png")), w, h, &d)?;
+        write_pose(&self.dir.join("annotated_poses").join(format!("{id}.txt")), cam_from_obj)
+    }
+}
+
+/// One frame of a BOP scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BopFrame {
+    /// Image id.
+    pub im_id: u32,
+    /// Intrinsics (continuous coordinates).
+    pub intrinsics: Intrinsics,
+    /// Ground truth of the object.
+    pub cam_from_obj: Option<SE3<f64>>,
+}
+
+/// Reads `scene_camera.json` and `scene_gt.json` of a BOP scene for object
+/// `obj_id` (the first instance per image).
+pub fn read_bop_scene(dir: &Path, obj_id: u32) -> Result<Vec<BopFrame>, EvalError> {
+    let load = |name: &str| -> Result<serde_json::Value, EvalError> {
+        let p = dir.join(name);
+        let text = std::fs::read_to_string(&p).map_err(|e| EvalError::io(&p, e))?;
+        serde_json::from_str(&text).map_err(|e| EvalError::Parse { path: p.display().to_string(), line: e.line(), message: e.to_string() })
+    };
+    let cams = load("scene_camera.json")?;
+    let gts = load("scene_gt.json").ok();
+    let obj = cams.as_object().ok_or_else(|| EvalError::io(&dir.join("scene_camera.json"), "expected an object keyed by image id"))?;
+    let mut frames = BTreeMap::new();
+    for (k, v) in obj {
+        let p = dir.join("scene_camera.json");
+        let im_id: u32 = k.parse().map_err(|_| EvalError::io(&p, format!("key '{k}' is not an image id")))?;
+        let kk: Vec<f64> = v["cam_K"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
+        if kk.len() != 9 || !(kk[0] > 0.0 && kk[4] > 0.0) {
+            return Err(EvalError::io(&p, format!("image {k}: cam_K must hold 9 numbers with positive focal lengths")));
+        }
+        let intrinsics = Intrinsics::from_opencv(kk[0] as f32, kk[4] as f32, kk[2] as f32, kk[5] as f32);
+        let mut cam_from_obj = None;
+        if let Some(g) = gts.as_ref().and_then(|g| g.get(k)).and_then(|g| g.as_array()) {
+            let pg = dir.join("scene_gt.json");
+            if let Some(inst) = g.iter().find(|i| i["obj_id"].as_u64() == Some(u64::from(obj_id))) {
+                let r: Vec<f64> = inst["cam_R_m2c"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
+                let t: Vec<f64> = inst["cam_t_m2c"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
+                if r.len() != 9 || t.len() != 3 {
+                    return Err(EvalError::io(&pg, format!("image {k}: cam_R_m2c needs 9 and cam_t_m2c 3 numbers")));
+                }
+                let rot = SO3::from_matrix(&Matrix3::from_row_slice(&r)).map_err(|e| EvalError::io(&pg, format!("image {k}: {e}")))?;
+                cam_from_obj = Some(SE3::from_parts(rot, Vector3::new(t[0], t[1], t[2]) / 1000.0));
+            }
+        }
+        frames.insert(im_id, BopFrame { im_id, intrinsics, cam_from_obj });
+    }
+    Ok(frames.into_values().collect())
+}
+
+/// Writes `scene_camera.json` and `scene_gt.json` for one object.
+pub fn write_bop_scene(dir: &Path, obj_id: u32, frames: &[BopFrame]) -> Result<(), EvalError> {
+    std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, e))?;
+    let mut cam = String::from("{");
+    let mut gt = String::from("{");
+    for (n, f) in frames.iter().enumerate() {
+        let sep = if n == 0 { "" } else { "," };
+        let k = &f.intrinsics;
+        let _ = write!(cam, "{sep}\n  \"{}\": {{\"cam_K\": [{}, 0.0, {}, 0.0, {}, {}, 0.0, 0.0, 1.0], \"depth_scale\": 1.0}}", f.im_id, k.fx, f64::from(k.cx) - 0.5, k.fy, f64::from(k.cy) - 0.5);
+        let inst = match &f.cam_from_obj {
+            Some(p) => {
+                let m = p.to_matrix4();
+                let r: Vec<String> = (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).map(|(i, j)| m[(i, j)].to_string()).collect();
+                let t: Vec<String> = (0..3).map(|i| (m[(i, 3)] * 1000.0).to_string()).collect();
+                format!("[{{\"cam_R_m2c\": [{}], \"cam_t_m2c\": [{}], \"obj_id\": {obj_id}}}]", r.join(", "), t.join(", "))
+            }
+            None => "[]".into(),
+        };
+        let _ = write!(gt, "{sep}\n  \"{}\": {inst}", f.im_id);
+    }
+    cam.push_str("\n}\n");
+    gt.push_str("\n}\n");
+    write_atomic(&dir.join("scene_camera.json"), &cam)?;
+    write_atomic(&dir.join("scene_gt.json"), &gt)
+}

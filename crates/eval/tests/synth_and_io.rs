@@ -1,0 +1,242 @@
+//! Synthetic sequences (determinism, ground-truth consistency, the presets'
+//! motion and occlusion) and the dataset readers and writers.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use std::path::{Path, PathBuf};
+
+use gsgtrack_eval::io::{self, BopFrame, BopResult, Sequence};
+use gsgtrack_eval::synth::mesh::Mesh;
+use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer, read_model_points};
+use gsgtrack_lie::{Action, LieGroup, SE3};
+use gsgtrack_splat::Intrinsics;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Vector3, Vector6};
+
+fn asset(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/ycb").join(name)
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gsg-eval-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn small(preset: Preset, frames: usize, seed: u64) -> SynthParams {
+    let mut p = SynthParams::new(preset, frames, seed);
+    p.width = 160;
+    p.height = 120;
+    p.focal = 614.0 / 4.0;
+    p
+}
+
+/// Distance from `p` to triangle `abc` (Ericson, Real-Time Collision Detection 5.1.5).
+fn point_triangle(p: Vector3<f64>, a: Vector3<f64>, b: Vector3<f64>, c: Vector3<f64>) -> f64 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(&ap), ac.dot(&ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return (p - a).norm();
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(&bp), ac.dot(&bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return (p - b).norm();
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return (p - (a + ab * (d1 / (d1 - d3)))).norm();
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(&cp), ac.dot(&cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return (p - c).norm();
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return (p - (a + ac * (d2 / (d2 - d6)))).norm();
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return (p - (b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))))).norm();
+    }
+    let denom = 1.0 / (va + vb + vc);
+    (p - (a + ab * (vb * denom) + ac * (vc * denom))).norm()
+}
+
+#[test]
+fn same_seed_same_bytes() {
+    let mesh = Mesh::read_gltf(&asset("010_potted_meat_can_textured.gltf")).unwrap();
+    let (a, b) = (tmp("det-a"), tmp("det-b"));
+    for d in [&a, &b] {
+        Synthesizer::new(&mesh, small(Preset::Ho3d, 3, 9)).unwrap().write(d, "can", |_, _| {}).unwrap();
+    }
+    for sub in ["rgb/000002.png", "masks/000001.png", "depth/000000.png", "annotated_poses/000002.txt", "cam_K.txt", "model_points.txt"] {
+        assert_eq!(std::fs::read(a.join(sub)).unwrap(), std::fs::read(b.join(sub)).unwrap(), "{sub}");
+    }
+    let c = tmp("det-c");
+    Synthesizer::new(&mesh, small(Preset::Ho3d, 3, 10)).unwrap().write(&c, "can", |_, _| {}).unwrap();
+    assert_ne!(std::fs::read(a.join("rgb/000002.png")).unwrap(), std::fs::read(c.join("rgb/000002.png")).unwrap());
+    for d in [a, b, c] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+#[test]
+fn ground_truth_is_consistent() {
+    let mesh = Mesh::read_gltf(&asset("006_mustard_bottle_textured.gltf")).unwrap();
+    let cents: Vec<[f64; 3]> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let c = t.map(|i| mesh.positions[i as usize]);
+            [0, 1, 2].map(|k| f64::from(c[0][k] + c[1][k] + c[2][k]) / 3.0)
+        })
+        .collect();
+    let tree = ImmutableKdTree::new_from_slice(&cents).unwrap();
+    let v = |i: u32| {
+        let p = mesh.positions[i as usize];
+        Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+    };
+    for preset in [Preset::Ho3d, Preset::OnePose] {
+        let dir = tmp(&format!("gt-{preset:?}"));
+        let synth = Synthesizer::new(&mesh, small(preset, 4, 3)).unwrap();
+        synth.write(&dir, "mustard", |_, _| {}).unwrap();
+        let seq = Sequence::open(&dir).unwrap();
+        assert_eq!((seq.len(), seq.width, seq.height), (4, 160, 120));
+        let k: Intrinsics = seq.intrinsics;
+        assert!((k.cx - 80.0).abs() < 1e-4 && (k.fx - 153.5).abs() < 1e-3, "{k:?}");
+        for i in 0..seq.len() {
+            let pose = seq.pose(i).unwrap().unwrap();
+            let depth = seq.depth(i).unwrap().unwrap();
+            let mask = seq.mask(i).unwrap().unwrap();
+            let inv = pose.inverse();
+            let mut worst = 0.0f64;
+            let mut on = 0;
+            for (p, &z) in depth.iter().enumerate() {
+                if z <= 0.0 {
+                    assert!(!mask[p], "mask pixel without depth");
+                    continue;
+                }
+                on += 1;
+                let (u, vv) = ((p % seq.width) as f64 + 0.5, (p / seq.width) as f64 + 0.5);
+                let z = f64::from(z);
+                let pc = Vector3::new((u - f64::from(k.cx)) / f64::from(k.fx) * z, (vv - f64::from(k.cy)) / f64::from(k.fy) * z, z);
+                let po = inv.act(&pc);
+                let near = tree.query(&[po.x, po.y, po.z]).nearest_n::<SquaredEuclidean<f64>>(std::num::NonZero::new(24).unwrap()).execute();
+                let d = near
+                    .iter()
+                    .map(|n| {
+                        let t = mesh.triangles[n.item as usize];
+                        point_triangle(po, v(t[0]), v(t[1]), v(t[2]))
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                worst = worst.max(d);
+            }
+            assert!(on > 100, "object too small in frame {i}");
+            // Depth is stored in whole millimetres: at most 0.5 mm along the ray.
+            assert!(worst < 1e-3, "{preset:?} frame {i}: depth lands {:.2} mm from the mesh", worst * 1e3);
+            let visible = mask.iter().filter(|m| **m).count() as f64;
+            let hidden = 1.0 - visible / on as f64;
+            match preset {
+                Preset::OnePose => assert_eq!(hidden, 0.0, "onepose has no occluder"),
+                Preset::Ho3d => assert!((0.08..=0.42).contains(&hidden), "frame {i}: {:.0}% occluded", hidden * 100.0),
+            }
+        }
+        let pts = read_model_points(&dir.join("model_points.txt")).unwrap();
+        assert_eq!(pts.len(), mesh.positions.len());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[test]
+fn ho3d_motion_matches_the_preset() {
+    let mesh = Mesh::read_gltf(&asset("006_mustard_bottle_textured.gltf")).unwrap();
+    let synth = Synthesizer::new(&mesh, SynthParams::new(Preset::Ho3d, 60, 4)).unwrap();
+    let poses = synth.poses();
+    let steps: Vec<f64> = poses.windows(2).map(|w| w[0].rotation_distance(&w[1]).to_degrees()).collect();
+    let total: f64 = steps.iter().sum();
+    let first_last = poses[0].rotation_distance(&poses[59]).to_degrees();
+    assert!(total >= 180.0, "{total:.1} degrees");
+    assert!((2.5..=3.6).contains(&(total / 59.0)), "{:.2} deg/frame", total / 59.0);
+    assert!(first_last > 30.0, "the object does not just wobble: {first_last:.1} deg from first to last");
+    let c = mesh.center();
+    for p in poses {
+        let z = p.act(&Vector3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]))).z;
+        assert!((0.4..=0.7).contains(&z), "object at {z:.3} m");
+    }
+    let f = synth.frame(10);
+    assert!((0.1..=0.4).contains(&f.occluded), "{}", f.occluded);
+}
+
+#[test]
+fn readers_and_writers_round_trip() {
+    let d = tmp("io");
+    let k = Intrinsics { fx: 600.5, fy: 601.25, cx: 320.5, cy: 240.0 };
+    io::write_cam_k(&d.join("cam_K.txt"), &k).unwrap();
+    assert_eq!(io::read_cam_k(&d.join("cam_K.txt")).unwrap(), k);
+    let t = SE3::exp(&Vector6::new(0.1, -0.2, 0.5, 0.3, -0.1, 2.0));
+    io::write_pose(&d.join("p.txt"), &t).unwrap();
+    let back = io::read_pose(&d.join("p.txt")).unwrap();
+    assert!((back.to_matrix4() - t.to_matrix4()).amax() < 1e-15);
+    let traj: Vec<(f64, SE3<f64>)> = (0..5).map(|i| (i as f64 / 30.0, t * SE3::from_translation(Vector3::new(0.01 * i as f64, 0.0, 0.0)))).collect();
+    io::write_tum(&d.join("t.txt"), &traj).unwrap();
+    let tb = io::read_tum(&d.join("t.txt")).unwrap();
+    assert_eq!(tb.len(), 5);
+    assert!((tb[3].1.to_matrix4() - traj[3].1.to_matrix4()).amax() < 1e-12 && tb[3].0 == traj[3].0);
+    let rows = vec![BopResult { scene_id: 48, im_id: 7, obj_id: 6, score: 0.9, cam_from_obj: t, time: 0.5 }];
+    io::write_bop_csv(&d.join("r.csv"), &rows).unwrap();
+    let rb = io::read_bop_csv(&d.join("r.csv")).unwrap();
+    assert!((rb[0].cam_from_obj.to_matrix4() - t.to_matrix4()).amax() < 1e-12);
+    assert_eq!((rb[0].scene_id, rb[0].im_id, rb[0].obj_id), (48, 7, 6));
+    let frames = vec![BopFrame { im_id: 0, intrinsics: k, cam_from_obj: Some(t) }, BopFrame { im_id: 1, intrinsics: k, cam_from_obj: None }];
+    io::write_bop_scene(&d.join("bop"), 6, &frames).unwrap();
+    let fb = io::read_bop_scene(&d.join("bop"), 6).unwrap();
+    assert_eq!(fb.len(), 2);
+    assert_eq!(fb[0].intrinsics, k);
+    assert!((fb[0].cam_from_obj.unwrap().to_matrix4() - t.to_matrix4()).amax() < 1e-12);
+    assert!(fb[1].cam_from_obj.is_none());
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn malformed_files_name_file_and_line() {
+    let d = tmp("bad");
+    let write = |n: &str, s: &str| {
+        std::fs::write(d.join(n), s).unwrap();
+        d.join(n)
+    };
+    let e = io::read_cam_k(&write("k1.txt", "600 0 320\n0 600 240\n")).unwrap_err().to_string();
+    assert!(e.contains("k1.txt") && e.contains("3x3"), "{e}");
+    let e = io::read_cam_k(&write("k2.txt", "-600 0 320\n0 600 240\n0 0 1\n")).unwrap_err().to_string();
+    assert!(e.contains("k2.txt:1") && e.contains("positive"), "{e}");
+    let e = io::read_cam_k(&write("k3.txt", "600 0 320\n0 600 x\n0 0 1\n")).unwrap_err().to_string();
+    assert!(e.contains("k3.txt:2") && e.contains("'x'"), "{e}");
+    let e = io::read_pose(&write("p1.txt", "1 0 0 0\n0 1 0 0\n0 0 1 nan\n0 0 0 1\n")).unwrap_err().to_string();
+    assert!(e.contains("p1.txt:3") && e.contains("finite"), "{e}");
+    let e = io::read_pose(&write("p2.txt", "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")).unwrap_err().to_string();
+    assert!(e.contains("p2.txt") && e.contains("not a rotation"), "{e}");
+    let e = io::read_tum(&write("t.txt", "0 1 2 3 0 0 0 1\n1 1 2 3 0 0 0\n")).unwrap_err().to_string();
+    assert!(e.contains("t.txt:2") && e.contains("8 numbers"), "{e}");
+    let e = io::read_bop_csv(&write("r.csv", "scene_id,im_id,obj_id,score,R,t,time\n1,2,3,0.5,1 0 0 0 1 0 0 0 1,1 2,0\n")).unwrap_err().to_string();
+    assert!(e.contains("r.csv:2") && e.contains("t has 2"), "{e}");
+    // Sequences: missing folder, gaps, size mismatch.
+    assert!(Sequence::open(d.join("nope")).unwrap_err().to_string().contains("does not exist"));
+    let mesh = Mesh::read_gltf(&asset("010_potted_meat_can_textured.gltf")).unwrap();
+    let s = d.join("seq");
+    Synthesizer::new(&mesh, small(Preset::OnePose, 3, 1)).unwrap().write(&s, "can", |_, _| {}).unwrap();
+    std::fs::copy(s.join("rgb/000002.png"), s.join("rgb/000005.png")).unwrap();
+    let e = Sequence::open(&s).unwrap_err().to_string();
+    assert!(e.contains("not consecutive") && e.contains("frame 3 missing"), "{e}");
+    std::fs::remove_file(s.join("rgb/000005.png")).unwrap();
+    let seq = Sequence::open(&s).unwrap();
+    gsgtrack_eval::io::image::write_gray8(&s.join("masks/000001.png"), 10, 10, &[255; 100]).unwrap();
+    let e = seq.mask(1).unwrap_err().to_string();
+    assert!(e.contains("000001.png") && e.contains("10x10"), "{e}");
+    std::fs::remove_file(s.join("masks/000002.png")).unwrap();
+    assert!(seq.mask(2).unwrap().is_none(), "a missing mask means no mask");
+    std::fs::write(s.join("rgb/000000.png"), b"not a png").unwrap();
+    assert!(seq.rgb(0).unwrap_err().to_string().contains("PNG"));
+    std::fs::remove_dir_all(&d).unwrap();
+}
