@@ -125,8 +125,32 @@ impl Ty {
     }
 }
 
-/// Parses PLY bytes; `origin` names the file in errors.
-pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<GaussianModel, SplatError> {
+/// The vertex element of a PLY file: property names and values (row-major).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VertexTable {
+    /// Property names in file order.
+    pub names: Vec<String>,
+    /// `rows * names.len()` values.
+    pub values: Vec<f64>,
+    /// Number of vertices.
+    pub rows: usize,
+}
+
+impl VertexTable {
+    /// Column index of a property.
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    /// Value of property `col` of vertex `row`.
+    pub fn get(&self, row: usize, col: usize) -> f64 {
+        self.values[row * self.names.len() + col]
+    }
+}
+
+/// Parses the vertex element of PLY bytes (ASCII or binary, any property
+/// order); `origin` names the file in errors.
+pub fn read_vertex_table(bytes: &[u8], origin: &str) -> Result<VertexTable, SplatError> {
     // Header: ASCII lines up to "end_header\n".
     let marker = b"end_header";
     let end = bytes
@@ -210,91 +234,64 @@ pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<GaussianModel, SplatErro
     }
     let format = format.ok_or_else(|| err(origin, "no format line"))?;
     let n = count.ok_or_else(|| err(origin, "no vertex element"))?;
-    let find = |name: &str| props.iter().position(|(p, _)| p == name);
-    let required = [
-        "x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
-        "rot_0", "rot_1", "rot_2", "rot_3",
-    ];
-    let mut idx = Vec::new();
-    for r in required {
-        idx.push(
-            find(r)
-                .ok_or_else(|| err(origin, format!("missing property '{r}' (not a 3DGS PLY?)")))?,
-        );
-    }
-    let rest_n = (0..)
-        .take_while(|i| find(&format!("f_rest_{i}")).is_some())
-        .count();
-    let degree = match rest_n {
-        0 => 0,
-        9 => 1,
-        24 => 2,
-        45 => 3,
-        other => {
-            return Err(err(
-                origin,
-                format!("{other} f_rest properties: expected 0, 9, 24 or 45"),
-            ));
-        }
-    };
-    let rest_idx: Vec<usize> = (0..rest_n)
-        .filter_map(|i| find(&format!("f_rest_{i}")))
-        .collect();
     let stride: usize = props.iter().map(|(_, t)| t.size()).sum();
-    let mut values = vec![0.0f64; props.len()];
-    let mut model = GaussianModel::new(degree)?;
-    let bands = rest_n / 3;
     let data = &bytes[body.min(bytes.len())..];
-    let mut tokens = if format == Format::Ascii {
-        Some(
-            std::str::from_utf8(data)
-                .map_err(|_| err(origin, "ASCII body is not text"))?
-                .split_whitespace(),
-        )
-    } else {
-        let need = n
-            .checked_mul(stride)
-            .ok_or_else(|| err(origin, format!("vertex count {n} is too large")))?;
-        if data.len() < need {
-            return Err(err(
-                origin,
-                format!(
-                    "truncated: {n} vertices of {stride} bytes need {need} bytes, found {}",
-                    data.len()
-                ),
-            ));
-        }
-        None
-    };
-    for v in 0..n {
-        if let Some(tok) = tokens.as_mut() {
-            for (j, val) in values.iter_mut().enumerate() {
-                let t = tok
-                    .next()
-                    .ok_or_else(|| err(origin, format!("truncated ASCII body at vertex {v}")))?;
-                *val = t.parse().map_err(|_| {
-                    err(
-                        origin,
-                        format!("vertex {v}, property {}: '{t}' is not a number", props[j].0),
-                    )
-                })?;
+    let ncol = props.len();
+    let mut values = Vec::new();
+    if format == Format::Ascii {
+        let mut tok = std::str::from_utf8(data).map_err(|_| err(origin, "ASCII body is not text"))?.split_whitespace();
+        for v in 0..n {
+            for (name, _) in &props {
+                let t = tok.next().ok_or_else(|| err(origin, format!("truncated ASCII body at vertex {v}")))?;
+                values.push(t.parse().map_err(|_| err(origin, format!("vertex {v}, property {name}: '{t}' is not a number")))?);
             }
-        } else {
+        }
+    } else {
+        let need = n.checked_mul(stride).ok_or_else(|| err(origin, format!("vertex count {n} is too large")))?;
+        if data.len() < need {
+            return Err(err(origin, format!("truncated: {n} vertices of {stride} bytes need {need} bytes, found {}", data.len())));
+        }
+        values.reserve(n * ncol);
+        let le = format == Format::Little;
+        for v in 0..n {
             let mut at = v * stride;
-            for (j, (_, t)) in props.iter().enumerate() {
+            for (_, t) in &props {
                 let b = &data[at..at + t.size()];
-                let le = format == Format::Little;
-                values[j] = match t {
+                values.push(match t {
                     Ty::F32 => f64::from(f32::from_bits(read_u32(b, le))),
                     Ty::F64 => f64::from_bits(read_u64(b, le)),
                     Ty::U8 => f64::from(b[0]),
                     Ty::I32 => f64::from(read_u32(b, le) as i32),
                     Ty::U32 => f64::from(read_u32(b, le)),
-                };
+                });
                 at += t.size();
             }
         }
-        let g = |k: usize| values[idx[k]] as f32;
+    }
+    Ok(VertexTable { names: props.into_iter().map(|(n, _)| n).collect(), values, rows: n })
+}
+
+/// Parses a 3DGS PLY; `origin` names the file in errors.
+pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<GaussianModel, SplatError> {
+    let table = read_vertex_table(bytes, origin)?;
+    let required = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"];
+    let mut idx = Vec::new();
+    for r in required {
+        idx.push(table.column(r).ok_or_else(|| err(origin, format!("missing property '{r}' (not a 3DGS PLY?)")))?);
+    }
+    let rest_n = (0..).take_while(|i| table.column(&format!("f_rest_{i}")).is_some()).count();
+    let degree = match rest_n {
+        0 => 0,
+        9 => 1,
+        24 => 2,
+        45 => 3,
+        other => return Err(err(origin, format!("{other} f_rest properties: expected 0, 9, 24 or 45"))),
+    };
+    let rest_idx: Vec<usize> = (0..rest_n).filter_map(|i| table.column(&format!("f_rest_{i}"))).collect();
+    let bands = rest_n / 3;
+    let mut model = GaussianModel::new(degree)?;
+    for v in 0..table.rows {
+        let g = |k: usize| table.get(v, idx[k]) as f32;
         model.means.push([g(0), g(1), g(2)]);
         model.colors.push([g(3), g(4), g(5)].map(|d| 0.5 + C0 * d));
         model.opacity_logits.push(g(6));
@@ -302,12 +299,60 @@ pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<GaussianModel, SplatErro
         model.rotations.push([g(10), g(11), g(12), g(13)]);
         for b in 0..bands {
             for c in 0..3 {
-                model.sh_rest.push(values[rest_idx[c * bands + b]] as f32);
+                model.sh_rest.push(table.get(v, rest_idx[c * bands + b]) as f32);
             }
         }
     }
     model.validate().map_err(|e| err(origin, e.to_string()))?;
     Ok(model)
+}
+
+/// Points (and colours in `[0, 1]` if the file has `red green blue`) of
+/// any vertex PLY, e.g. a fused point cloud.
+pub fn read_points(path: impl AsRef<Path>) -> Result<(Vec<[f32; 3]>, Option<Vec<[f32; 3]>>), SplatError> {
+    let path = path.as_ref();
+    let p = path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|e| err(&p, e.to_string()))?;
+    let t = read_vertex_table(&bytes, &p)?;
+    let (x, y, z) = match (t.column("x"), t.column("y"), t.column("z")) {
+        (Some(x), Some(y), Some(z)) => (x, y, z),
+        _ => return Err(err(&p, "missing x, y or z")),
+    };
+    let pts: Vec<[f32; 3]> = (0..t.rows).map(|v| [t.get(v, x) as f32, t.get(v, y) as f32, t.get(v, z) as f32]).collect();
+    if pts.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(err(&p, "a point is NaN or infinite"));
+    }
+    let colors = match (t.column("red"), t.column("green"), t.column("blue")) {
+        (Some(r), Some(g), Some(b)) => Some((0..t.rows).map(|v| [t.get(v, r) as f32 / 255.0, t.get(v, g) as f32 / 255.0, t.get(v, b) as f32 / 255.0]).collect()),
+        _ => None,
+    };
+    Ok((pts, colors))
+}
+
+/// Writes a point cloud (binary little-endian, `x y z` floats and
+/// `red green blue` bytes), atomically.
+pub fn write_points(path: impl AsRef<Path>, points: &[[f32; 3]], colors: Option<&[[f32; 3]]>) -> Result<(), SplatError> {
+    let path = path.as_ref();
+    let p = path.display().to_string();
+    let mut out = Vec::new();
+    let _ = writeln!(out, "ply\nformat binary_little_endian 1.0\ncomment gsgtrack-rs point cloud\nelement vertex {}", points.len());
+    let _ = writeln!(out, "property float x\nproperty float y\nproperty float z");
+    if colors.is_some() {
+        let _ = writeln!(out, "property uchar red\nproperty uchar green\nproperty uchar blue");
+    }
+    let _ = writeln!(out, "end_header");
+    for (i, q) in points.iter().enumerate() {
+        for v in q {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        if let Some(c) = colors {
+            let c = c.get(i).copied().unwrap_or([0.5; 3]);
+            out.extend(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
+        }
+    }
+    let tmp = path.with_extension("ply.tmp");
+    std::fs::write(&tmp, out).map_err(|e| err(&p, e.to_string()))?;
+    std::fs::rename(&tmp, path).map_err(|e| err(&p, e.to_string()))
 }
 
 fn read_u32(b: &[u8], le: bool) -> u32 {
