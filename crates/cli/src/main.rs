@@ -3,6 +3,7 @@
 //! graph, and the factor-graph framework under it).
 
 mod bench;
+mod eval;
 mod solve_g2o;
 mod synth;
 
@@ -23,7 +24,23 @@ enum Command {
     /// Optimise a g2o pose graph (SE2 or SE3) with the sparse GN/LM solver.
     SolveG2o(solve_g2o::Args),
     /// Render a synthetic sequence with ground truth (ho3d or onepose preset).
+    ///
+    /// Writes the BundleSDF / FoundationPose layout: rgb/, masks/ (visible
+    /// object), depth/ (uint16 millimetres, the object's own depth),
+    /// cam_K.txt, annotated_poses/ (4x4 cam_from_obj), model_points.txt and
+    /// synth.json. The same arguments give the same bytes.
     Synth(synth::Args),
+    /// Evaluate tracked poses (and renders, reconstruction) against ground
+    /// truth; writes an HTML report with plots.
+    ///
+    /// The prediction folder holds poses/NNNNNN.txt (or BundleSDF's
+    /// ob_in_cam/), 4x4 cam_from_obj per frame, named like the ground
+    /// truth's frames (a missing frame counts as a failure); optionally
+    /// renders/NNNNNN.png for PSNR/SSIM and points.ply or model.ply (3DGS)
+    /// for the Chamfer distance. Poses are aligned by the first frame, as
+    /// BundleSDF evaluates. The report folder gets metrics.json, index.html
+    /// and recall.png, errors.png, trajectory.png.
+    Eval(eval::Args),
     /// Benchmarks (not tests): timings of the building blocks.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -35,6 +52,7 @@ fn main() -> std::process::ExitCode {
         Command::SolveG2o(args) => solve_g2o::run(args),
         Command::Bench(cmd) => bench::run(cmd),
         Command::Synth(args) => synth::run(args),
+        Command::Eval(args) => eval::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

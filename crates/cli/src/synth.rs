@@ -7,12 +7,7 @@ use anyhow::{Context, Result};
 use gsgtrack_eval::synth::mesh::Mesh;
 use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
 
-/// Render a synthetic sequence with ground truth from a textured mesh.
-///
-/// Writes the BundleSDF / FoundationPose layout: rgb/, masks/ (visible
-/// object), depth/ (uint16 millimetres, the object's own depth), cam_K.txt,
-/// annotated_poses/ (4x4 cam_from_obj), model_points.txt and synth.json.
-/// The same arguments give the same bytes.
+/// Arguments of the subcommand (its help text is on `Command` in main.rs).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Textured mesh (glTF 2.0 with a PNG texture), e.g.
@@ -54,17 +49,30 @@ pub fn run(a: Args) -> Result<()> {
     params.focal = a.focal.unwrap_or(614.0 * a.width as f32 / 640.0);
     params.noise = a.noise;
     let synth = Synthesizer::new(&mesh, params)?;
-    let name = a.object.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = a
+        .object
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let t0 = Instant::now();
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
     let mut occ = Vec::new();
     synth.write(&a.out, &name, |i, f| {
         occ.push(f.occluded);
-        eprint!("\rsynth: frame {}/{} ({:.1} s)", i + 1, a.frames, t0.elapsed().as_secs_f64());
+        eprint!(
+            "\rsynth: frame {}/{} ({:.1} s)",
+            i + 1,
+            a.frames,
+            t0.elapsed().as_secs_f64()
+        );
     })?;
     eprintln!();
     let poses = synth.poses();
-    let total_rot: f64 = poses.windows(2).map(|w| w[0].rotation_distance(&w[1]).to_degrees()).sum();
+    let total_rot: f64 = poses
+        .windows(2)
+        .map(|w| w[0].rotation_distance(&w[1]).to_degrees())
+        .sum();
     let mean_occ = occ.iter().sum::<f64>() / occ.len().max(1) as f64 * 100.0;
     println!(
         "wrote {} frames of {} ({:?}) to {}: {:.1} deg of rotation ({:.2} deg/frame), occluded {:.0}% on average",

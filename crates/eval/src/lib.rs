@@ -7,6 +7,7 @@
 mod error;
 pub mod io;
 pub mod metrics;
+pub mod report;
 pub mod synth;
 
 pub use error::EvalError;

@@ -17,7 +17,11 @@ fn nums(v: &Value) -> Vec<f64> {
 }
 
 fn poses(v: &Value) -> Vec<SE3<f64>> {
-    v.as_array().unwrap().iter().map(|m| SE3::from_matrix4(&Matrix4::from_row_slice(&nums(m))).unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|m| SE3::from_matrix4(&Matrix4::from_row_slice(&nums(m))).unwrap())
+        .collect()
 }
 
 fn close(name: &str, got: f64, want: f64, fails: &mut Vec<String>) {
@@ -31,47 +35,133 @@ fn check(text: &str, origin: &str) {
     let d: Value = serde_json::from_str(text).unwrap();
     let mut f = Vec::new();
     let (gt, est) = (poses(&d["poses_gt"]), poses(&d["poses_est"]));
-    let pts: Vec<Vector3<f64>> = nums(&d["model_points"]).chunks(3).map(|c| Vector3::new(c[0], c[1], c[2])).collect();
-    let add: Vec<f64> = gt.iter().zip(&est).map(|(g, e)| metrics::add(g, e, &pts)).collect();
-    let adds: Vec<f64> = gt.iter().zip(&est).map(|(g, e)| metrics::adds(g, e, &pts)).collect();
+    let pts: Vec<Vector3<f64>> = nums(&d["model_points"])
+        .chunks(3)
+        .map(|c| Vector3::new(c[0], c[1], c[2]))
+        .collect();
+    let add: Vec<f64> = gt
+        .iter()
+        .zip(&est)
+        .map(|(g, e)| metrics::add(g, e, &pts))
+        .collect();
+    let adds: Vec<f64> = gt
+        .iter()
+        .zip(&est)
+        .map(|(g, e)| metrics::adds(g, e, &pts))
+        .collect();
     for (i, (a, b)) in add.iter().zip(nums(&d["add_per_frame"])).enumerate() {
         close(&format!("add[{i}]"), *a, b, &mut f);
     }
     for (i, (a, b)) in adds.iter().zip(nums(&d["adds_per_frame"])).enumerate() {
         close(&format!("adds[{i}]"), *a, b, &mut f);
     }
-    for (key, errs, max) in [("add_auc_0_0.3", &add, 0.3), ("adds_auc_0_0.3", &adds, 0.3), ("add_auc_0_0.1", &add, 0.1), ("adds_auc_0_0.1", &adds, 0.1)] {
-        close(key, metrics::auc_vocap(errs, max), d[key].as_f64().unwrap(), &mut f);
+    for (key, errs, max) in [
+        ("add_auc_0_0.3", &add, 0.3),
+        ("adds_auc_0_0.3", &adds, 0.3),
+        ("add_auc_0_0.1", &add, 0.1),
+        ("adds_auc_0_0.1", &adds, 0.1),
+    ] {
+        close(
+            key,
+            metrics::auc_vocap(errs, max),
+            d[key].as_f64().unwrap(),
+            &mut f,
+        );
     }
-    close("add_auc_trapz_0_0.3", metrics::auc_trapezoid(&add, 0.3, 0.001), d["add_auc_trapz_0_0.3"].as_f64().unwrap(), &mut f);
-    close("adds_auc_trapz_0_0.3", metrics::auc_trapezoid(&adds, 0.3, 0.001), d["adds_auc_trapz_0_0.3"].as_f64().unwrap(), &mut f);
+    close(
+        "add_auc_trapz_0_0.3",
+        metrics::auc_trapezoid(&add, 0.3, 0.001),
+        d["add_auc_trapz_0_0.3"].as_f64().unwrap(),
+        &mut f,
+    );
+    close(
+        "adds_auc_trapz_0_0.3",
+        metrics::auc_trapezoid(&adds, 0.3, 0.001),
+        d["adds_auc_trapz_0_0.3"].as_f64().unwrap(),
+        &mut f,
+    );
     for (i, v) in d["auc_vectors"].as_array().unwrap().iter().enumerate() {
         let (e, m) = (nums(&v["errors"]), v["max"].as_f64().unwrap());
         let (vo, tr) = (v["vocap"].as_f64().unwrap(), v["trapz"].as_f64().unwrap());
         let got = metrics::auc_vocap(&e, m);
-        if vo == 0.0 { if got != 0.0 { f.push(format!("auc_vectors[{i}] vocap {got} vs 0")); } } else { close(&format!("auc_vectors[{i}] vocap"), got, vo, &mut f); }
+        if vo == 0.0 {
+            if got != 0.0 {
+                f.push(format!("auc_vectors[{i}] vocap {got} vs 0"));
+            }
+        } else {
+            close(&format!("auc_vectors[{i}] vocap"), got, vo, &mut f);
+        }
         let got = metrics::auc_trapezoid(&e, m, 0.001);
-        if tr == 0.0 { if got != 0.0 { f.push(format!("auc_vectors[{i}] trapz {got} vs 0")); } } else { close(&format!("auc_vectors[{i}] trapz"), got, tr, &mut f); }
+        if tr == 0.0 {
+            if got != 0.0 {
+                f.push(format!("auc_vectors[{i}] trapz {got} vs 0"));
+            }
+        } else {
+            close(&format!("auc_vectors[{i}] trapz"), got, tr, &mut f);
+        }
     }
-    close("ape", metrics::ape_translation_rmse(&gt, &est, Alignment::None).unwrap(), d["ape_translation_rmse"].as_f64().unwrap(), &mut f);
-    close("ape_se3", metrics::ape_translation_rmse(&gt, &est, Alignment::Se3).unwrap(), d["ape_translation_rmse_se3_aligned"].as_f64().unwrap(), &mut f);
-    close("rpe", metrics::rpe_translation_rmse(&gt, &est, 1).unwrap(), d["rpe_translation_rmse_delta1"].as_f64().unwrap(), &mut f);
-    let (h, w) = (d["image_gt"].as_array().unwrap().len(), d["image_gt"][0].as_array().unwrap().len());
+    close(
+        "ape",
+        metrics::ape_translation_rmse(&gt, &est, Alignment::None).unwrap(),
+        d["ape_translation_rmse"].as_f64().unwrap(),
+        &mut f,
+    );
+    close(
+        "ape_se3",
+        metrics::ape_translation_rmse(&gt, &est, Alignment::Se3).unwrap(),
+        d["ape_translation_rmse_se3_aligned"].as_f64().unwrap(),
+        &mut f,
+    );
+    close(
+        "rpe",
+        metrics::rpe_translation_rmse(&gt, &est, 1).unwrap(),
+        d["rpe_translation_rmse_delta1"].as_f64().unwrap(),
+        &mut f,
+    );
+    let (h, w) = (
+        d["image_gt"].as_array().unwrap().len(),
+        d["image_gt"][0].as_array().unwrap().len(),
+    );
     let a: Vec<f32> = nums(&d["image_gt"]).iter().map(|v| *v as f32).collect();
     let b: Vec<f32> = nums(&d["image_est"]).iter().map(|v| *v as f32).collect();
-    close("psnr", metrics::psnr(&a, &b, 3, None).unwrap(), d["psnr"].as_f64().unwrap(), &mut f);
-    close("ssim", metrics::ssim(&a, &b, w, h, 3, None).unwrap(), d["ssim"].as_f64().unwrap(), &mut f);
-    let cloud = |k: &str| -> Vec<[f64; 3]> { nums(&d[k]).chunks(3).map(|c| [c[0], c[1], c[2]]).collect() };
-    close("chamfer", metrics::chamfer(&cloud("cloud_a"), &cloud("cloud_b")), d["chamfer"].as_f64().unwrap(), &mut f);
+    close(
+        "psnr",
+        metrics::psnr(&a, &b, 3, None).unwrap(),
+        d["psnr"].as_f64().unwrap(),
+        &mut f,
+    );
+    close(
+        "ssim",
+        metrics::ssim(&a, &b, w, h, 3, None).unwrap(),
+        d["ssim"].as_f64().unwrap(),
+        &mut f,
+    );
+    let cloud =
+        |k: &str| -> Vec<[f64; 3]> { nums(&d[k]).chunks(3).map(|c| [c[0], c[1], c[2]]).collect() };
+    close(
+        "chamfer",
+        metrics::chamfer(&cloud("cloud_a"), &cloud("cloud_b")),
+        d["chamfer"].as_f64().unwrap(),
+        &mut f,
+    );
     assert!(f.is_empty(), "{origin}:\n{}", f.join("\n"));
 }
 
 #[test]
 fn fixtures_match_the_reference_tools() {
-    check(include_str!("fixtures/metrics/metrics_seed1.json"), "metrics_seed1");
-    check(include_str!("fixtures/metrics/metrics_seed2.json"), "metrics_seed2");
+    check(
+        include_str!("fixtures/metrics/metrics_seed1.json"),
+        "metrics_seed1",
+    );
+    check(
+        include_str!("fixtures/metrics/metrics_seed2.json"),
+        "metrics_seed2",
+    );
     for p in extra_oracle_files("metrics").unwrap_or_else(|e| panic!("{e}")) {
-        check(&std::fs::read_to_string(&p).unwrap(), &p.display().to_string());
+        check(
+            &std::fs::read_to_string(&p).unwrap(),
+            &p.display().to_string(),
+        );
     }
 }
 
@@ -79,7 +169,11 @@ fn fixtures_match_the_reference_tools() {
 fn metric_properties() {
     // Identical poses: zero errors, perfect AUC.
     let t = SE3::from_translation(Vector3::new(0.1, 0.0, 0.5));
-    let pts = vec![Vector3::new(0.01, 0.0, 0.0), Vector3::new(0.0, 0.02, 0.0), Vector3::new(0.0, 0.0, 0.03)];
+    let pts = vec![
+        Vector3::new(0.01, 0.0, 0.0),
+        Vector3::new(0.0, 0.02, 0.0),
+        Vector3::new(0.0, 0.0, 0.03),
+    ];
     assert_eq!(metrics::add(&t, &t, &pts), 0.0);
     assert_eq!(metrics::adds(&t, &t, &pts), 0.0);
     assert!((metrics::auc_vocap(&[0.0; 10], 0.1) - 100.0).abs() < 1e-12);
@@ -92,7 +186,11 @@ fn metric_properties() {
     let al = metrics::align_first_frame(&est, &[t, t]);
     assert!((al[0].to_matrix4() - t.to_matrix4()).amax() < 1e-12);
     // Voxel downsampling keeps one centroid per voxel.
-    let cloud = vec![[0.001, 0.001, 0.001], [0.002, 0.002, 0.002], [0.011, 0.0, 0.0]];
+    let cloud = vec![
+        [0.001, 0.001, 0.001],
+        [0.002, 0.002, 0.002],
+        [0.011, 0.0, 0.0],
+    ];
     let ds = metrics::voxel_downsample(&cloud, 0.005);
     assert_eq!(ds.len(), 2);
     assert!((ds[0][0] - 0.0015).abs() < 1e-12);

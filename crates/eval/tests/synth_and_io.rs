@@ -14,7 +14,9 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Vector3, Vector6};
 
 fn asset(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/ycb").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/ycb")
+        .join(name)
 }
 
 fn tmp(tag: &str) -> PathBuf {
@@ -70,14 +72,34 @@ fn same_seed_same_bytes() {
     let mesh = Mesh::read_gltf(&asset("010_potted_meat_can_textured.gltf")).unwrap();
     let (a, b) = (tmp("det-a"), tmp("det-b"));
     for d in [&a, &b] {
-        Synthesizer::new(&mesh, small(Preset::Ho3d, 3, 9)).unwrap().write(d, "can", |_, _| {}).unwrap();
+        Synthesizer::new(&mesh, small(Preset::Ho3d, 3, 9))
+            .unwrap()
+            .write(d, "can", |_, _| {})
+            .unwrap();
     }
-    for sub in ["rgb/000002.png", "masks/000001.png", "depth/000000.png", "annotated_poses/000002.txt", "cam_K.txt", "model_points.txt"] {
-        assert_eq!(std::fs::read(a.join(sub)).unwrap(), std::fs::read(b.join(sub)).unwrap(), "{sub}");
+    for sub in [
+        "rgb/000002.png",
+        "masks/000001.png",
+        "depth/000000.png",
+        "annotated_poses/000002.txt",
+        "cam_K.txt",
+        "model_points.txt",
+    ] {
+        assert_eq!(
+            std::fs::read(a.join(sub)).unwrap(),
+            std::fs::read(b.join(sub)).unwrap(),
+            "{sub}"
+        );
     }
     let c = tmp("det-c");
-    Synthesizer::new(&mesh, small(Preset::Ho3d, 3, 10)).unwrap().write(&c, "can", |_, _| {}).unwrap();
-    assert_ne!(std::fs::read(a.join("rgb/000002.png")).unwrap(), std::fs::read(c.join("rgb/000002.png")).unwrap());
+    Synthesizer::new(&mesh, small(Preset::Ho3d, 3, 10))
+        .unwrap()
+        .write(&c, "can", |_, _| {})
+        .unwrap();
+    assert_ne!(
+        std::fs::read(a.join("rgb/000002.png")).unwrap(),
+        std::fs::read(c.join("rgb/000002.png")).unwrap()
+    );
     for d in [a, b, c] {
         std::fs::remove_dir_all(d).unwrap();
     }
@@ -106,7 +128,10 @@ fn ground_truth_is_consistent() {
         let seq = Sequence::open(&dir).unwrap();
         assert_eq!((seq.len(), seq.width, seq.height), (4, 160, 120));
         let k: Intrinsics = seq.intrinsics;
-        assert!((k.cx - 80.0).abs() < 1e-4 && (k.fx - 153.5).abs() < 1e-3, "{k:?}");
+        assert!(
+            (k.cx - 80.0).abs() < 1e-4 && (k.fx - 153.5).abs() < 1e-3,
+            "{k:?}"
+        );
         for i in 0..seq.len() {
             let pose = seq.pose(i).unwrap().unwrap();
             let depth = seq.depth(i).unwrap().unwrap();
@@ -122,9 +147,16 @@ fn ground_truth_is_consistent() {
                 on += 1;
                 let (u, vv) = ((p % seq.width) as f64 + 0.5, (p / seq.width) as f64 + 0.5);
                 let z = f64::from(z);
-                let pc = Vector3::new((u - f64::from(k.cx)) / f64::from(k.fx) * z, (vv - f64::from(k.cy)) / f64::from(k.fy) * z, z);
+                let pc = Vector3::new(
+                    (u - f64::from(k.cx)) / f64::from(k.fx) * z,
+                    (vv - f64::from(k.cy)) / f64::from(k.fy) * z,
+                    z,
+                );
                 let po = inv.act(&pc);
-                let near = tree.query(&[po.x, po.y, po.z]).nearest_n::<SquaredEuclidean<f64>>(std::num::NonZero::new(24).unwrap()).execute();
+                let near = tree
+                    .query(&[po.x, po.y, po.z])
+                    .nearest_n::<SquaredEuclidean<f64>>(std::num::NonZero::new(24).unwrap())
+                    .execute();
                 let d = near
                     .iter()
                     .map(|n| {
@@ -136,12 +168,20 @@ fn ground_truth_is_consistent() {
             }
             assert!(on > 100, "object too small in frame {i}");
             // Depth is stored in whole millimetres: at most 0.5 mm along the ray.
-            assert!(worst < 1e-3, "{preset:?} frame {i}: depth lands {:.2} mm from the mesh", worst * 1e3);
+            assert!(
+                worst < 1e-3,
+                "{preset:?} frame {i}: depth lands {:.2} mm from the mesh",
+                worst * 1e3
+            );
             let visible = mask.iter().filter(|m| **m).count() as f64;
             let hidden = 1.0 - visible / on as f64;
             match preset {
                 Preset::OnePose => assert_eq!(hidden, 0.0, "onepose has no occluder"),
-                Preset::Ho3d => assert!((0.08..=0.42).contains(&hidden), "frame {i}: {:.0}% occluded", hidden * 100.0),
+                Preset::Ho3d => assert!(
+                    (0.08..=0.42).contains(&hidden),
+                    "frame {i}: {:.0}% occluded",
+                    hidden * 100.0
+                ),
             }
         }
         let pts = read_model_points(&dir.join("model_points.txt")).unwrap();
@@ -155,15 +195,31 @@ fn ho3d_motion_matches_the_preset() {
     let mesh = Mesh::read_gltf(&asset("006_mustard_bottle_textured.gltf")).unwrap();
     let synth = Synthesizer::new(&mesh, SynthParams::new(Preset::Ho3d, 60, 4)).unwrap();
     let poses = synth.poses();
-    let steps: Vec<f64> = poses.windows(2).map(|w| w[0].rotation_distance(&w[1]).to_degrees()).collect();
+    let steps: Vec<f64> = poses
+        .windows(2)
+        .map(|w| w[0].rotation_distance(&w[1]).to_degrees())
+        .collect();
     let total: f64 = steps.iter().sum();
     let first_last = poses[0].rotation_distance(&poses[59]).to_degrees();
     assert!(total >= 180.0, "{total:.1} degrees");
-    assert!((2.5..=3.6).contains(&(total / 59.0)), "{:.2} deg/frame", total / 59.0);
-    assert!(first_last > 30.0, "the object does not just wobble: {first_last:.1} deg from first to last");
+    assert!(
+        (2.5..=3.6).contains(&(total / 59.0)),
+        "{:.2} deg/frame",
+        total / 59.0
+    );
+    assert!(
+        first_last > 30.0,
+        "the object does not just wobble: {first_last:.1} deg from first to last"
+    );
     let c = mesh.center();
     for p in poses {
-        let z = p.act(&Vector3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]))).z;
+        let z = p
+            .act(&Vector3::new(
+                f64::from(c[0]),
+                f64::from(c[1]),
+                f64::from(c[2]),
+            ))
+            .z;
         assert!((0.4..=0.7).contains(&z), "object at {z:.3} m");
     }
     let f = synth.frame(10);
@@ -173,24 +229,54 @@ fn ho3d_motion_matches_the_preset() {
 #[test]
 fn readers_and_writers_round_trip() {
     let d = tmp("io");
-    let k = Intrinsics { fx: 600.5, fy: 601.25, cx: 320.5, cy: 240.0 };
+    let k = Intrinsics {
+        fx: 600.5,
+        fy: 601.25,
+        cx: 320.5,
+        cy: 240.0,
+    };
     io::write_cam_k(&d.join("cam_K.txt"), &k).unwrap();
     assert_eq!(io::read_cam_k(&d.join("cam_K.txt")).unwrap(), k);
     let t = SE3::exp(&Vector6::new(0.1, -0.2, 0.5, 0.3, -0.1, 2.0));
     io::write_pose(&d.join("p.txt"), &t).unwrap();
     let back = io::read_pose(&d.join("p.txt")).unwrap();
     assert!((back.to_matrix4() - t.to_matrix4()).amax() < 1e-15);
-    let traj: Vec<(f64, SE3<f64>)> = (0..5).map(|i| (i as f64 / 30.0, t * SE3::from_translation(Vector3::new(0.01 * i as f64, 0.0, 0.0)))).collect();
+    let traj: Vec<(f64, SE3<f64>)> = (0..5)
+        .map(|i| {
+            (
+                i as f64 / 30.0,
+                t * SE3::from_translation(Vector3::new(0.01 * i as f64, 0.0, 0.0)),
+            )
+        })
+        .collect();
     io::write_tum(&d.join("t.txt"), &traj).unwrap();
     let tb = io::read_tum(&d.join("t.txt")).unwrap();
     assert_eq!(tb.len(), 5);
     assert!((tb[3].1.to_matrix4() - traj[3].1.to_matrix4()).amax() < 1e-12 && tb[3].0 == traj[3].0);
-    let rows = vec![BopResult { scene_id: 48, im_id: 7, obj_id: 6, score: 0.9, cam_from_obj: t, time: 0.5 }];
+    let rows = vec![BopResult {
+        scene_id: 48,
+        im_id: 7,
+        obj_id: 6,
+        score: 0.9,
+        cam_from_obj: t,
+        time: 0.5,
+    }];
     io::write_bop_csv(&d.join("r.csv"), &rows).unwrap();
     let rb = io::read_bop_csv(&d.join("r.csv")).unwrap();
     assert!((rb[0].cam_from_obj.to_matrix4() - t.to_matrix4()).amax() < 1e-12);
     assert_eq!((rb[0].scene_id, rb[0].im_id, rb[0].obj_id), (48, 7, 6));
-    let frames = vec![BopFrame { im_id: 0, intrinsics: k, cam_from_obj: Some(t) }, BopFrame { im_id: 1, intrinsics: k, cam_from_obj: None }];
+    let frames = vec![
+        BopFrame {
+            im_id: 0,
+            intrinsics: k,
+            cam_from_obj: Some(t),
+        },
+        BopFrame {
+            im_id: 1,
+            intrinsics: k,
+            cam_from_obj: None,
+        },
+    ];
     io::write_bop_scene(&d.join("bop"), 6, &frames).unwrap();
     let fb = io::read_bop_scene(&d.join("bop"), 6).unwrap();
     assert_eq!(fb.len(), 2);
@@ -207,35 +293,67 @@ fn malformed_files_name_file_and_line() {
         std::fs::write(d.join(n), s).unwrap();
         d.join(n)
     };
-    let e = io::read_cam_k(&write("k1.txt", "600 0 320\n0 600 240\n")).unwrap_err().to_string();
+    let e = io::read_cam_k(&write("k1.txt", "600 0 320\n0 600 240\n"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("k1.txt") && e.contains("3x3"), "{e}");
-    let e = io::read_cam_k(&write("k2.txt", "-600 0 320\n0 600 240\n0 0 1\n")).unwrap_err().to_string();
+    let e = io::read_cam_k(&write("k2.txt", "-600 0 320\n0 600 240\n0 0 1\n"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("k2.txt:1") && e.contains("positive"), "{e}");
-    let e = io::read_cam_k(&write("k3.txt", "600 0 320\n0 600 x\n0 0 1\n")).unwrap_err().to_string();
+    let e = io::read_cam_k(&write("k3.txt", "600 0 320\n0 600 x\n0 0 1\n"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("k3.txt:2") && e.contains("'x'"), "{e}");
-    let e = io::read_pose(&write("p1.txt", "1 0 0 0\n0 1 0 0\n0 0 1 nan\n0 0 0 1\n")).unwrap_err().to_string();
+    let e = io::read_pose(&write("p1.txt", "1 0 0 0\n0 1 0 0\n0 0 1 nan\n0 0 0 1\n"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("p1.txt:3") && e.contains("finite"), "{e}");
-    let e = io::read_pose(&write("p2.txt", "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")).unwrap_err().to_string();
+    let e = io::read_pose(&write("p2.txt", "2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("p2.txt") && e.contains("not a rotation"), "{e}");
-    let e = io::read_tum(&write("t.txt", "0 1 2 3 0 0 0 1\n1 1 2 3 0 0 0\n")).unwrap_err().to_string();
+    let e = io::read_tum(&write("t.txt", "0 1 2 3 0 0 0 1\n1 1 2 3 0 0 0\n"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("t.txt:2") && e.contains("8 numbers"), "{e}");
-    let e = io::read_bop_csv(&write("r.csv", "scene_id,im_id,obj_id,score,R,t,time\n1,2,3,0.5,1 0 0 0 1 0 0 0 1,1 2,0\n")).unwrap_err().to_string();
+    let e = io::read_bop_csv(&write(
+        "r.csv",
+        "scene_id,im_id,obj_id,score,R,t,time\n1,2,3,0.5,1 0 0 0 1 0 0 0 1,1 2,0\n",
+    ))
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("r.csv:2") && e.contains("t has 2"), "{e}");
     // Sequences: missing folder, gaps, size mismatch.
-    assert!(Sequence::open(d.join("nope")).unwrap_err().to_string().contains("does not exist"));
+    assert!(
+        Sequence::open(d.join("nope"))
+            .unwrap_err()
+            .to_string()
+            .contains("does not exist")
+    );
     let mesh = Mesh::read_gltf(&asset("010_potted_meat_can_textured.gltf")).unwrap();
     let s = d.join("seq");
-    Synthesizer::new(&mesh, small(Preset::OnePose, 3, 1)).unwrap().write(&s, "can", |_, _| {}).unwrap();
+    Synthesizer::new(&mesh, small(Preset::OnePose, 3, 1))
+        .unwrap()
+        .write(&s, "can", |_, _| {})
+        .unwrap();
     std::fs::copy(s.join("rgb/000002.png"), s.join("rgb/000005.png")).unwrap();
     let e = Sequence::open(&s).unwrap_err().to_string();
-    assert!(e.contains("not consecutive") && e.contains("frame 3 missing"), "{e}");
+    assert!(
+        e.contains("not consecutive") && e.contains("frame 3 missing"),
+        "{e}"
+    );
     std::fs::remove_file(s.join("rgb/000005.png")).unwrap();
     let seq = Sequence::open(&s).unwrap();
-    gsgtrack_eval::io::image::write_gray8(&s.join("masks/000001.png"), 10, 10, &[255; 100]).unwrap();
+    gsgtrack_eval::io::image::write_gray8(&s.join("masks/000001.png"), 10, 10, &[255; 100])
+        .unwrap();
     let e = seq.mask(1).unwrap_err().to_string();
     assert!(e.contains("000001.png") && e.contains("10x10"), "{e}");
     std::fs::remove_file(s.join("masks/000002.png")).unwrap();
-    assert!(seq.mask(2).unwrap().is_none(), "a missing mask means no mask");
+    assert!(
+        seq.mask(2).unwrap().is_none(),
+        "a missing mask means no mask"
+    );
     std::fs::write(s.join("rgb/000000.png"), b"not a png").unwrap();
     assert!(seq.rgb(0).unwrap_err().to_string().contains("PNG"));
     std::fs::remove_dir_all(&d).unwrap();

@@ -11,7 +11,11 @@ use nalgebra::{Matrix3, Vector3};
 use crate::{LieError, SE3, SO3, Sim3};
 
 /// Why an alignment cannot be computed.
-fn check(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64]>) -> Result<(), LieError> {
+fn check(
+    src: &[Vector3<f64>],
+    dst: &[Vector3<f64>],
+    weights: Option<&[f64]>,
+) -> Result<(), LieError> {
     if src.len() != dst.len() || weights.is_some_and(|w| w.len() != src.len()) {
         return Err(LieError::Alignment(format!(
             "point sets differ in size: {} source, {} target, {} weights",
@@ -21,12 +25,20 @@ fn check(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64]>) ->
         )));
     }
     if src.len() < 3 {
-        return Err(LieError::Alignment(format!("need at least 3 correspondences, got {}", src.len())));
+        return Err(LieError::Alignment(format!(
+            "need at least 3 correspondences, got {}",
+            src.len()
+        )));
     }
-    let finite = src.iter().chain(dst).all(|p| p.iter().all(|v| v.is_finite()))
+    let finite = src
+        .iter()
+        .chain(dst)
+        .all(|p| p.iter().all(|v| v.is_finite()))
         && weights.is_none_or(|w| w.iter().all(|v| v.is_finite() && *v >= 0.0));
     if !finite {
-        return Err(LieError::Alignment("non-finite point or negative weight".into()));
+        return Err(LieError::Alignment(
+            "non-finite point or negative weight".into(),
+        ));
     }
     Ok(())
 }
@@ -34,7 +46,12 @@ fn check(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64]>) ->
 /// The weighted least-squares similarity (`with_scale`) or rigid
 /// transformation mapping `src` onto `dst`; returned as a [`Sim3`] (scale 1
 /// without `with_scale`).
-pub fn umeyama(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64]>, with_scale: bool) -> Result<Sim3<f64>, LieError> {
+pub fn umeyama(
+    src: &[Vector3<f64>],
+    dst: &[Vector3<f64>],
+    weights: Option<&[f64]>,
+    with_scale: bool,
+) -> Result<Sim3<f64>, LieError> {
     check(src, dst, weights)?;
     let w = |i: usize| weights.map_or(1.0, |w| w[i]);
     let total: f64 = (0..src.len()).map(w).sum();
@@ -59,7 +76,9 @@ pub fn umeyama(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64
     cov /= total;
     var_s /= total;
     if var_s <= f64::EPSILON * (1.0 + mu_s.norm_squared()) {
-        return Err(LieError::Alignment("source points coincide: no rotation is determined".into()));
+        return Err(LieError::Alignment(
+            "source points coincide: no rotation is determined".into(),
+        ));
     }
     let svd = cov.svd(true, true);
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
@@ -70,13 +89,21 @@ pub fn umeyama(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64
         d[2] = -1.0;
     }
     let r = u * Matrix3::from_diagonal(&d) * v_t;
-    let scale = if with_scale { svd.singular_values.dot(&d) / var_s } else { 1.0 };
+    let scale = if with_scale {
+        svd.singular_values.dot(&d) / var_s
+    } else {
+        1.0
+    };
     let t = mu_d - r * mu_s * scale;
     Sim3::new(SO3::from_matrix_unchecked(&r), t, scale)
 }
 
 /// [`umeyama`] without scale, as an [`SE3`].
-pub fn umeyama_se3(src: &[Vector3<f64>], dst: &[Vector3<f64>], weights: Option<&[f64]>) -> Result<SE3<f64>, LieError> {
+pub fn umeyama_se3(
+    src: &[Vector3<f64>],
+    dst: &[Vector3<f64>],
+    weights: Option<&[f64]>,
+) -> Result<SE3<f64>, LieError> {
     let s = umeyama(src, dst, weights, false)?;
     Ok(SE3::from_parts(*s.rotation(), *s.translation()))
 }

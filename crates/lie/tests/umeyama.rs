@@ -11,11 +11,26 @@ use nalgebra::{Matrix4, Vector3, Vector6};
 use serde_json::Value;
 
 fn points(v: &Value) -> Vec<Vector3<f64>> {
-    v.as_array().unwrap().iter().map(|p| Vector3::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap())).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            Vector3::new(
+                p[0].as_f64().unwrap(),
+                p[1].as_f64().unwrap(),
+                p[2].as_f64().unwrap(),
+            )
+        })
+        .collect()
 }
 
 fn mat4(v: &Value) -> Matrix4<f64> {
-    let f: Vec<f64> = v.as_array().unwrap().iter().flat_map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap())).collect();
+    let f: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()))
+        .collect();
     Matrix4::from_row_slice(&f)
 }
 
@@ -33,23 +48,43 @@ fn check(text: &str, origin: &str) {
 #[test]
 fn matches_scikit_image() {
     for (n, t) in [
-        ("umeyama_case1", include_str!("fixtures/geometry/umeyama_case1.json")),
-        ("umeyama_case2", include_str!("fixtures/geometry/umeyama_case2.json")),
-        ("umeyama_case3", include_str!("fixtures/geometry/umeyama_case3.json")),
+        (
+            "umeyama_case1",
+            include_str!("fixtures/geometry/umeyama_case1.json"),
+        ),
+        (
+            "umeyama_case2",
+            include_str!("fixtures/geometry/umeyama_case2.json"),
+        ),
+        (
+            "umeyama_case3",
+            include_str!("fixtures/geometry/umeyama_case3.json"),
+        ),
     ] {
         check(t, n);
     }
     for f in extra_oracle_files("geometry").unwrap_or_else(|e| panic!("{e}")) {
-        if f.file_name().is_some_and(|n| n.to_string_lossy().starts_with("umeyama")) {
-            check(&std::fs::read_to_string(&f).unwrap(), &f.display().to_string());
+        if f.file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with("umeyama"))
+        {
+            check(
+                &std::fs::read_to_string(&f).unwrap(),
+                &f.display().to_string(),
+            );
         }
     }
 }
 
 #[test]
 fn weights_exact_recovery_and_errors() {
-    let truth = Sim3::from_se3(&SE3::exp(&Vector6::new(0.3, -0.2, 0.5, 0.4, -1.0, 0.7)), 2.5).unwrap();
-    let src: Vec<Vector3<f64>> = (0..20).map(|i| Vector3::new((i as f64).sin(), (i as f64 * 0.7).cos(), i as f64 * 0.05)).collect();
+    let truth = Sim3::from_se3(
+        &SE3::exp(&Vector6::new(0.3, -0.2, 0.5, 0.4, -1.0, 0.7)),
+        2.5,
+    )
+    .unwrap();
+    let src: Vec<Vector3<f64>> = (0..20)
+        .map(|i| Vector3::new((i as f64).sin(), (i as f64 * 0.7).cos(), i as f64 * 0.05))
+        .collect();
     let mut dst: Vec<Vector3<f64>> = src.iter().map(|p| truth.act(p)).collect();
     let s = umeyama(&src, &dst, None, true).unwrap();
     assert!((s.to_matrix4() - truth.to_matrix4()).amax() < 1e-12);
@@ -60,7 +95,17 @@ fn weights_exact_recovery_and_errors() {
     let s = umeyama(&src, &dst, Some(&w), true).unwrap();
     assert!((s.to_matrix4() - truth.to_matrix4()).amax() < 1e-12);
     assert!(umeyama(&src[..2], &dst[..2], None, true).is_err());
-    assert!(umeyama(&src, &dst[..5], None, true).unwrap_err().to_string().contains("differ in size"));
+    assert!(
+        umeyama(&src, &dst[..5], None, true)
+            .unwrap_err()
+            .to_string()
+            .contains("differ in size")
+    );
     let same = vec![Vector3::new(1.0, 1.0, 1.0); 5];
-    assert!(umeyama(&same, &same, None, true).unwrap_err().to_string().contains("coincide"));
+    assert!(
+        umeyama(&same, &same, None, true)
+            .unwrap_err()
+            .to_string()
+            .contains("coincide")
+    );
 }

@@ -239,17 +239,34 @@ pub fn read_vertex_table(bytes: &[u8], origin: &str) -> Result<VertexTable, Spla
     let ncol = props.len();
     let mut values = Vec::new();
     if format == Format::Ascii {
-        let mut tok = std::str::from_utf8(data).map_err(|_| err(origin, "ASCII body is not text"))?.split_whitespace();
+        let mut tok = std::str::from_utf8(data)
+            .map_err(|_| err(origin, "ASCII body is not text"))?
+            .split_whitespace();
         for v in 0..n {
             for (name, _) in &props {
-                let t = tok.next().ok_or_else(|| err(origin, format!("truncated ASCII body at vertex {v}")))?;
-                values.push(t.parse().map_err(|_| err(origin, format!("vertex {v}, property {name}: '{t}' is not a number")))?);
+                let t = tok
+                    .next()
+                    .ok_or_else(|| err(origin, format!("truncated ASCII body at vertex {v}")))?;
+                values.push(t.parse().map_err(|_| {
+                    err(
+                        origin,
+                        format!("vertex {v}, property {name}: '{t}' is not a number"),
+                    )
+                })?);
             }
         }
     } else {
-        let need = n.checked_mul(stride).ok_or_else(|| err(origin, format!("vertex count {n} is too large")))?;
+        let need = n
+            .checked_mul(stride)
+            .ok_or_else(|| err(origin, format!("vertex count {n} is too large")))?;
         if data.len() < need {
-            return Err(err(origin, format!("truncated: {n} vertices of {stride} bytes need {need} bytes, found {}", data.len())));
+            return Err(err(
+                origin,
+                format!(
+                    "truncated: {n} vertices of {stride} bytes need {need} bytes, found {}",
+                    data.len()
+                ),
+            ));
         }
         values.reserve(n * ncol);
         let le = format == Format::Little;
@@ -268,26 +285,46 @@ pub fn read_vertex_table(bytes: &[u8], origin: &str) -> Result<VertexTable, Spla
             }
         }
     }
-    Ok(VertexTable { names: props.into_iter().map(|(n, _)| n).collect(), values, rows: n })
+    Ok(VertexTable {
+        names: props.into_iter().map(|(n, _)| n).collect(),
+        values,
+        rows: n,
+    })
 }
 
 /// Parses a 3DGS PLY; `origin` names the file in errors.
 pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<GaussianModel, SplatError> {
     let table = read_vertex_table(bytes, origin)?;
-    let required = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"];
+    let required = [
+        "x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2",
+        "rot_0", "rot_1", "rot_2", "rot_3",
+    ];
     let mut idx = Vec::new();
     for r in required {
-        idx.push(table.column(r).ok_or_else(|| err(origin, format!("missing property '{r}' (not a 3DGS PLY?)")))?);
+        idx.push(
+            table
+                .column(r)
+                .ok_or_else(|| err(origin, format!("missing property '{r}' (not a 3DGS PLY?)")))?,
+        );
     }
-    let rest_n = (0..).take_while(|i| table.column(&format!("f_rest_{i}")).is_some()).count();
+    let rest_n = (0..)
+        .take_while(|i| table.column(&format!("f_rest_{i}")).is_some())
+        .count();
     let degree = match rest_n {
         0 => 0,
         9 => 1,
         24 => 2,
         45 => 3,
-        other => return Err(err(origin, format!("{other} f_rest properties: expected 0, 9, 24 or 45"))),
+        other => {
+            return Err(err(
+                origin,
+                format!("{other} f_rest properties: expected 0, 9, 24 or 45"),
+            ));
+        }
     };
-    let rest_idx: Vec<usize> = (0..rest_n).filter_map(|i| table.column(&format!("f_rest_{i}"))).collect();
+    let rest_idx: Vec<usize> = (0..rest_n)
+        .filter_map(|i| table.column(&format!("f_rest_{i}")))
+        .collect();
     let bands = rest_n / 3;
     let mut model = GaussianModel::new(degree)?;
     for v in 0..table.rows {
@@ -299,7 +336,9 @@ pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<GaussianModel, SplatErro
         model.rotations.push([g(10), g(11), g(12), g(13)]);
         for b in 0..bands {
             for c in 0..3 {
-                model.sh_rest.push(table.get(v, rest_idx[c * bands + b]) as f32);
+                model
+                    .sh_rest
+                    .push(table.get(v, rest_idx[c * bands + b]) as f32);
             }
         }
     }
@@ -307,9 +346,18 @@ pub fn from_bytes(bytes: &[u8], origin: &str) -> Result<GaussianModel, SplatErro
     Ok(model)
 }
 
-/// Points (and colours in `[0, 1]` if the file has `red green blue`) of
-/// any vertex PLY, e.g. a fused point cloud.
-pub fn read_points(path: impl AsRef<Path>) -> Result<(Vec<[f32; 3]>, Option<Vec<[f32; 3]>>), SplatError> {
+/// A point cloud read from a PLY file.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PointCloud {
+    /// Positions.
+    pub points: Vec<[f32; 3]>,
+    /// Colours in `[0, 1]`, if the file has `red green blue`.
+    pub colors: Option<Vec<[f32; 3]>>,
+}
+
+/// Points (and colours, if the file has `red green blue`) of any vertex
+/// PLY, e.g. a fused point cloud or a 3DGS model (its means).
+pub fn read_points(path: impl AsRef<Path>) -> Result<PointCloud, SplatError> {
     let path = path.as_ref();
     let p = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| err(&p, e.to_string()))?;
@@ -318,27 +366,53 @@ pub fn read_points(path: impl AsRef<Path>) -> Result<(Vec<[f32; 3]>, Option<Vec<
         (Some(x), Some(y), Some(z)) => (x, y, z),
         _ => return Err(err(&p, "missing x, y or z")),
     };
-    let pts: Vec<[f32; 3]> = (0..t.rows).map(|v| [t.get(v, x) as f32, t.get(v, y) as f32, t.get(v, z) as f32]).collect();
+    let pts: Vec<[f32; 3]> = (0..t.rows)
+        .map(|v| [t.get(v, x) as f32, t.get(v, y) as f32, t.get(v, z) as f32])
+        .collect();
     if pts.iter().flatten().any(|v| !v.is_finite()) {
         return Err(err(&p, "a point is NaN or infinite"));
     }
     let colors = match (t.column("red"), t.column("green"), t.column("blue")) {
-        (Some(r), Some(g), Some(b)) => Some((0..t.rows).map(|v| [t.get(v, r) as f32 / 255.0, t.get(v, g) as f32 / 255.0, t.get(v, b) as f32 / 255.0]).collect()),
+        (Some(r), Some(g), Some(b)) => Some(
+            (0..t.rows)
+                .map(|v| {
+                    [
+                        t.get(v, r) as f32 / 255.0,
+                        t.get(v, g) as f32 / 255.0,
+                        t.get(v, b) as f32 / 255.0,
+                    ]
+                })
+                .collect(),
+        ),
         _ => None,
     };
-    Ok((pts, colors))
+    Ok(PointCloud {
+        points: pts,
+        colors,
+    })
 }
 
 /// Writes a point cloud (binary little-endian, `x y z` floats and
 /// `red green blue` bytes), atomically.
-pub fn write_points(path: impl AsRef<Path>, points: &[[f32; 3]], colors: Option<&[[f32; 3]]>) -> Result<(), SplatError> {
+pub fn write_points(
+    path: impl AsRef<Path>,
+    points: &[[f32; 3]],
+    colors: Option<&[[f32; 3]]>,
+) -> Result<(), SplatError> {
     let path = path.as_ref();
     let p = path.display().to_string();
     let mut out = Vec::new();
-    let _ = writeln!(out, "ply\nformat binary_little_endian 1.0\ncomment gsgtrack-rs point cloud\nelement vertex {}", points.len());
+    let _ = writeln!(
+        out,
+        "ply\nformat binary_little_endian 1.0\ncomment gsgtrack-rs point cloud\nelement vertex {}",
+        points.len()
+    );
     let _ = writeln!(out, "property float x\nproperty float y\nproperty float z");
     if colors.is_some() {
-        let _ = writeln!(out, "property uchar red\nproperty uchar green\nproperty uchar blue");
+        let _ = writeln!(
+            out,
+            "property uchar red\nproperty uchar green\nproperty uchar blue"
+        );
     }
     let _ = writeln!(out, "end_header");
     for (i, q) in points.iter().enumerate() {

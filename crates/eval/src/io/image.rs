@@ -38,7 +38,10 @@ impl Image {
 
     /// The first channel of every pixel.
     pub fn first_channel(&self) -> Vec<u16> {
-        self.data.chunks_exact(self.channels).map(|p| p[0]).collect()
+        self.data
+            .chunks_exact(self.channels)
+            .map(|p| p[0])
+            .collect()
     }
 }
 
@@ -47,27 +50,51 @@ pub fn read_png(path: &Path) -> Result<Image, EvalError> {
     let file = File::open(path).map_err(|e| EvalError::io(path, e))?;
     let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
     decoder.set_transformations(png::Transformations::EXPAND);
-    let mut reader = decoder.read_info().map_err(|e| EvalError::io(path, format!("not a readable PNG: {e}")))?;
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| EvalError::io(path, format!("not a readable PNG: {e}")))?;
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| EvalError::io(path, "PNG too large"))?;
     let mut buf = vec![0u8; size];
-    let info = reader.next_frame(&mut buf).map_err(|e| EvalError::io(path, format!("corrupt PNG: {e}")))?;
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| EvalError::io(path, format!("corrupt PNG: {e}")))?;
     let channels = info.color_type.samples();
     let (width, height) = (info.width as usize, info.height as usize);
     let bytes = &buf[..info.buffer_size()];
     let data: Vec<u16> = match info.bit_depth {
-        png::BitDepth::Sixteen => bytes.chunks_exact(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect(),
+        png::BitDepth::Sixteen => bytes
+            .chunks_exact(2)
+            .map(|c| u16::from_be_bytes([c[0], c[1]]))
+            .collect(),
         _ => bytes.iter().map(|&b| u16::from(b)).collect(),
     };
-    let bit_depth = if info.bit_depth == png::BitDepth::Sixteen { 16 } else { 8 };
+    let bit_depth = if info.bit_depth == png::BitDepth::Sixteen {
+        16
+    } else {
+        8
+    };
     if data.len() != width * height * channels {
         return Err(EvalError::io(path, "PNG has an unexpected buffer layout"));
     }
-    Ok(Image { width, height, channels, bit_depth, data })
+    Ok(Image {
+        width,
+        height,
+        channels,
+        bit_depth,
+        data,
+    })
 }
 
-fn write(path: &Path, width: usize, height: usize, color: png::ColorType, depth: png::BitDepth, bytes: &[u8]) -> Result<(), EvalError> {
+fn write(
+    path: &Path,
+    width: usize,
+    height: usize,
+    color: png::ColorType,
+    depth: png::BitDepth,
+    bytes: &[u8],
+) -> Result<(), EvalError> {
     let tmp = path.with_extension("png.tmp");
     {
         let file = File::create(&tmp).map_err(|e| EvalError::io(&tmp, e))?;
@@ -75,7 +102,8 @@ fn write(path: &Path, width: usize, height: usize, color: png::ColorType, depth:
         enc.set_color(color);
         enc.set_depth(depth);
         let mut w = enc.write_header().map_err(|e| EvalError::io(path, e))?;
-        w.write_image_data(bytes).map_err(|e| EvalError::io(path, e))?;
+        w.write_image_data(bytes)
+            .map_err(|e| EvalError::io(path, e))?;
         w.finish().map_err(|e| EvalError::io(path, e))?;
     }
     std::fs::rename(&tmp, path).map_err(|e| EvalError::io(path, e))
@@ -83,17 +111,65 @@ fn write(path: &Path, width: usize, height: usize, color: png::ColorType, depth:
 
 /// Writes RGB in `[0, 1]` as an 8-bit PNG (rounded, clamped), atomically.
 pub fn write_rgb8(path: &Path, width: usize, height: usize, rgb: &[f32]) -> Result<(), EvalError> {
-    let bytes: Vec<u8> = rgb.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
-    write(path, width, height, png::ColorType::Rgb, png::BitDepth::Eight, &bytes)
+    let bytes: Vec<u8> = rgb
+        .iter()
+        .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+        .collect();
+    write(
+        path,
+        width,
+        height,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        &bytes,
+    )
+}
+
+/// Writes interleaved 8-bit RGB bytes as a PNG, atomically.
+pub fn write_rgb8_bytes(
+    path: &Path,
+    width: usize,
+    height: usize,
+    rgb: &[u8],
+) -> Result<(), EvalError> {
+    if rgb.len() != width * height * 3 {
+        return Err(EvalError::Invalid(format!(
+            "{}: {} bytes for a {width}x{height} RGB image",
+            path.display(),
+            rgb.len()
+        )));
+    }
+    write(
+        path,
+        width,
+        height,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        rgb,
+    )
 }
 
 /// Writes an 8-bit grey PNG, atomically.
 pub fn write_gray8(path: &Path, width: usize, height: usize, v: &[u8]) -> Result<(), EvalError> {
-    write(path, width, height, png::ColorType::Grayscale, png::BitDepth::Eight, v)
+    write(
+        path,
+        width,
+        height,
+        png::ColorType::Grayscale,
+        png::BitDepth::Eight,
+        v,
+    )
 }
 
 /// Writes a 16-bit grey PNG (depth in millimetres), atomically.
 pub fn write_gray16(path: &Path, width: usize, height: usize, v: &[u16]) -> Result<(), EvalError> {
     let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_be_bytes()).collect();
-    write(path, width, height, png::ColorType::Grayscale, png::BitDepth::Sixteen, &bytes)
+    write(
+        path,
+        width,
+        height,
+        png::ColorType::Grayscale,
+        png::BitDepth::Sixteen,
+        &bytes,
+    )
 }

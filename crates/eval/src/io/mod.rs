@@ -7,4 +7,7 @@ pub mod sequence;
 pub mod text;
 
 pub use sequence::{BopFrame, Sequence, SequenceWriter, read_bop_scene, write_bop_scene};
-pub use text::{BopResult, read_bop_csv, read_cam_k, read_pose, read_tum, write_bop_csv, write_cam_k, write_pose, write_tum};
+pub use text::{
+    BopResult, read_bop_csv, read_cam_k, read_pose, read_tum, write_bop_csv, write_cam_k,
+    write_pose, write_tum,
+};

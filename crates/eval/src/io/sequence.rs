@@ -17,7 +17,7 @@ use gsgtrack_lie::{SE3, SO3};
 use gsgtrack_splat::Intrinsics;
 use nalgebra::{Matrix3, Vector3};
 
-use super::image::{Image, read_png, write_gray16, write_gray8, write_rgb8};
+use super::image::{Image, read_png, write_gray8, write_gray16, write_rgb8};
 use super::text::{read_cam_k, read_pose, write_atomic, write_cam_k, write_pose};
 use crate::EvalError;
 
@@ -42,7 +42,9 @@ fn frame_ids(dir: &Path, ext: &str) -> Result<Vec<String>, EvalError> {
         .filter_map(|e| e.ok())
         .filter_map(|e| {
             let p = e.path();
-            (p.extension().and_then(|x| x.to_str()) == Some(ext)).then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned())).flatten()
+            (p.extension().and_then(|x| x.to_str()) == Some(ext))
+                .then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))
+                .flatten()
         })
         .collect();
     ids.sort();
@@ -66,18 +68,36 @@ impl Sequence {
         }
         let nums: Vec<u64> = frames
             .iter()
-            .map(|f| f.parse::<u64>().map_err(|_| EvalError::io(&rgb.join(format!("{f}.png")), "frame name is not a number (expected NNNNNN.png)")))
+            .map(|f| {
+                f.parse::<u64>().map_err(|_| {
+                    EvalError::io(
+                        &rgb.join(format!("{f}.png")),
+                        "frame name is not a number (expected NNNNNN.png)",
+                    )
+                })
+            })
             .collect::<Result<_, _>>()?;
         for (i, w) in nums.windows(2).enumerate() {
             if w[1] != w[0] + 1 {
                 return Err(EvalError::io(
                     &rgb,
-                    format!("frames are not consecutive: {} is followed by {} (frame {} missing)", frames[i], frames[i + 1], w[0] + 1),
+                    format!(
+                        "frames are not consecutive: {} is followed by {} (frame {} missing)",
+                        frames[i],
+                        frames[i + 1],
+                        w[0] + 1
+                    ),
                 ));
             }
         }
         let first = read_png(&rgb.join(format!("{}.png", frames[0])))?;
-        Ok(Self { dir, frames, intrinsics, width: first.width, height: first.height })
+        Ok(Self {
+            dir,
+            frames,
+            intrinsics,
+            width: first.width,
+            height: first.height,
+        })
     }
 
     /// Number of frames.
@@ -96,7 +116,13 @@ impl Sequence {
 
     fn sized(&self, path: &Path, img: Image) -> Result<Image, EvalError> {
         if (img.width, img.height) != (self.width, self.height) {
-            return Err(EvalError::io(path, format!("image is {}x{}, the sequence {}x{}", img.width, img.height, self.width, self.height)));
+            return Err(EvalError::io(
+                path,
+                format!(
+                    "image is {}x{}, the sequence {}x{}",
+                    img.width, img.height, self.width, self.height
+                ),
+            ));
         }
         Ok(img)
     }
@@ -127,9 +153,14 @@ impl Sequence {
         }
         let img = self.sized(&p, read_png(&p)?)?;
         if img.channels != 1 || img.bit_depth != 16 {
-            return Err(EvalError::io(&p, "depth must be a 16-bit single-channel PNG (millimetres)"));
+            return Err(EvalError::io(
+                &p,
+                "depth must be a 16-bit single-channel PNG (millimetres)",
+            ));
         }
-        Ok(Some(img.data.iter().map(|&v| f32::from(v) / 1000.0).collect()))
+        Ok(Some(
+            img.data.iter().map(|&v| f32::from(v) / 1000.0).collect(),
+        ))
     }
 
     /// Annotated `cam_from_obj` of frame `i`, if present.
@@ -144,7 +175,14 @@ impl Sequence {
     /// All annotated poses; an error if any frame lacks one.
     pub fn poses(&self) -> Result<Vec<SE3<f64>>, EvalError> {
         (0..self.len())
-            .map(|i| self.pose(i)?.ok_or_else(|| EvalError::io(&self.path("annotated_poses", i, "txt"), "missing ground-truth pose")))
+            .map(|i| {
+                self.pose(i)?.ok_or_else(|| {
+                    EvalError::io(
+                        &self.path("annotated_poses", i, "txt"),
+                        "missing ground-truth pose",
+                    )
+                })
+            })
             .collect()
     }
 }
@@ -158,7 +196,12 @@ pub struct SequenceWriter {
 
 impl SequenceWriter {
     /// Creates the folders and `cam_K.txt`.
-    pub fn create(dir: impl AsRef<Path>, intrinsics: &Intrinsics, width: usize, height: usize) -> Result<Self, EvalError> {
+    pub fn create(
+        dir: impl AsRef<Path>,
+        intrinsics: &Intrinsics,
+        width: usize,
+        height: usize,
+    ) -> Result<Self, EvalError> {
         let dir = dir.as_ref().to_path_buf();
         for sub in ["rgb", "masks", "depth", "annotated_poses"] {
             std::fs::create_dir_all(dir.join(sub)).map_err(|e| EvalError::io(&dir.join(sub), e))?;
@@ -169,15 +212,28 @@ impl SequenceWriter {
 
     /// Writes frame `i`: RGB in `[0, 1]`, mask, depth in metres (0 = none)
     /// as uint16 millimetres, and the pose.
-    pub fn write(&self, i: usize, rgb: &[f32], mask: &[bool], depth: &[f32], cam_from_obj: &SE3<f64>) -> Result<(), EvalError> {
+    pub fn write(
+        &self,
+        i: usize,
+        rgb: &[f32],
+        mask: &[bool],
+        depth: &[f32],
+        cam_from_obj: &SE3<f64>,
+    ) -> Result<(), EvalError> {
         let id = format!("{i:06}");
         let (w, h) = (self.width, self.height);
         write_rgb8(&self.dir.join("rgb").join(format!("{id}.png")), w, h, rgb)?;
         let m: Vec<u8> = mask.iter().map(|&b| if b { 255 } else { 0 }).collect();
         write_gray8(&self.dir.join("masks").join(format!("{id}.png")), w, h, &m)?;
-        let d: Vec<u16> = depth.iter().map(|&z| (z * 1000.0).round().clamp(0.0, 65535.0) as u16).collect();
+        let d: Vec<u16> = depth
+            .iter()
+            .map(|&z| (z * 1000.0).round().clamp(0.0, 65535.0) as u16)
+            .collect();
         write_gray16(&self.dir.join("depth").join(format!("{id}.png")), w, h, &d)?;
-        write_pose(&self.dir.join("annotated_poses").join(format!("{id}.txt")), cam_from_obj)
+        write_pose(
+            &self.dir.join("annotated_poses").join(format!("{id}.txt")),
+            cam_from_obj,
+        )
     }
 }
 
@@ -198,34 +254,79 @@ pub fn read_bop_scene(dir: &Path, obj_id: u32) -> Result<Vec<BopFrame>, EvalErro
     let load = |name: &str| -> Result<serde_json::Value, EvalError> {
         let p = dir.join(name);
         let text = std::fs::read_to_string(&p).map_err(|e| EvalError::io(&p, e))?;
-        serde_json::from_str(&text).map_err(|e| EvalError::Parse { path: p.display().to_string(), line: e.line(), message: e.to_string() })
+        serde_json::from_str(&text).map_err(|e| EvalError::Parse {
+            path: p.display().to_string(),
+            line: e.line(),
+            message: e.to_string(),
+        })
     };
     let cams = load("scene_camera.json")?;
     let gts = load("scene_gt.json").ok();
-    let obj = cams.as_object().ok_or_else(|| EvalError::io(&dir.join("scene_camera.json"), "expected an object keyed by image id"))?;
+    let obj = cams.as_object().ok_or_else(|| {
+        EvalError::io(
+            &dir.join("scene_camera.json"),
+            "expected an object keyed by image id",
+        )
+    })?;
     let mut frames = BTreeMap::new();
     for (k, v) in obj {
         let p = dir.join("scene_camera.json");
-        let im_id: u32 = k.parse().map_err(|_| EvalError::io(&p, format!("key '{k}' is not an image id")))?;
-        let kk: Vec<f64> = v["cam_K"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
+        let im_id: u32 = k
+            .parse()
+            .map_err(|_| EvalError::io(&p, format!("key '{k}' is not an image id")))?;
+        let kk: Vec<f64> = v["cam_K"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+            .unwrap_or_default();
         if kk.len() != 9 || !(kk[0] > 0.0 && kk[4] > 0.0) {
-            return Err(EvalError::io(&p, format!("image {k}: cam_K must hold 9 numbers with positive focal lengths")));
+            return Err(EvalError::io(
+                &p,
+                format!("image {k}: cam_K must hold 9 numbers with positive focal lengths"),
+            ));
         }
-        let intrinsics = Intrinsics::from_opencv(kk[0] as f32, kk[4] as f32, kk[2] as f32, kk[5] as f32);
+        let intrinsics =
+            Intrinsics::from_opencv(kk[0] as f32, kk[4] as f32, kk[2] as f32, kk[5] as f32);
         let mut cam_from_obj = None;
-        if let Some(g) = gts.as_ref().and_then(|g| g.get(k)).and_then(|g| g.as_array()) {
+        if let Some(g) = gts
+            .as_ref()
+            .and_then(|g| g.get(k))
+            .and_then(|g| g.as_array())
+        {
             let pg = dir.join("scene_gt.json");
-            if let Some(inst) = g.iter().find(|i| i["obj_id"].as_u64() == Some(u64::from(obj_id))) {
-                let r: Vec<f64> = inst["cam_R_m2c"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
-                let t: Vec<f64> = inst["cam_t_m2c"].as_array().map(|a| a.iter().filter_map(|x| x.as_f64()).collect()).unwrap_or_default();
+            if let Some(inst) = g
+                .iter()
+                .find(|i| i["obj_id"].as_u64() == Some(u64::from(obj_id)))
+            {
+                let r: Vec<f64> = inst["cam_R_m2c"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                    .unwrap_or_default();
+                let t: Vec<f64> = inst["cam_t_m2c"]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                    .unwrap_or_default();
                 if r.len() != 9 || t.len() != 3 {
-                    return Err(EvalError::io(&pg, format!("image {k}: cam_R_m2c needs 9 and cam_t_m2c 3 numbers")));
+                    return Err(EvalError::io(
+                        &pg,
+                        format!("image {k}: cam_R_m2c needs 9 and cam_t_m2c 3 numbers"),
+                    ));
                 }
-                let rot = SO3::from_matrix(&Matrix3::from_row_slice(&r)).map_err(|e| EvalError::io(&pg, format!("image {k}: {e}")))?;
-                cam_from_obj = Some(SE3::from_parts(rot, Vector3::new(t[0], t[1], t[2]) / 1000.0));
+                let rot = SO3::from_matrix(&Matrix3::from_row_slice(&r))
+                    .map_err(|e| EvalError::io(&pg, format!("image {k}: {e}")))?;
+                cam_from_obj = Some(SE3::from_parts(
+                    rot,
+                    Vector3::new(t[0], t[1], t[2]) / 1000.0,
+                ));
             }
         }
-        frames.insert(im_id, BopFrame { im_id, intrinsics, cam_from_obj });
+        frames.insert(
+            im_id,
+            BopFrame {
+                im_id,
+                intrinsics,
+                cam_from_obj,
+            },
+        );
     }
     Ok(frames.into_values().collect())
 }
@@ -238,13 +339,28 @@ pub fn write_bop_scene(dir: &Path, obj_id: u32, frames: &[BopFrame]) -> Result<(
     for (n, f) in frames.iter().enumerate() {
         let sep = if n == 0 { "" } else { "," };
         let k = &f.intrinsics;
-        let _ = write!(cam, "{sep}\n  \"{}\": {{\"cam_K\": [{}, 0.0, {}, 0.0, {}, {}, 0.0, 0.0, 1.0], \"depth_scale\": 1.0}}", f.im_id, k.fx, f64::from(k.cx) - 0.5, k.fy, f64::from(k.cy) - 0.5);
+        let _ = write!(
+            cam,
+            "{sep}\n  \"{}\": {{\"cam_K\": [{}, 0.0, {}, 0.0, {}, {}, 0.0, 0.0, 1.0], \"depth_scale\": 1.0}}",
+            f.im_id,
+            k.fx,
+            f64::from(k.cx) - 0.5,
+            k.fy,
+            f64::from(k.cy) - 0.5
+        );
         let inst = match &f.cam_from_obj {
             Some(p) => {
                 let m = p.to_matrix4();
-                let r: Vec<String> = (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).map(|(i, j)| m[(i, j)].to_string()).collect();
+                let r: Vec<String> = (0..3)
+                    .flat_map(|i| (0..3).map(move |j| (i, j)))
+                    .map(|(i, j)| m[(i, j)].to_string())
+                    .collect();
                 let t: Vec<String> = (0..3).map(|i| (m[(i, 3)] * 1000.0).to_string()).collect();
-                format!("[{{\"cam_R_m2c\": [{}], \"cam_t_m2c\": [{}], \"obj_id\": {obj_id}}}]", r.join(", "), t.join(", "))
+                format!(
+                    "[{{\"cam_R_m2c\": [{}], \"cam_t_m2c\": [{}], \"obj_id\": {obj_id}}}]",
+                    r.join(", "),
+                    t.join(", ")
+                )
             }
             None => "[]".into(),
         };

@@ -16,13 +16,20 @@ fn read(path: &Path) -> Result<String, EvalError> {
 
 /// Writes `text` to `path` atomically (temporary file, then rename).
 pub fn write_atomic(path: &Path, text: &str) -> Result<(), EvalError> {
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    let tmp = path.with_extension(format!(
+        "{}.tmp",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
     std::fs::write(&tmp, text).map_err(|e| EvalError::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| EvalError::io(path, e))
 }
 
 fn parse_err(path: &Path, line: usize, message: impl Into<String>) -> EvalError {
-    EvalError::Parse { path: path.display().to_string(), line, message: message.into() }
+    EvalError::Parse {
+        path: path.display().to_string(),
+        line,
+        message: message.into(),
+    }
 }
 
 /// The numbers of each non-empty, non-comment line, with line numbers.
@@ -55,7 +62,15 @@ fn matrix_rows(path: &Path, rows: usize, cols: usize) -> Result<Vec<f64>, EvalEr
     let flat: Vec<f64> = lines.iter().flat_map(|(_, v)| v.iter().copied()).collect();
     if flat.len() != rows * cols {
         let line = lines.last().map_or(1, |l| l.0);
-        return Err(parse_err(path, line, format!("expected a {rows}x{cols} matrix ({} numbers), found {}", rows * cols, flat.len())));
+        return Err(parse_err(
+            path,
+            line,
+            format!(
+                "expected a {rows}x{cols} matrix ({} numbers), found {}",
+                rows * cols,
+                flat.len()
+            ),
+        ));
     }
     Ok(flat)
 }
@@ -67,15 +82,35 @@ pub fn read_cam_k(path: &Path) -> Result<Intrinsics, EvalError> {
     let k = matrix_rows(path, 3, 3)?;
     let line_of = |row: usize| row + 1;
     if !(k[0] > 0.0 && k[4] > 0.0) {
-        return Err(parse_err(path, line_of(if k[0] > 0.0 { 1 } else { 0 }), format!("focal lengths must be positive, got fx = {}, fy = {}", k[0], k[4])));
+        return Err(parse_err(
+            path,
+            line_of(if k[0] > 0.0 { 1 } else { 0 }),
+            format!(
+                "focal lengths must be positive, got fx = {}, fy = {}",
+                k[0], k[4]
+            ),
+        ));
     }
     if k[1] != 0.0 || k[3] != 0.0 {
-        return Err(parse_err(path, 1, "skewed intrinsics (K[0][1] or K[1][0] non-zero) are not supported"));
+        return Err(parse_err(
+            path,
+            1,
+            "skewed intrinsics (K[0][1] or K[1][0] non-zero) are not supported",
+        ));
     }
     if (k[6], k[7], k[8]) != (0.0, 0.0, 1.0) {
-        return Err(parse_err(path, 3, format!("last row must be 0 0 1, got {} {} {}", k[6], k[7], k[8])));
+        return Err(parse_err(
+            path,
+            3,
+            format!("last row must be 0 0 1, got {} {} {}", k[6], k[7], k[8]),
+        ));
     }
-    Ok(Intrinsics::from_opencv(k[0] as f32, k[4] as f32, k[2] as f32, k[5] as f32))
+    Ok(Intrinsics::from_opencv(
+        k[0] as f32,
+        k[4] as f32,
+        k[2] as f32,
+        k[5] as f32,
+    ))
 }
 
 /// Writes intrinsics as `cam_K.txt` (OpenCV convention: `c - 0.5`).
@@ -119,9 +154,17 @@ pub fn read_tum(path: &Path) -> Result<Vec<(f64, SE3<f64>)>, EvalError> {
         .into_iter()
         .map(|(line, v)| {
             if v.len() != 8 {
-                return Err(parse_err(path, line, format!("expected 8 numbers (timestamp tx ty tz qx qy qz qw), found {}", v.len())));
+                return Err(parse_err(
+                    path,
+                    line,
+                    format!(
+                        "expected 8 numbers (timestamp tx ty tz qx qy qz qw), found {}",
+                        v.len()
+                    ),
+                ));
             }
-            let r = SO3::from_quat_xyzw([v[4], v[5], v[6], v[7]]).map_err(|e| parse_err(path, line, e.to_string()))?;
+            let r = SO3::from_quat_xyzw([v[4], v[5], v[6], v[7]])
+                .map_err(|e| parse_err(path, line, e.to_string()))?;
             Ok((v[0], SE3::from_parts(r, Vector3::new(v[1], v[2], v[3]))))
         })
         .collect()
@@ -160,9 +203,22 @@ pub fn write_bop_csv(path: &Path, rows: &[BopResult]) -> Result<(), EvalError> {
     let mut s = String::from("scene_id,im_id,obj_id,score,R,t,time\n");
     for r in rows {
         let m = r.cam_from_obj.to_matrix4();
-        let rot: Vec<String> = (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).map(|(i, j)| m[(i, j)].to_string()).collect();
+        let rot: Vec<String> = (0..3)
+            .flat_map(|i| (0..3).map(move |j| (i, j)))
+            .map(|(i, j)| m[(i, j)].to_string())
+            .collect();
         let t: Vec<String> = (0..3).map(|i| (m[(i, 3)] * 1000.0).to_string()).collect();
-        let _ = writeln!(s, "{},{},{},{},{},{},{}", r.scene_id, r.im_id, r.obj_id, r.score, rot.join(" "), t.join(" "), r.time);
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{}",
+            r.scene_id,
+            r.im_id,
+            r.obj_id,
+            r.score,
+            rot.join(" "),
+            t.join(" "),
+            r.time
+        );
     }
     write_atomic(path, &s)
 }
@@ -179,17 +235,43 @@ pub fn read_bop_csv(path: &Path) -> Result<Vec<BopResult>, EvalError> {
         }
         let f: Vec<&str> = line.split(',').collect();
         if f.len() != 7 {
-            return Err(parse_err(path, ln, format!("expected 7 comma-separated fields, found {}", f.len())));
+            return Err(parse_err(
+                path,
+                ln,
+                format!("expected 7 comma-separated fields, found {}", f.len()),
+            ));
         }
-        let int = |s: &str, name: &str| s.trim().parse::<u32>().map_err(|_| parse_err(path, ln, format!("{name} '{s}' is not an integer")));
-        let num = |s: &str, name: &str| s.trim().parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| parse_err(path, ln, format!("{name} '{s}' is not a number")));
+        let int = |s: &str, name: &str| {
+            s.trim()
+                .parse::<u32>()
+                .map_err(|_| parse_err(path, ln, format!("{name} '{s}' is not an integer")))
+        };
+        let num = |s: &str, name: &str| {
+            s.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| parse_err(path, ln, format!("{name} '{s}' is not a number")))
+        };
         let list = |s: &str, n: usize, name: &str| -> Result<Vec<f64>, EvalError> {
-            let v: Vec<f64> = s.split_whitespace().map(|x| num(x, name)).collect::<Result<_, _>>()?;
-            if v.len() == n { Ok(v) } else { Err(parse_err(path, ln, format!("{name} has {} numbers, expected {n}", v.len()))) }
+            let v: Vec<f64> = s
+                .split_whitespace()
+                .map(|x| num(x, name))
+                .collect::<Result<_, _>>()?;
+            if v.len() == n {
+                Ok(v)
+            } else {
+                Err(parse_err(
+                    path,
+                    ln,
+                    format!("{name} has {} numbers, expected {n}", v.len()),
+                ))
+            }
         };
         let r = list(f[4], 9, "R")?;
         let t = list(f[5], 3, "t")?;
-        let rot = SO3::from_matrix(&Matrix3::from_row_slice(&r)).map_err(|e| parse_err(path, ln, e.to_string()))?;
+        let rot = SO3::from_matrix(&Matrix3::from_row_slice(&r))
+            .map_err(|e| parse_err(path, ln, e.to_string()))?;
         out.push(BopResult {
             scene_id: int(f[0], "scene_id")?,
             im_id: int(f[1], "im_id")?,

@@ -30,15 +30,21 @@ pub fn voxel_downsample(points: &[[f64; 3]], voxel: f64) -> Vec<[f64; 3]> {
         if !p.iter().all(|v| v.is_finite()) {
             continue;
         }
-        let key = [(p[0] / voxel).floor() as i64, (p[1] / voxel).floor() as i64, (p[2] / voxel).floor() as i64];
+        let key = [
+            (p[0] / voxel).floor() as i64,
+            (p[1] / voxel).floor() as i64,
+            (p[2] / voxel).floor() as i64,
+        ];
         let i = *index.entry(key).or_insert_with(|| {
             sums.push(([0.0; 3], 0));
             sums.len() - 1
         });
-        for k in 0..3 {
-            sums[i].0[k] += p[k];
+        for (acc, v) in sums[i].0.iter_mut().zip(p) {
+            *acc += v;
         }
         sums[i].1 += 1;
     }
-    sums.into_iter().map(|(s, n)| [s[0] / n as f64, s[1] / n as f64, s[2] / n as f64]).collect()
+    sums.into_iter()
+        .map(|(s, n)| [s[0] / n as f64, s[1] / n as f64, s[2] / n as f64])
+        .collect()
 }

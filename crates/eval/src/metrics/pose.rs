@@ -21,16 +21,22 @@ impl PointTree {
 
     /// Distance from `p` to its nearest point in the tree.
     pub fn nearest_distance(&self, p: [f64; 3]) -> f64 {
-        self.tree.query(&p).nearest_one::<SquaredEuclidean<f64>>().execute().distance.sqrt()
+        self.tree
+            .query(&p)
+            .nearest_one::<SquaredEuclidean<f64>>()
+            .execute()
+            .distance
+            .sqrt()
     }
 }
 
 fn transform(t: &SE3<f64>, pts: &[Vector3<f64>]) -> Vec<[f64; 3]> {
-    pts.iter().map(|p| {
-        let q = t.act(p);
-        [q.x, q.y, q.z]
-    })
-    .collect()
+    pts.iter()
+        .map(|p| {
+            let q = t.act(p);
+            [q.x, q.y, q.z]
+        })
+        .collect()
 }
 
 /// ADD: mean distance between the model points under the true and the
@@ -40,7 +46,9 @@ pub fn add(gt: &SE3<f64>, est: &SE3<f64>, points: &[Vector3<f64>]) -> f64 {
     let sum: f64 = a
         .iter()
         .zip(&b)
-        .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
+        .map(|(p, q)| {
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        })
         .sum();
     sum / points.len().max(1) as f64
 }
@@ -97,7 +105,10 @@ pub fn auc_trapezoid(errors: &[f64], max: f64, step: f64) -> f64 {
     let count = ((max + step) / step).ceil() as usize;
     let xs: Vec<f64> = (0..count).map(|i| i as f64 * step).collect();
     let n = errors.len() as f64;
-    let ys: Vec<f64> = xs.iter().map(|&x| errors.iter().filter(|&&e| e <= x).count() as f64 / n).collect();
+    let ys: Vec<f64> = xs
+        .iter()
+        .map(|&x| errors.iter().filter(|&&e| e <= x).count() as f64 / n)
+        .collect();
     let mut area = 0.0;
     for i in 1..xs.len() {
         area += (xs[i] - xs[i - 1]) * (ys[i] + ys[i - 1]) / 2.0;

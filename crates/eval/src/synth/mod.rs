@@ -51,7 +51,9 @@ impl std::str::FromStr for Preset {
         match s {
             "ho3d" => Ok(Preset::Ho3d),
             "onepose" => Ok(Preset::OnePose),
-            other => Err(EvalError::Invalid(format!("unknown preset '{other}' (expected ho3d or onepose)"))),
+            other => Err(EvalError::Invalid(format!(
+                "unknown preset '{other}' (expected ho3d or onepose)"
+            ))),
         }
     }
 }
@@ -80,12 +82,26 @@ pub struct SynthParams {
 impl SynthParams {
     /// The preset's defaults for `frames` frames and `seed`.
     pub fn new(preset: Preset, frames: usize, seed: u64) -> Self {
-        Self { preset, frames, seed, width: 640, height: 480, focal: 614.0, noise: 0.01, blur_passes: 1 }
+        Self {
+            preset,
+            frames,
+            seed,
+            width: 640,
+            height: 480,
+            focal: 614.0,
+            noise: 0.01,
+            blur_passes: 1,
+        }
     }
 
     /// The intrinsics (principal point at the image centre).
     pub fn intrinsics(&self) -> Intrinsics {
-        Intrinsics { fx: self.focal, fy: self.focal, cx: self.width as f32 / 2.0, cy: self.height as f32 / 2.0 }
+        Intrinsics {
+            fx: self.focal,
+            fy: self.focal,
+            cx: self.width as f32 / 2.0,
+            cy: self.height as f32 / 2.0,
+        }
     }
 }
 
@@ -106,13 +122,22 @@ pub struct SynthFrame {
 
 /// A smooth random background: value noise at three octaves, tinted.
 fn background(w: usize, h: usize, rng: &mut Rng) -> Vec<f32> {
-    let base = [0.3 + 0.4 * rng.uniform() as f32, 0.3 + 0.4 * rng.uniform() as f32, 0.3 + 0.4 * rng.uniform() as f32];
+    let base = [
+        0.3 + 0.4 * rng.uniform() as f32,
+        0.3 + 0.4 * rng.uniform() as f32,
+        0.3 + 0.4 * rng.uniform() as f32,
+    ];
     let octaves: Vec<(usize, Vec<f32>)> = [8usize, 24, 64]
         .iter()
         .map(|&cell| {
             let gw = w / cell + 2;
             let gh = h / cell + 2;
-            (cell, (0..gw * gh * 3).map(|_| rng.uniform() as f32 - 0.5).collect())
+            (
+                cell,
+                (0..gw * gh * 3)
+                    .map(|_| rng.uniform() as f32 - 0.5)
+                    .collect(),
+            )
         })
         .collect();
     let mut out = vec![0.0; w * h * 3];
@@ -165,7 +190,10 @@ fn table(center: [f32; 3], up: usize, height: f32, rng: &mut Rng) -> Mesh {
     let mut uvs = Vec::new();
     for j in 0..=cells {
         for i in 0..=cells {
-            let (s, t) = (i as f32 / cells as f32 * 2.0 - 1.0, j as f32 / cells as f32 * 2.0 - 1.0);
+            let (s, t) = (
+                i as f32 / cells as f32 * 2.0 - 1.0,
+                j as f32 / cells as f32 * 2.0 - 1.0,
+            );
             let mut p = center;
             p[up] = height;
             p[a] += s * half;
@@ -186,22 +214,41 @@ fn table(center: [f32; 3], up: usize, height: f32, rng: &mut Rng) -> Mesh {
     let mut n = [0.0; 3];
     n[up] = 1.0;
     let (tw, th) = (256, 256);
-    let tint = [0.55 + 0.2 * rng.uniform() as f32, 0.4 + 0.15 * rng.uniform() as f32, 0.25 + 0.1 * rng.uniform() as f32];
+    let tint = [
+        0.55 + 0.2 * rng.uniform() as f32,
+        0.4 + 0.15 * rng.uniform() as f32,
+        0.25 + 0.1 * rng.uniform() as f32,
+    ];
     let freq = 20.0 + 10.0 * rng.uniform() as f32;
     let mut rgb = Vec::with_capacity(tw * th * 3);
     for y in 0..th {
         for x in 0..tw {
             let u = x as f32 / tw as f32;
             let v = y as f32 / th as f32;
-            let grain = 0.5 + 0.5 * ((u * freq + 3.0 * (v * 7.0).sin()) * std::f32::consts::TAU).sin();
-            let check = if ((u * 8.0) as i32 + (v * 8.0) as i32) % 2 == 0 { 1.0 } else { 0.85 };
-            for c in 0..3 {
-                rgb.push((tint[c] * (0.7 + 0.3 * grain) * check).min(1.0));
+            let grain =
+                0.5 + 0.5 * ((u * freq + 3.0 * (v * 7.0).sin()) * std::f32::consts::TAU).sin();
+            let check = if ((u * 8.0) as i32 + (v * 8.0) as i32) % 2 == 0 {
+                1.0
+            } else {
+                0.85
+            };
+            for t in tint {
+                rgb.push((t * (0.7 + 0.3 * grain) * check).min(1.0));
             }
         }
     }
     let nv = positions.len();
-    Mesh { positions, normals: vec![n; nv], uvs, triangles, texture: Texture { width: tw, height: th, rgb } }
+    Mesh {
+        positions,
+        normals: vec![n; nv],
+        uvs,
+        triangles,
+        texture: Texture {
+            width: tw,
+            height: th,
+            rgb,
+        },
+    }
 }
 
 /// The poses of a sequence, from the seed.
@@ -271,12 +318,28 @@ fn hand(center: [f32; 3], radius: f32, angle: f32, reach: f32) -> Vec<Capsule> {
     for f in 0..4 {
         let off = (f as f32 - 1.5) * 0.019;
         let len = 0.05 + 0.012 * (1.5 - (f as f32 - 1.5).abs());
-        let a = [center[0] + dx * base + px * off, center[1] + dy * base + py * off, z];
+        let a = [
+            center[0] + dx * base + px * off,
+            center[1] + dy * base + py * off,
+            z,
+        ];
         let b = [a[0] - dx * len, a[1] - dy * len, z - 0.01];
-        caps.push(Capsule { a: [a[0] + dx * 0.04, a[1] + dy * 0.04, z + 0.005], b, radius: 0.0085 });
+        caps.push(Capsule {
+            a: [a[0] + dx * 0.04, a[1] + dy * 0.04, z + 0.005],
+            b,
+            radius: 0.0085,
+        });
     }
-    let palm_a = [center[0] + dx * (base + 0.07), center[1] + dy * (base + 0.07), z + 0.01];
-    caps.push(Capsule { a: palm_a, b: [palm_a[0] + dx * 0.08, palm_a[1] + dy * 0.08, z + 0.02], radius: 0.035 });
+    let palm_a = [
+        center[0] + dx * (base + 0.07),
+        center[1] + dy * (base + 0.07),
+        z + 0.01,
+    ];
+    caps.push(Capsule {
+        a: palm_a,
+        b: [palm_a[0] + dx * 0.08, palm_a[1] + dy * 0.08, z + 0.02],
+        radius: 0.035,
+    });
     caps
 }
 
@@ -312,9 +375,26 @@ impl<'a> Synthesizer<'a> {
             table(mesh.center(), GLTF_UP, lo[GLTF_UP], &mut rng)
         });
         let hand_phase = rng.uniform() as f32 * std::f32::consts::TAU;
-        let skin = [0.8 + 0.1 * rng.uniform() as f32, 0.58 + 0.1 * rng.uniform() as f32, 0.46 + 0.1 * rng.uniform() as f32];
-        let light = Light { toward_light: normalize([0.3, -0.6, -1.0]), ambient: 0.35, diffuse: 0.75 };
-        Ok(Self { mesh, params, poses, background, table, hand_phase, skin, light })
+        let skin = [
+            0.8 + 0.1 * rng.uniform() as f32,
+            0.58 + 0.1 * rng.uniform() as f32,
+            0.46 + 0.1 * rng.uniform() as f32,
+        ];
+        let light = Light {
+            toward_light: normalize([0.3, -0.6, -1.0]),
+            ambient: 0.35,
+            diffuse: 0.75,
+        };
+        Ok(Self {
+            mesh,
+            params,
+            poses,
+            background,
+            table,
+            hand_phase,
+            skin,
+            light,
+        })
     }
 
     /// Ground-truth `cam_from_obj` of every frame.
@@ -331,8 +411,15 @@ impl<'a> Synthesizer<'a> {
         // The object alone: amodal depth.
         let mut obj = Frame::new(p.width, p.height, self.background.clone());
         draw_mesh(&mut obj, self.mesh, &k, &pose, &self.light, label::OBJECT);
-        let object_pixels: Vec<usize> = (0..obj.label.len()).filter(|&q| obj.label[q] == label::OBJECT).collect();
-        let depth: Vec<f32> = obj.depth.iter().zip(&obj.label).map(|(&z, &l)| if l == label::OBJECT { z } else { 0.0 }).collect();
+        let object_pixels: Vec<usize> = (0..obj.label.len())
+            .filter(|&q| obj.label[q] == label::OBJECT)
+            .collect();
+        let depth: Vec<f32> = obj
+            .depth
+            .iter()
+            .zip(&obj.label)
+            .map(|(&z, &l)| if l == label::OBJECT { z } else { 0.0 })
+            .collect();
         let mut scene = obj.clone();
         if let Some(t) = &self.table {
             draw_mesh(&mut scene, t, &k, &pose, &self.light, label::SCENE);
@@ -340,7 +427,11 @@ impl<'a> Synthesizer<'a> {
         let mut occluded = 0.0;
         if p.preset == Preset::Ho3d && !object_pixels.is_empty() {
             let c = self.mesh.center();
-            let cc = pose.act(&Vector3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2])));
+            let cc = pose.act(&Vector3::new(
+                f64::from(c[0]),
+                f64::from(c[1]),
+                f64::from(c[2]),
+            ));
             let center = [cc.x as f32, cc.y as f32, cc.z as f32];
             let radius = 0.5 * self.mesh.diameter();
             let t = i as f32;
@@ -349,8 +440,18 @@ impl<'a> Synthesizer<'a> {
             // Solve the reach for the target coverage by bisection.
             let coverage = |reach: f32| -> (f64, Frame) {
                 let mut f = obj.clone();
-                draw_capsules(&mut f, &hand(center, radius, angle, reach), &k, self.skin, &self.light, label::OCCLUDER);
-                let hidden = object_pixels.iter().filter(|&&q| f.label[q] == label::OCCLUDER).count();
+                draw_capsules(
+                    &mut f,
+                    &hand(center, radius, angle, reach),
+                    &k,
+                    self.skin,
+                    &self.light,
+                    label::OCCLUDER,
+                );
+                let hidden = object_pixels
+                    .iter()
+                    .filter(|&&q| f.label[q] == label::OCCLUDER)
+                    .count();
                 (hidden as f64 / object_pixels.len() as f64, f)
             };
             let (mut lo, mut hi) = (0.0f32, 1.0f32);
@@ -364,19 +465,37 @@ impl<'a> Synthesizer<'a> {
             }
             let (cov, _) = coverage(0.5 * (lo + hi));
             occluded = cov;
-            draw_capsules(&mut scene, &hand(center, radius, angle, 0.5 * (lo + hi)), &k, self.skin, &self.light, label::OCCLUDER);
+            draw_capsules(
+                &mut scene,
+                &hand(center, radius, angle, 0.5 * (lo + hi)),
+                &k,
+                self.skin,
+                &self.light,
+                label::OCCLUDER,
+            );
         }
         let mask: Vec<bool> = scene.label.iter().map(|&l| l == label::OBJECT).collect();
         let mut rgb = scene.rgb;
         blur(&mut rgb, p.width, p.height, p.blur_passes);
         add_noise(&mut rgb, p.noise, &mut rng);
-        SynthFrame { rgb, mask, depth, cam_from_obj: pose, occluded }
+        SynthFrame {
+            rgb,
+            mask,
+            depth,
+            cam_from_obj: pose,
+            occluded,
+        }
     }
 
     /// Writes the sequence to `dir` in the BundleSDF layout, plus
     /// `model_points.txt` (mesh vertices, metres, object frame) and
     /// `synth.json` (the parameters); `progress` is called after each frame.
-    pub fn write(&self, dir: &Path, object_name: &str, mut progress: impl FnMut(usize, &SynthFrame)) -> Result<(), EvalError> {
+    pub fn write(
+        &self,
+        dir: &Path,
+        object_name: &str,
+        mut progress: impl FnMut(usize, &SynthFrame),
+    ) -> Result<(), EvalError> {
         let p = &self.params;
         let w = SequenceWriter::create(dir, &p.intrinsics(), p.width, p.height)?;
         for i in 0..p.frames {
@@ -406,11 +525,18 @@ pub fn read_model_points(path: &Path) -> Result<Vec<Vector3<f64>>, EvalError> {
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| {
-            let v: Vec<f64> = l.split_whitespace().filter_map(|s| s.parse().ok()).collect();
+            let v: Vec<f64> = l
+                .split_whitespace()
+                .filter_map(|s| s.parse().ok())
+                .collect();
             if v.len() == 3 && v.iter().all(|x| x.is_finite()) {
                 Ok(Vector3::new(v[0], v[1], v[2]))
             } else {
-                Err(EvalError::Parse { path: path.display().to_string(), line: i + 1, message: "expected three numbers x y z".into() })
+                Err(EvalError::Parse {
+                    path: path.display().to_string(),
+                    line: i + 1,
+                    message: "expected three numbers x y z".into(),
+                })
             }
         })
         .collect()

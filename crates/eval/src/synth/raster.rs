@@ -42,7 +42,13 @@ pub struct Frame {
 impl Frame {
     /// A frame with the given background image (RGB) and nothing drawn.
     pub fn new(width: usize, height: usize, background: Vec<f32>) -> Self {
-        Self { width, height, rgb: background, depth: vec![f32::INFINITY; width * height], label: vec![label::NONE; width * height] }
+        Self {
+            width,
+            height,
+            rgb: background,
+            depth: vec![f32::INFINITY; width * height],
+            label: vec![label::NONE; width * height],
+        }
     }
 }
 
@@ -66,13 +72,24 @@ impl Light {
 }
 
 /// Draws `mesh` posed by `cam_from_obj`, depth-tested, with `label`.
-pub fn draw_mesh(frame: &mut Frame, mesh: &Mesh, k: &Intrinsics, cam_from_obj: &SE3<f64>, light: &Light, lbl: u8) {
+pub fn draw_mesh(
+    frame: &mut Frame,
+    mesh: &Mesh,
+    k: &Intrinsics,
+    cam_from_obj: &SE3<f64>,
+    light: &Light,
+    lbl: u8,
+) {
     let r = cam_from_obj.rotation();
     let pc: Vec<[f32; 3]> = mesh
         .positions
         .iter()
         .map(|p| {
-            let q = cam_from_obj.act(&Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])));
+            let q = cam_from_obj.act(&Vector3::new(
+                f64::from(p[0]),
+                f64::from(p[1]),
+                f64::from(p[2]),
+            ));
             [q.x as f32, q.y as f32, q.z as f32]
         })
         .collect();
@@ -80,11 +97,18 @@ pub fn draw_mesh(frame: &mut Frame, mesh: &Mesh, k: &Intrinsics, cam_from_obj: &
         .normals
         .iter()
         .map(|n| {
-            let q = r.act(&Vector3::new(f64::from(n[0]), f64::from(n[1]), f64::from(n[2])));
+            let q = r.act(&Vector3::new(
+                f64::from(n[0]),
+                f64::from(n[1]),
+                f64::from(n[2]),
+            ));
             [q.x as f32, q.y as f32, q.z as f32]
         })
         .collect();
-    let proj: Vec<[f32; 2]> = pc.iter().map(|p| [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy]).collect();
+    let proj: Vec<[f32; 2]> = pc
+        .iter()
+        .map(|p| [k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy])
+        .collect();
     let (w, h) = (frame.width, frame.height);
     const BAND: usize = 16;
     frame
@@ -126,8 +150,10 @@ pub fn draw_mesh(frame: &mut Frame, mesh: &Mesh, k: &Intrinsics, cam_from_obj: &
                     let py = y as f32 + 0.5;
                     for x in xa..xb {
                         let px = x as f32 + 0.5;
-                        let w0 = ((pb[0] - px) * (pcp[1] - py) - (pb[1] - py) * (pcp[0] - px)) * inv_area;
-                        let w1 = ((pcp[0] - px) * (pa[1] - py) - (pcp[1] - py) * (pa[0] - px)) * inv_area;
+                        let w0 = ((pb[0] - px) * (pcp[1] - py) - (pb[1] - py) * (pcp[0] - px))
+                            * inv_area;
+                        let w1 = ((pcp[0] - px) * (pa[1] - py) - (pcp[1] - py) * (pa[0] - px))
+                            * inv_area;
                         let w2 = 1.0 - w0 - w1;
                         if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
                             continue;
@@ -226,7 +252,14 @@ fn hit_capsule(d: [f32; 3], cap: &Capsule) -> Option<(f32, [f32; 3])> {
 /// Draws capsules of one colour, depth-tested (the camera looks along +z;
 /// with the ray `d = ((x - cx) / fx, (y - cy) / fy, 1)` the ray parameter
 /// is the depth).
-pub fn draw_capsules(frame: &mut Frame, caps: &[Capsule], k: &Intrinsics, color: [f32; 3], light: &Light, lbl: u8) {
+pub fn draw_capsules(
+    frame: &mut Frame,
+    caps: &[Capsule],
+    k: &Intrinsics,
+    color: [f32; 3],
+    light: &Light,
+    lbl: u8,
+) {
     let w = frame.width;
     frame
         .rgb

@@ -1,0 +1,684 @@
+//! Evaluation of a tracker's output folder against a ground-truth sequence,
+//! and the report: `metrics.json`, an HTML page and PNG plots.
+//!
+//! The prediction folder (what `gsgtrack track` writes, and what BundleSDF
+//! writes) holds:
+//! - `poses/NNNNNN.txt` or `ob_in_cam/NNNNNN.txt`: 4x4 `cam_from_obj` per
+//!   frame, named like the ground truth's frames; a missing frame counts as
+//!   a tracking failure (infinite ADD/ADD-S);
+//! - optionally `renders/NNNNNN.png`: the model rendered at the estimated
+//!   pose, for PSNR/SSIM against the input frame (inside the ground-truth
+//!   mask by default);
+//! - optionally `points.ply` (a surface point cloud) or `model.ply` (the
+//!   3DGS model, whose means are used), in the estimate's object frame,
+//!   for the Chamfer distance.
+//!
+//! Conventions follow BundleSDF's evaluation: the estimate's object frame
+//! is only defined up to a choice, so (by default) every estimated pose is
+//! aligned by the first frame, `est_i <- est_i est_0^-1 gt_0`, and the
+//! reconstruction is mapped into the ground-truth object frame by the same
+//! transform, `p <- gt_0^-1 est_0 p`. APE and RPE are computed on the
+//! camera trajectory in the object frame (`obj_from_cam`), as evo would on
+//! OnePose's camera poses.
+
+pub mod plot;
+
+use std::path::{Path, PathBuf};
+
+use gsgtrack_lie::{Action, LieGroup, SE3};
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::EvalError;
+use crate::io::Sequence;
+use crate::io::image::read_png;
+use crate::io::text::{read_pose, write_atomic};
+use crate::metrics::{self, Alignment};
+
+/// Options of [`evaluate`]; the defaults are the paper's protocol.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalOptions {
+    /// Align the estimate by the first frame (BundleSDF's convention).
+    pub align_first_frame: bool,
+    /// Upper threshold of the ADD/ADD-S AUCs, metres (the paper reports
+    /// AUCs on [0, 0.3] m; YCB-Video's usual range is 0.1 m).
+    pub auc_max_m: f64,
+    /// Threshold step of the trapezoid AUC, metres.
+    pub auc_step_m: f64,
+    /// Frame distance of the RPE pairs.
+    pub rpe_delta: usize,
+    /// Voxel edge of the Chamfer downsampling, metres (the paper's 5 mm).
+    pub chamfer_voxel_m: f64,
+    /// PSNR/SSIM inside the ground-truth mask only.
+    pub masked_image_metrics: bool,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            align_first_frame: true,
+            auc_max_m: 0.3,
+            auc_step_m: 0.001,
+            rpe_delta: 1,
+            chamfer_voxel_m: 0.005,
+            masked_image_metrics: true,
+        }
+    }
+}
+
+/// A tracker's output folder, matched to the ground truth's frames.
+#[derive(Clone, Debug)]
+pub struct Prediction {
+    /// The folder.
+    pub dir: PathBuf,
+    /// `cam_from_obj` per ground-truth frame (`None`: not tracked).
+    pub poses: Vec<Option<SE3<f64>>>,
+    /// Rendered image per frame, if the folder holds one.
+    pub renders: Vec<Option<PathBuf>>,
+    /// The reconstruction file, if any (`points.ply` or `model.ply`).
+    pub reconstruction: Option<PathBuf>,
+}
+
+impl Prediction {
+    /// Opens `dir` for the frame ids `frames` (see the module doc for the
+    /// layout). Unreadable or malformed pose files are errors naming the
+    /// file; a folder without any pose folder is an error.
+    pub fn open(dir: impl AsRef<Path>, frames: &[String]) -> Result<Self, EvalError> {
+        let dir = dir.as_ref().to_path_buf();
+        if !dir.is_dir() {
+            return Err(EvalError::io(&dir, "prediction folder does not exist"));
+        }
+        let pose_dir = ["poses", "ob_in_cam"]
+            .iter()
+            .map(|s| dir.join(s))
+            .find(|p| p.is_dir())
+            .ok_or_else(|| {
+                EvalError::io(
+                    &dir,
+                    "no poses/ (or ob_in_cam/) folder with per-frame 4x4 cam_from_obj files",
+                )
+            })?;
+        let poses = frames
+            .iter()
+            .map(|f| {
+                let p = pose_dir.join(format!("{f}.txt"));
+                if p.exists() {
+                    read_pose(&p).map(Some)
+                } else {
+                    Ok(None)
+                }
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let renders = frames
+            .iter()
+            .map(|f| Some(dir.join("renders").join(format!("{f}.png"))).filter(|p| p.exists()))
+            .collect();
+        let reconstruction = ["points.ply", "model.ply"]
+            .iter()
+            .map(|s| dir.join(s))
+            .find(|p| p.is_file());
+        Ok(Self {
+            dir,
+            poses,
+            renders,
+            reconstruction,
+        })
+    }
+}
+
+/// Per-frame figures.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameMetrics {
+    /// Frame id.
+    pub frame: String,
+    /// ADD in metres (`None`: not tracked).
+    pub add_m: Option<f64>,
+    /// ADD-S in metres.
+    pub adds_m: Option<f64>,
+    /// Rotation error, degrees (geodesic).
+    pub rotation_error_deg: Option<f64>,
+    /// Translation error of `cam_from_obj`, metres.
+    pub translation_error_m: Option<f64>,
+    /// PSNR of the render, dB.
+    pub psnr: Option<f64>,
+    /// SSIM of the render.
+    pub ssim: Option<f64>,
+}
+
+/// The figures of one evaluation. Areas under curves are in percent.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Ground-truth frames.
+    pub frames: usize,
+    /// Frames with an estimate.
+    pub tracked_frames: usize,
+    /// ADD-S AUC on [0, auc_max_m] (VOCap rule), percent.
+    pub adds_auc: f64,
+    /// ADD AUC (VOCap rule), percent.
+    pub add_auc: f64,
+    /// ADD-S AUC by the trapezoid rule, percent.
+    pub adds_auc_trapezoid: f64,
+    /// ADD AUC by the trapezoid rule, percent.
+    pub add_auc_trapezoid: f64,
+    /// The AUC's upper threshold, metres.
+    pub auc_max_m: f64,
+    /// Mean ADD over tracked frames, cm.
+    pub mean_add_cm: f64,
+    /// Mean ADD-S over tracked frames, cm.
+    pub mean_adds_cm: f64,
+    /// Mean rotation error over tracked frames, degrees.
+    pub mean_rotation_error_deg: f64,
+    /// APE (translation RMSE) of the camera trajectory in the object frame,
+    /// after the first-frame alignment only, cm.
+    pub ape_cm: f64,
+    /// APE after a further SE(3) Umeyama alignment, cm.
+    pub ape_se3_cm: f64,
+    /// APE after a Sim(3) Umeyama alignment, cm (`None` with fewer than 3
+    /// tracked frames).
+    pub ape_sim3_cm: Option<f64>,
+    /// RPE (translation RMSE over pairs `rpe_delta` apart), cm.
+    pub rpe_cm: Option<f64>,
+    /// Mean PSNR of the renders, dB.
+    pub psnr: Option<f64>,
+    /// Mean SSIM of the renders.
+    pub ssim: Option<f64>,
+    /// Chamfer distance of the reconstruction, cm.
+    pub chamfer_cm: Option<f64>,
+}
+
+/// An evaluation: the summary, the per-frame figures and what the plots
+/// need.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// Headline figures.
+    pub summary: Summary,
+    /// Options used.
+    pub options: EvalOptions,
+    /// Per frame.
+    pub per_frame: Vec<FrameMetrics>,
+    /// Ground-truth camera positions in the object frame, metres.
+    pub gt_trajectory: Vec<[f64; 3]>,
+    /// Estimated (aligned) camera positions in the object frame; `None`
+    /// where not tracked.
+    pub est_trajectory: Vec<Option<[f64; 3]>>,
+}
+
+/// The ground-truth object: points for ADD/ADD-S (the model's vertices,
+/// metres, object frame) and a surface cloud for the Chamfer distance.
+#[derive(Clone, Debug)]
+pub struct GroundTruthModel {
+    /// Points for ADD/ADD-S.
+    pub points: Vec<Vector3<f64>>,
+    /// Surface samples for Chamfer.
+    pub surface: Vec<[f64; 3]>,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    (n > 0).then(|| s / n as f64)
+}
+
+fn xyz(v: &Vector3<f64>) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// Evaluates `pred` against the ground-truth sequence `gt` (which must hold
+/// annotated poses for every frame) and the object `model`.
+pub fn evaluate(
+    gt: &Sequence,
+    pred: &Prediction,
+    model: &GroundTruthModel,
+    opts: &EvalOptions,
+) -> Result<Evaluation, EvalError> {
+    if model.points.is_empty() {
+        return Err(EvalError::Invalid(
+            "the ground-truth model has no points".into(),
+        ));
+    }
+    if pred.poses.len() != gt.len() {
+        return Err(EvalError::Invalid(format!(
+            "{} predicted frames for {} ground-truth frames",
+            pred.poses.len(),
+            gt.len()
+        )));
+    }
+    if !(opts.auc_max_m > 0.0 && opts.auc_step_m > 0.0 && opts.chamfer_voxel_m >= 0.0) {
+        return Err(EvalError::Invalid(format!(
+            "invalid evaluation options {opts:?}"
+        )));
+    }
+    let gt_poses = gt.poses()?;
+    // The correction est_0^-1 gt_0 (identity without first-frame alignment).
+    let fix = if opts.align_first_frame {
+        let e0 = pred.poses.first().copied().flatten().ok_or_else(|| {
+            EvalError::Invalid(format!(
+                "first-frame alignment needs an estimate for the first frame ({})",
+                gt.frames.first().map_or("-", |s| s.as_str())
+            ))
+        })?;
+        e0.inverse() * gt_poses[0]
+    } else {
+        SE3::identity()
+    };
+    let est: Vec<Option<SE3<f64>>> = pred.poses.iter().map(|p| p.map(|e| e * fix)).collect();
+
+    let mut per_frame = Vec::with_capacity(gt.len());
+    for (i, (g, e)) in gt_poses.iter().zip(&est).enumerate() {
+        let (psnr, ssim) = match (&pred.renders[i], e) {
+            (Some(path), Some(_)) => image_metrics(gt, i, path, opts.masked_image_metrics)?,
+            _ => (None, None),
+        };
+        per_frame.push(FrameMetrics {
+            frame: gt.frames[i].clone(),
+            add_m: e.map(|e| metrics::add(g, &e, &model.points)),
+            adds_m: e.map(|e| metrics::adds(g, &e, &model.points)),
+            rotation_error_deg: e.map(|e| g.rotation_distance(&e).to_degrees()),
+            translation_error_m: e.map(|e| (e.translation() - g.translation()).norm()),
+            psnr,
+            ssim,
+        });
+    }
+    let errors = |f: fn(&FrameMetrics) -> Option<f64>| {
+        per_frame
+            .iter()
+            .map(|m| f(m).unwrap_or(f64::INFINITY))
+            .collect::<Vec<f64>>()
+    };
+    let (add_e, adds_e) = (errors(|m| m.add_m), errors(|m| m.adds_m));
+
+    // Trajectories of the camera in the object frame.
+    let gt_traj: Vec<[f64; 3]> = gt_poses
+        .iter()
+        .map(|g| xyz(g.inverse().translation()))
+        .collect();
+    let est_traj: Vec<Option<[f64; 3]>> = est
+        .iter()
+        .map(|e| e.map(|e| xyz(e.inverse().translation())))
+        .collect();
+    let tracked: Vec<usize> = (0..gt.len()).filter(|&i| est[i].is_some()).collect();
+    let gt_t: Vec<SE3<f64>> = tracked.iter().map(|&i| gt_poses[i].inverse()).collect();
+    let est_t: Vec<SE3<f64>> = tracked
+        .iter()
+        .filter_map(|&i| est[i].map(|e| e.inverse()))
+        .collect();
+    let (ape, ape_se3, ape_sim3) = if tracked.is_empty() {
+        (f64::INFINITY, f64::INFINITY, None)
+    } else {
+        let ape = metrics::ape_translation_rmse(&gt_t, &est_t, Alignment::None)?;
+        let se3 = if tracked.len() >= 3 {
+            metrics::ape_translation_rmse(&gt_t, &est_t, Alignment::Se3).unwrap_or(ape)
+        } else {
+            ape
+        };
+        let sim3 = (tracked.len() >= 3)
+            .then(|| metrics::ape_translation_rmse(&gt_t, &est_t, Alignment::Sim3).ok())
+            .flatten();
+        (ape, se3, sim3)
+    };
+    let rpe = rpe_with_gaps(&gt_poses, &est, opts.rpe_delta);
+    let chamfer = match &pred.reconstruction {
+        Some(path) => Some(chamfer_cm(path, &fix, model, opts)?),
+        None => None,
+    };
+    let frame_mean = |f: fn(&FrameMetrics) -> Option<f64>| mean(per_frame.iter().filter_map(f));
+    let summary = Summary {
+        frames: gt.len(),
+        tracked_frames: tracked.len(),
+        adds_auc: metrics::auc_vocap(&adds_e, opts.auc_max_m),
+        add_auc: metrics::auc_vocap(&add_e, opts.auc_max_m),
+        adds_auc_trapezoid: metrics::auc_trapezoid(&adds_e, opts.auc_max_m, opts.auc_step_m),
+        add_auc_trapezoid: metrics::auc_trapezoid(&add_e, opts.auc_max_m, opts.auc_step_m),
+        auc_max_m: opts.auc_max_m,
+        mean_add_cm: frame_mean(|m| m.add_m).map_or(f64::INFINITY, |v| v * 100.0),
+        mean_adds_cm: frame_mean(|m| m.adds_m).map_or(f64::INFINITY, |v| v * 100.0),
+        mean_rotation_error_deg: frame_mean(|m| m.rotation_error_deg).unwrap_or(f64::INFINITY),
+        ape_cm: ape * 100.0,
+        ape_se3_cm: ape_se3 * 100.0,
+        ape_sim3_cm: ape_sim3.map(|v| v * 100.0),
+        rpe_cm: rpe.map(|v| v * 100.0),
+        psnr: frame_mean(|m| m.psnr),
+        ssim: frame_mean(|m| m.ssim),
+        chamfer_cm: chamfer,
+    };
+    Ok(Evaluation {
+        summary,
+        options: opts.clone(),
+        per_frame,
+        gt_trajectory: gt_traj,
+        est_trajectory: est_traj,
+    })
+}
+
+/// RPE over the pairs `(i, i + delta)` where both frames are tracked.
+fn rpe_with_gaps(gt: &[SE3<f64>], est: &[Option<SE3<f64>>], delta: usize) -> Option<f64> {
+    if delta == 0 {
+        return None;
+    }
+    let mut se = 0.0;
+    let mut n = 0usize;
+    for i in 0..gt.len().saturating_sub(delta) {
+        if let (Some(a), Some(b)) = (est[i], est[i + delta]) {
+            // Camera poses in the object frame: obj_from_cam.
+            let pair_gt = [gt[i].inverse(), gt[i + delta].inverse()];
+            let pair_est = [a.inverse(), b.inverse()];
+            let e = metrics::rpe_translation_rmse(&pair_gt, &pair_est, 1).ok()?;
+            se += e * e;
+            n += 1;
+        }
+    }
+    (n > 0).then(|| (se / n as f64).sqrt())
+}
+
+fn image_metrics(
+    gt: &Sequence,
+    i: usize,
+    render: &Path,
+    masked: bool,
+) -> Result<(Option<f64>, Option<f64>), EvalError> {
+    let img = read_png(render)?;
+    if (img.width, img.height) != (gt.width, gt.height) {
+        return Err(EvalError::io(
+            render,
+            format!(
+                "render is {}x{}, the sequence {}x{}",
+                img.width, img.height, gt.width, gt.height
+            ),
+        ));
+    }
+    let rendered = img.to_rgb_f32();
+    let frame = gt.rgb(i)?;
+    let mask = if masked { gt.mask(i)? } else { None };
+    if mask.as_ref().is_some_and(|m| !m.iter().any(|&v| v)) {
+        // The object is not visible: nothing to compare.
+        return Ok((None, None));
+    }
+    let p = metrics::psnr(&rendered, &frame, 3, mask.as_deref())?;
+    let s = metrics::ssim(&rendered, &frame, gt.width, gt.height, 3, mask.as_deref())?;
+    Ok((Some(p), Some(s)))
+}
+
+fn chamfer_cm(
+    path: &Path,
+    fix: &SE3<f64>,
+    model: &GroundTruthModel,
+    opts: &EvalOptions,
+) -> Result<f64, EvalError> {
+    let points = gsgtrack_splat::ply::read_points(path)
+        .map_err(|e| EvalError::Invalid(e.to_string()))?
+        .points;
+    if points.is_empty() {
+        return Err(EvalError::io(path, "the reconstruction has no points"));
+    }
+    // gt_obj_from_est_obj = gt_0^-1 est_0 = fix^-1, with fix = est_0^-1 gt_0.
+    let to_gt = fix.inverse();
+    let pred: Vec<[f64; 3]> = points
+        .iter()
+        .map(|p| {
+            xyz(&to_gt.act(&Vector3::new(
+                f64::from(p[0]),
+                f64::from(p[1]),
+                f64::from(p[2]),
+            )))
+        })
+        .collect();
+    let surface: Vec<[f64; 3]> = if model.surface.is_empty() {
+        model.points.iter().map(xyz).collect()
+    } else {
+        model.surface.clone()
+    };
+    let (a, b) = if opts.chamfer_voxel_m > 0.0 {
+        (
+            metrics::voxel_downsample(&pred, opts.chamfer_voxel_m),
+            metrics::voxel_downsample(&surface, opts.chamfer_voxel_m),
+        )
+    } else {
+        (pred, surface)
+    };
+    Ok(metrics::chamfer(&a, &b) * 100.0)
+}
+
+/// The `--json` object: the summary's headline keys.
+pub fn summary_json(e: &Evaluation) -> serde_json::Value {
+    let mut v = serde_json::to_value(&e.summary).unwrap_or(serde_json::Value::Null);
+    // JSON has no infinity: an untracked sequence reads as null.
+    if let serde_json::Value::Object(map) = &mut v {
+        for (_, x) in map.iter_mut() {
+            if x.as_f64().is_some_and(|f| !f.is_finite()) {
+                *x = serde_json::Value::Null;
+            }
+        }
+    }
+    v
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.digits$}"),
+        Some(_) => "inf".into(),
+        None => "-".into(),
+    }
+}
+
+/// Writes the report into `out`: `metrics.json` (summary, options, per
+/// frame), `recall.png` (ADD/ADD-S recall against the threshold),
+/// `errors.png` (per-frame ADD, ADD-S and rotation error), `trajectory.png`
+/// (top and side views of the camera in the object frame) and
+/// `index.html`, which shows them with the metrics table. `title` heads
+/// the page (e.g. the sequence name).
+pub fn write_report(out: &Path, title: &str, e: &Evaluation) -> Result<(), EvalError> {
+    std::fs::create_dir_all(out).map_err(|err| EvalError::io(out, err))?;
+    let json = serde_json::json!({ "summary": summary_json(e), "options": e.options, "per_frame": e.per_frame });
+    write_atomic(&out.join("metrics.json"), &format!("{json:#}\n"))?;
+    write_plots(out, e)?;
+    let s = &e.summary;
+    let rows: Vec<(&str, String)> = vec![
+        (
+            "Frames tracked",
+            format!("{} / {}", s.tracked_frames, s.frames),
+        ),
+        ("ADD-S AUC (VOCap) [%]", format!("{:.2}", s.adds_auc)),
+        ("ADD AUC (VOCap) [%]", format!("{:.2}", s.add_auc)),
+        (
+            "ADD-S AUC (trapezoid) [%]",
+            format!("{:.2}", s.adds_auc_trapezoid),
+        ),
+        (
+            "ADD AUC (trapezoid) [%]",
+            format!("{:.2}", s.add_auc_trapezoid),
+        ),
+        ("AUC range [m]", format!("[0, {}]", s.auc_max_m)),
+        ("Mean ADD-S [cm]", fmt_opt(Some(s.mean_adds_cm), 2)),
+        ("Mean ADD [cm]", fmt_opt(Some(s.mean_add_cm), 2)),
+        (
+            "Mean rotation error [deg]",
+            fmt_opt(Some(s.mean_rotation_error_deg), 2),
+        ),
+        ("APE, first-frame aligned [cm]", fmt_opt(Some(s.ape_cm), 2)),
+        ("APE, SE(3)-aligned [cm]", fmt_opt(Some(s.ape_se3_cm), 2)),
+        ("APE, Sim(3)-aligned [cm]", fmt_opt(s.ape_sim3_cm, 2)),
+        ("RPE [cm]", fmt_opt(s.rpe_cm, 2)),
+        ("PSNR [dB]", fmt_opt(s.psnr, 2)),
+        ("SSIM", fmt_opt(s.ssim, 4)),
+        ("Chamfer [cm]", fmt_opt(s.chamfer_cm, 2)),
+    ];
+    let table: String = rows
+        .iter()
+        .map(|(k, v)| {
+            format!(
+                "<tr><th>{}</th><td>{}</td></tr>\n",
+                html_escape(k),
+                html_escape(v)
+            )
+        })
+        .collect();
+    let opts = serde_json::to_string_pretty(&e.options).unwrap_or_default();
+    let html = format!(
+        r#"<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>gsgtrack evaluation: {title}</title>
+<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}}
+table{{border-collapse:collapse}}th,td{{border:1px solid #ccc;padding:4px 10px;text-align:left}}
+td{{font-variant-numeric:tabular-nums}}img{{max-width:100%;margin:0.5em 0}}</style></head>
+<body><h1>gsgtrack evaluation: {title}</h1>
+<p>Poses are aligned by the first frame (est &larr; est est<sub>0</sub><sup>-1</sup> gt<sub>0</sub>) when the options say so;
+AUCs integrate recall over the threshold range; APE/RPE are on the camera trajectory in the object frame.</p>
+<table>
+{table}</table>
+<h2>Recall</h2><img src="recall.png" alt="ADD and ADD-S recall against the threshold">
+<h2>Per-frame errors</h2><img src="errors.png" alt="per-frame ADD, ADD-S and rotation error">
+<h2>Trajectory</h2><img src="trajectory.png" alt="camera trajectory in the object frame">
+<h2>Options</h2><pre>{opts}</pre>
+<p>Per-frame figures: <a href="metrics.json">metrics.json</a>.</p>
+</body></html>
+"#,
+        title = html_escape(title),
+        opts = html_escape(&opts)
+    );
+    write_atomic(&out.join("index.html"), &html)
+}
+
+fn write_plots(out: &Path, e: &Evaluation) -> Result<(), EvalError> {
+    use plot::{ALT, Chart, EST, GT, Series, line_chart};
+    let max_cm = e.summary.auc_max_m * 100.0;
+    let recall = |f: fn(&FrameMetrics) -> Option<f64>| -> Vec<(f64, f64)> {
+        let n = e.per_frame.len().max(1) as f64;
+        let errs: Vec<f64> = e
+            .per_frame
+            .iter()
+            .map(|m| f(m).map_or(f64::INFINITY, |v| v * 100.0))
+            .collect();
+        (0..=200)
+            .map(|k| {
+                let t = max_cm * k as f64 / 200.0;
+                (
+                    t,
+                    errs.iter().filter(|&&x| x <= t).count() as f64 / n * 100.0,
+                )
+            })
+            .collect()
+    };
+    let size = (760, 440);
+    line_chart(
+        &out.join("recall.png"),
+        &Chart {
+            title: "Recall against the error threshold",
+            x_label: "threshold [cm]",
+            y_label: "frames below [%]",
+            x_range: Some((0.0, max_cm)),
+            y_range: Some((0.0, 100.0)),
+            equal_aspect: false,
+            integer_x: false,
+        },
+        &[
+            Series {
+                name: format!("ADD-S (AUC {:.1})", e.summary.adds_auc),
+                color: ALT,
+                points: recall(|m| m.adds_m),
+            },
+            Series {
+                name: format!("ADD (AUC {:.1})", e.summary.add_auc),
+                color: EST,
+                points: recall(|m| m.add_m),
+            },
+        ],
+        size,
+    )?;
+    let per_frame = |f: fn(&FrameMetrics) -> Option<f64>, scale: f64| -> Vec<(f64, f64)> {
+        e.per_frame
+            .iter()
+            .enumerate()
+            .map(|(i, m)| (i as f64, f(m).map_or(f64::NAN, |v| v * scale)))
+            .collect()
+    };
+    line_chart(
+        &out.join("errors.png"),
+        &Chart {
+            title: "Per-frame errors",
+            x_label: "frame",
+            y_label: "cm / degrees",
+            x_range: None,
+            y_range: None,
+            equal_aspect: false,
+            integer_x: true,
+        },
+        &[
+            Series {
+                name: "ADD [cm]".into(),
+                color: EST,
+                points: per_frame(|m| m.add_m, 100.0),
+            },
+            Series {
+                name: "ADD-S [cm]".into(),
+                color: ALT,
+                points: per_frame(|m| m.adds_m, 100.0),
+            },
+            Series {
+                name: "rotation [deg]".into(),
+                color: GT,
+                points: per_frame(|m| m.rotation_error_deg, 1.0),
+            },
+        ],
+        size,
+    )?;
+    // Top view (x, z) of the camera positions in the object frame, in cm.
+    let view = |a: usize, b: usize| -> [Series; 2] {
+        [
+            Series {
+                name: "ground truth".into(),
+                color: GT,
+                points: e
+                    .gt_trajectory
+                    .iter()
+                    .map(|p| (p[a] * 100.0, p[b] * 100.0))
+                    .collect(),
+            },
+            Series {
+                name: "estimate".into(),
+                color: EST,
+                points: e
+                    .est_trajectory
+                    .iter()
+                    .map(|p| p.map_or((f64::NAN, f64::NAN), |p| (p[a] * 100.0, p[b] * 100.0)))
+                    .collect(),
+            },
+        ]
+    };
+    line_chart(
+        &out.join("trajectory.png"),
+        &Chart {
+            title: "Camera in the object frame, top view",
+            x_label: "x [cm]",
+            y_label: "z [cm]",
+            x_range: None,
+            y_range: None,
+            equal_aspect: true,
+            integer_x: false,
+        },
+        &view(0, 2),
+        size,
+    )
+}
+
+/// The ground-truth model from a mesh: its vertices for ADD/ADD-S (as
+/// BundleSDF) and `surface_samples` area-uniform surface points for the
+/// Chamfer distance.
+pub fn model_from_mesh(
+    mesh: &crate::synth::mesh::Mesh,
+    surface_samples: usize,
+) -> GroundTruthModel {
+    GroundTruthModel {
+        points: mesh
+            .positions
+            .iter()
+            .map(|p| Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+            .collect(),
+        surface: mesh.sample_surface(surface_samples, 0),
+    }
+}
