@@ -18,6 +18,13 @@ pub enum BenchCommand {
     /// sizes and resolutions on an object-like scene (a textured shell of
     /// Gaussians 0.1 m in radius, 0.5 m from the camera, filling the crop).
     Render(RenderArgs),
+    /// Time the structure graph's geometric optimisation (1, 3, 5 edges at
+    /// two depth resolutions), Schur complement against a plain sparse
+    /// Cholesky of the same problem.
+    Structure(crate::bench_geometry::StructureArgs),
+    /// Time PnP-RANSAC on a 5000-match oracle case, against OpenCV's
+    /// solvePnPRansac through Python when available.
+    Pnp(crate::bench_geometry::PnpArgs),
 }
 
 /// Options of `bench render`.
@@ -40,6 +47,8 @@ pub struct RenderArgs {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Render(a) => render(a),
+        BenchCommand::Structure(a) => crate::bench_geometry::structure(a),
+        BenchCommand::Pnp(a) => crate::bench_geometry::pnp(a),
     }
 }
 
@@ -81,7 +90,7 @@ pub fn object_scene(n: usize, seed: u64) -> GaussianModel {
     m
 }
 
-fn parse_size(s: &str) -> Result<(usize, usize)> {
+pub fn parse_size(s: &str) -> Result<(usize, usize)> {
     let (w, h) = s
         .split_once('x')
         .with_context(|| format!("size '{s}' is not WIDTHxHEIGHT"))?;
@@ -91,7 +100,7 @@ fn parse_size(s: &str) -> Result<(usize, usize)> {
     ))
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }

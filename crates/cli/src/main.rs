@@ -3,6 +3,7 @@
 //! graph, and the factor-graph framework under it).
 
 mod bench;
+mod bench_geometry;
 mod eval;
 mod solve_g2o;
 mod synth;

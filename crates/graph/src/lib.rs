@@ -50,6 +50,7 @@ pub mod linear;
 mod noise;
 pub mod optimizer;
 pub mod robust;
+pub mod structure;
 pub mod testing;
 mod values;
 mod variable;

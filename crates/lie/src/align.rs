@@ -84,8 +84,12 @@ pub fn umeyama(
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
         return Err(LieError::Alignment("SVD did not converge".into()));
     };
+    // Flip the smallest singular direction exactly when U V^T would be a
+    // reflection. (Testing det(cov) < 0 instead, as some implementations
+    // do, is equivalent for full rank but picks a random sign when the
+    // points are coplanar, e.g. the three points of P3P.)
     let mut d = Vector3::new(1.0, 1.0, 1.0);
-    if cov.determinant() < 0.0 || (u.determinant() * v_t.determinant()) < 0.0 {
+    if u.determinant() * v_t.determinant() < 0.0 {
         d[2] = -1.0;
     }
     let r = u * Matrix3::from_diagonal(&d) * v_t;

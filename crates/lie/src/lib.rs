@@ -52,6 +52,7 @@ mod error;
 pub mod gtsam;
 pub mod matfun;
 mod real;
+pub mod rng;
 mod se2;
 mod se3;
 mod sim3;

@@ -109,3 +109,26 @@ fn weights_exact_recovery_and_errors() {
             .contains("coincide")
     );
 }
+
+/// Three points (always coplanar, so the covariance has rank 2): the
+/// rotation is still exact, never a reflection, whatever sign rounding
+/// gives the covariance's vanishing determinant.
+#[test]
+fn rank_deficient_covariance_gives_a_rotation() {
+    let mut rng = gsgtrack_lie::rng::Rng::new(5);
+    for case in 0..500 {
+        let xi = Vector6::from_fn(|_, _| rng.normal());
+        let t = SE3::exp(&xi);
+        let src: Vec<Vector3<f64>> = (0..3)
+            .map(|_| Vector3::from_fn(|_, _| rng.normal()))
+            .collect();
+        let dst: Vec<Vector3<f64>> = src.iter().map(|p| t.act(p)).collect();
+        let est = umeyama_se3(&src, &dst, None).unwrap();
+        assert!(
+            est.rotation().to_matrix().determinant() > 0.0,
+            "case {case}: a reflection"
+        );
+        let err = est.rotation_distance(&t) + (est.translation() - t.translation()).norm();
+        assert!(err < 1e-6, "case {case}: off by {err:e}"); // nearly collinear draws lose digits
+    }
+}

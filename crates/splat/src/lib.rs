@@ -25,7 +25,8 @@ pub mod loss;
 mod model;
 pub mod ply;
 mod renderer;
-pub mod rng;
+/// The seeded generator, from `gsgtrack-lie` (re-exported for existing users).
+pub use gsgtrack_lie::rng;
 pub mod sh;
 
 pub use adam::{Adam, LearningRates};

@@ -168,6 +168,56 @@ impl BlockSparseMatrix {
         }
     }
 
+    /// Block `(i, j)` (either order) of the full symmetric matrix, dense,
+    /// or `None` if it is not in the pattern. Costs the block's size plus a
+    /// binary search, whatever the column's length.
+    pub fn block(&self, i: usize, j: usize) -> Option<nalgebra::DMatrix<f64>> {
+        let s = &self.structure;
+        let mut m = nalgebra::DMatrix::zeros(s.dims[i], s.dims[j]);
+        self.block_into(i, j, m.as_mut_slice()).then_some(m)
+    }
+
+    /// [`block`](Self::block) into `out` (column-major `dim_i x dim_j`),
+    /// without allocating; `false` (and `out` untouched) if the block is
+    /// not in the pattern.
+    pub fn block_into(&self, i: usize, j: usize, out: &mut [f64]) -> bool {
+        let (hi, lo) = if i >= j { (i, j) } else { (j, i) };
+        let Some(slot) = self.slot(hi, lo) else {
+            return false;
+        };
+        let s = &self.structure;
+        let (dh, dl, ol) = (s.dims[hi], s.dims[lo], s.offsets[lo]);
+        let di = s.dims[i];
+        // Entry (r, c) of block (hi, lo) goes to out[(r, c)] if i >= j,
+        // else to out[(c, r)].
+        let mut put = |r: usize, c: usize, v: f64| {
+            if i >= j {
+                out[c * di + r] = v;
+            } else {
+                out[r * di + c] = v;
+            }
+        };
+        if hi == lo {
+            for cl in 0..dl {
+                let base = self.col_ptr[ol + cl];
+                for r in cl..dl {
+                    let v = self.values[base + r - cl];
+                    put(r, cl, v);
+                    put(cl, r, v);
+                }
+            }
+        } else {
+            let prefix = self.slot_prefix[slot];
+            for cl in 0..dl {
+                let base = self.col_ptr[ol + cl] + (dl - cl) + prefix;
+                for r in 0..dh {
+                    put(r, cl, self.values[base + r]);
+                }
+            }
+        }
+        true
+    }
+
     /// Diagonal entries.
     pub fn diagonal(&self) -> Vec<f64> {
         self.diag_pos.iter().map(|&p| self.values[p]).collect()

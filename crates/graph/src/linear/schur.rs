@@ -54,30 +54,17 @@ impl<S: LinearSolver> SchurComplement<S> {
 }
 
 /// Reads block `(i, j)` (any order) of the symmetric matrix as a dense
-/// `dim_i x dim_j` matrix.
+/// `dim_i x dim_j` matrix (zero if not in the pattern).
 fn read_block(a: &BlockSparseMatrix, i: usize, j: usize) -> DMatrix<f64> {
     let s = a.structure();
-    let (di, dj) = (s.dims[i], s.dims[j]);
-    let (oi, oj) = (s.offsets[i], s.offsets[j]);
-    let mut m = DMatrix::zeros(di, dj);
-    // Walk the stored columns of the lower block and place entries.
-    let (lo, hi, transpose) = if i >= j { (i, j, false) } else { (j, i, true) };
-    let (olo, ohi, dhi) = (s.offsets[lo], s.offsets[hi], s.dims[hi]);
-    for c in ohi..ohi + dhi {
-        for p in a.col_ptr()[c]..a.col_ptr()[c + 1] {
-            let r = a.row_idx()[p];
-            if r < olo || r >= olo + s.dims[lo] {
-                continue;
-            }
-            let v = a.values()[p];
-            let (gr, gc) = if transpose { (c, r) } else { (r, c) };
-            m[(gr - oi, gc - oj)] = v;
-            if lo == hi {
-                m[(gc - oj, gr - oi)] = v;
-            }
-        }
-    }
-    m
+    a.block(i, j)
+        .unwrap_or_else(|| DMatrix::zeros(s.dims[i], s.dims[j]))
+}
+
+fn not_positive(key: Key) -> GraphError {
+    GraphError::LinearSolver(format!(
+        "Schur complement: block of eliminated variable {key} is not positive definite"
+    ))
 }
 
 impl<S: LinearSolver> LinearSolver for SchurComplement<S> {
@@ -199,49 +186,86 @@ impl<S: LinearSolver> LinearSolver for SchurComplement<S> {
                 }
             }
         }
-        // Subtract H_ke H_ee^-1 H_ek and H_ke H_ee^-1 b_e.
-        let mut d_inv = Vec::with_capacity(plan.eliminated.len());
-        let mut coupling = Vec::with_capacity(plan.eliminated.len());
+        // Subtract H_ke H_ee^-1 H_ek and H_ke H_ee^-1 b_e. Per eliminated
+        // block: D^-1 (dim_e x dim_e) and the couplings B_p = H_pe
+        // (dim_p x dim_e each, column-major, concatenated), kept for the
+        // back-substitution. Flat buffers: no allocation per block beyond
+        // these two vectors.
+        let mut elim_data: Vec<(Vec<f64>, Vec<f64>)> = Vec::with_capacity(plan.eliminated.len());
+        let mut m = Vec::new();
         for (e, kn) in &plan.eliminated {
+            let de = st.dims[*e];
             let d = read_block(a, *e, *e);
-            let de = nalgebra::Cholesky::new(d).ok_or_else(|| {
-                GraphError::LinearSolver(format!(
-                    "Schur complement: block of eliminated variable {} is not positive definite",
-                    st.keys[*e]
-                ))
-            })?;
-            let di = de.inverse();
-            let be = nalgebra::DVector::from_column_slice(
-                &b[st.offsets[*e]..st.offsets[*e] + st.dims[*e]],
-            );
-            let bs: Vec<DMatrix<f64>> = kn.iter().map(|&p| read_block(a, p, *e)).collect();
-            for (x, &p) in kn.iter().enumerate() {
-                let rp = plan.reduced[p].unwrap_or(0);
-                let bp_di = &bs[x] * &di;
-                let r = &bp_di * &be;
-                for (t, v) in rhs[sst.offsets[rp]..sst.offsets[rp] + st.dims[p]]
-                    .iter_mut()
-                    .zip(r.iter())
-                {
-                    *t -= v;
+            let di: Vec<f64> = if de == 1 {
+                if !(d[(0, 0)] > 0.0) {
+                    return Err(not_positive(st.keys[*e]));
                 }
-                for (y, &q) in kn[..=x].iter().enumerate() {
-                    let rq = plan.reduced[q].unwrap_or(0);
-                    // Block (p, q) with p >= q in original order (kn sorted).
-                    let m = -(&bp_di * bs[y].transpose());
-                    let (hi, lo, m) = if rp >= rq {
-                        (rp, rq, m)
+                vec![1.0 / d[(0, 0)]]
+            } else {
+                let c = nalgebra::Cholesky::new(d).ok_or_else(|| not_positive(st.keys[*e]))?;
+                c.inverse().as_slice().to_vec()
+            };
+            let mut bs = Vec::new();
+            for &p in kn {
+                let o = bs.len();
+                bs.resize(o + st.dims[p] * de, 0.0);
+                a.block_into(p, *e, &mut bs[o..]);
+            }
+            // W_p = B_p D^-1 (dim_p x dim_e), column-major.
+            let mut w = vec![0.0; bs.len()];
+            let mut o = 0;
+            for &p in kn {
+                let dp = st.dims[p];
+                for c in 0..de {
+                    for k in 0..de {
+                        let f = di[c * de + k];
+                        for r in 0..dp {
+                            w[o + c * dp + r] += bs[o + k * dp + r] * f;
+                        }
+                    }
+                }
+                o += dp * de;
+            }
+            let be = &b[st.offsets[*e]..st.offsets[*e] + de];
+            let mut op = 0;
+            for (x, &p) in kn.iter().enumerate() {
+                let (rp, dp) = (plan.reduced[p].unwrap_or(0), st.dims[p]);
+                for r in 0..dp {
+                    let v: f64 = (0..de).map(|c| w[op + c * dp + r] * be[c]).sum();
+                    rhs[sst.offsets[rp] + r] -= v;
+                }
+                let mut oq = 0;
+                for &q in &kn[..=x] {
+                    let (rq, dq) = (plan.reduced[q].unwrap_or(0), st.dims[q]);
+                    // -(W_p B_q^T): dim_p x dim_q; stored as block (hi, lo).
+                    let (hi, lo, dh, dl, swap) = if rp >= rq {
+                        (rp, rq, dp, dq, false)
                     } else {
-                        (rq, rp, m.transpose())
+                        (rq, rp, dq, dp, true)
                     };
+                    m.clear();
+                    m.resize(dh * dl, 0.0);
+                    for cq in 0..dq {
+                        for r in 0..dp {
+                            let v: f64 = (0..de)
+                                .map(|c| w[op + c * dp + r] * bs[oq + c * dq + cq])
+                                .sum();
+                            if swap {
+                                m[r * dh + cq] -= v;
+                            } else {
+                                m[cq * dh + r] -= v;
+                            }
+                        }
+                    }
                     let slot = s.slot(hi, lo).ok_or_else(|| {
                         GraphError::LinearSolver("Schur pattern is missing a block".into())
                     })?;
-                    s.add_block(slot, hi, lo, m.as_slice());
+                    s.add_block(slot, hi, lo, &m);
+                    oq += dq * de;
                 }
+                op += dp * de;
             }
-            d_inv.push(di);
-            coupling.push(bs);
+            elim_data.push((di, bs));
         }
         let xk = self.inner.solve(s, &rhs)?;
         let mut x = vec![0.0; st.n()];
@@ -251,17 +275,23 @@ impl<S: LinearSolver> LinearSolver for SchurComplement<S> {
                     .copy_from_slice(&xk[sst.offsets[rj]..sst.offsets[rj] + st.dims[j]]);
             }
         }
-        for (((e, kn), di), bs) in plan.eliminated.iter().zip(&d_inv).zip(&coupling) {
-            let oe = st.offsets[*e];
-            let mut r = nalgebra::DVector::from_column_slice(&b[oe..oe + st.dims[*e]]);
-            for (&p, bp) in kn.iter().zip(bs) {
-                let xp = nalgebra::DVector::from_column_slice(
-                    &x[st.offsets[p]..st.offsets[p] + st.dims[p]],
-                );
-                r -= bp.transpose() * xp;
+        // x_e = D^-1 (b_e - sum_p B_p^T x_p).
+        for ((e, kn), (di, bs)) in plan.eliminated.iter().zip(&elim_data) {
+            let (oe, de) = (st.offsets[*e], st.dims[*e]);
+            let mut r: Vec<f64> = b[oe..oe + de].to_vec();
+            let mut o = 0;
+            for &p in kn {
+                let (op_, dp) = (st.offsets[p], st.dims[p]);
+                for (c, rc) in r.iter_mut().enumerate() {
+                    *rc -= (0..dp)
+                        .map(|k| bs[o + c * dp + k] * x[op_ + k])
+                        .sum::<f64>();
+                }
+                o += dp * de;
             }
-            let xe = di * r;
-            x[oe..oe + st.dims[*e]].copy_from_slice(xe.as_slice());
+            for c in 0..de {
+                x[oe + c] = (0..de).map(|k| di[k * de + c] * r[k]).sum();
+            }
         }
         Ok(x)
     }

@@ -1,0 +1,289 @@
+//! The structure graph: operations, the connection policy, snapshots, the
+//! geometric optimisation's Jacobians and its recovery of a perturbed pose
+//! on a synthetic ellipsoid scene.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use gsgtrack_graph::factor::Noise;
+use gsgtrack_graph::structure::{
+    ConnectionPolicy, GeometricParams, GeometricSolver, Pinhole, PixelFactor, StructureError,
+    StructureGraph, StructureSnapshot, align_edge, optimize_current,
+};
+use gsgtrack_graph::testing::check_factor_jacobians;
+use gsgtrack_graph::testing::scene::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
+use gsgtrack_graph::{Key, NoiseModel, Values};
+use gsgtrack_lie::{LieGroup, SE3, SO3, Sim3};
+use nalgebra::{SVector, Vector3, Vector6};
+
+const W: usize = 128;
+const H: usize = 96;
+
+fn k() -> Pinhole {
+    Pinhole::new(280.0, 280.0, 64.0, 48.0)
+}
+
+fn ellipsoid() -> Ellipsoid {
+    Ellipsoid {
+        axes: Vector3::new(0.06, 0.04, 0.03),
+    }
+}
+
+/// A camera 0.45 m from the object, `deg` degrees around it.
+fn view(deg: f64) -> SE3<f64> {
+    let a = deg.to_radians();
+    look_at(
+        Vector3::new(0.45 * a.sin(), -0.12, -0.45 * a.cos()),
+        Vector3::new(0.0, -1.0, 0.0),
+    )
+}
+
+#[test]
+fn graph_operations_and_snapshot() {
+    let e = ellipsoid();
+    let mut g = StructureGraph::new();
+    for (f, deg) in [(0, 0.0), (3, 20.0), (7, 40.0), (9, 60.0)] {
+        g.add_node(make_node(f, view(deg), k(), W, H, &e)).unwrap();
+    }
+    assert_eq!(
+        g.add_node(make_node(3, view(0.0), k(), W, H, &e))
+            .unwrap_err(),
+        StructureError::DuplicateFrame(3)
+    );
+    let noise = PredictionNoise::default();
+    for (u, v) in [(0, 3), (3, 7), (0, 7), (7, 9)] {
+        let (nu, nv) = (g.node(u).unwrap().clone(), g.node(v).unwrap().clone());
+        g.add_edge(u, v, make_edge(&nu, &nv, &nv.cam_from_obj, &noise))
+            .unwrap();
+    }
+    assert_eq!(g.edge_count(), 4);
+    assert_eq!(g.neighbours(7), vec![0, 3, 9]);
+    assert_eq!(g.edges_of(3), vec![(0, 3), (3, 7)]);
+
+    // A mis-sized edge is refused with the sizes in the message.
+    let mut bad = g.edge(0, 3).unwrap().clone();
+    bad.points_v.pop();
+    let err = g.add_edge(0, 3, bad).unwrap_err().to_string();
+    assert!(
+        err.contains("points_v has 12287 entries, the node 12288 pixels"),
+        "{err}"
+    );
+    assert!(matches!(
+        g.add_edge(0, 5, g.edge(0, 3).unwrap().clone()),
+        Err(StructureError::UnknownFrame(5))
+    ));
+
+    // Snapshot round trip through JSON.
+    let json = serde_json::to_string(&g.snapshot()).unwrap();
+    let back =
+        StructureGraph::from_snapshot(serde_json::from_str::<StructureSnapshot>(&json).unwrap())
+            .unwrap();
+    assert!(
+        back.snapshot() == g.snapshot(),
+        "the snapshot does not round-trip"
+    );
+
+    // Removing a node removes its edges; indices of the others stay valid.
+    g.remove_node(3).unwrap();
+    assert_eq!(g.edge_pairs(), vec![(0, 7), (7, 9)]);
+    assert_eq!(g.node(9).unwrap().frame, 9);
+    g.remove_edge(7, 9).unwrap();
+    assert_eq!(g.neighbours(9), Vec::<usize>::new());
+}
+
+#[test]
+fn connection_policy_picks_nearest_rotations_and_the_latest() {
+    let e = ellipsoid();
+    let mut g = StructureGraph::new();
+    for (f, deg) in [(0, 0.0), (1, 90.0), (2, 180.0), (3, 270.0), (4, 100.0)] {
+        g.add_node(make_node(f, view(deg), k(), W, H, &e)).unwrap();
+    }
+    let policy = ConnectionPolicy {
+        nearest_by_rotation: 2,
+        most_recent: 1,
+    };
+    // A new frame at 85 degrees: nearest are 90 (frame 1) and 100 (4); the
+    // most recent not chosen is 3.
+    assert_eq!(policy.choose(&g, &view(85.0), None), vec![1, 4, 3]);
+    assert_eq!(policy.choose(&g, &view(85.0), Some(4)), vec![1, 0, 3]);
+}
+
+#[test]
+fn pixel_factor_jacobians_match_finite_differences() {
+    let keys = [
+        Key::symbol('x', 0),
+        Key::symbol('d', 1),
+        Key::symbol('e', 0),
+    ];
+    let noise = Noise::from(NoiseModel::isotropic(3, 0.001).unwrap());
+    let f = PixelFactor::new(
+        keys,
+        Vector3::new(0.1, -0.2, 1.0),
+        Vector3::new(0.3, 0.1, 0.9),
+        4.0,
+        noise,
+    )
+    .unwrap();
+    let mut values = Values::new();
+    values.insert(
+        keys[0],
+        SE3::exp(&Vector6::new(0.1, -0.2, 0.3, 0.4, -0.5, 0.2)),
+    );
+    values.insert(keys[1], 0.47f64);
+    values.insert(
+        keys[2],
+        Sim3::exp(&SVector::<f64, 7>::from_column_slice(&[
+            0.05, 0.1, -0.1, 0.3, 0.2, -0.1, 0.2,
+        ])),
+    );
+    check_factor_jacobians(&f, &values, 1e-6).unwrap();
+}
+
+/// Two reference nodes at their true poses and depths, the current node 5
+/// degrees and 2 cm off with the depth rendered at that wrong pose, and an
+/// edge from each reference with 0.3 mm noise, its own scale and 5%
+/// confident outliers (1.5-3 cm). The recovered rotation error grows about
+/// linearly with the pointmap noise (about 0.7 degrees per mm here: the
+/// depths slide along their rays, so orbiting the object trades against a
+/// shift under this narrow field of view).
+fn perturbed_scene() -> (StructureGraph, SE3<f64>, Vec<f32>) {
+    let e = ellipsoid();
+    let (a, b, c) = (
+        make_node(0, view(-15.0), k(), W, H, &e),
+        make_node(1, view(25.0), k(), W, H, &e),
+        make_node(2, view(8.0), k(), W, H, &e),
+    );
+    let truth = c.cam_from_obj;
+    let true_depth = c.depth.clone();
+    let mut g = StructureGraph::new();
+    g.add_node(a.clone()).unwrap();
+    g.add_node(b.clone()).unwrap();
+    // 5 degrees about the object centre, then 2 cm in the camera frame.
+    let turn = SO3::exp(&(Vector3::new(0.6, -0.5, 0.62).normalize() * 5f64.to_radians()));
+    let shift = Vector3::new(0.012, -0.01, 0.0124).normalize() * 0.02;
+    let start = SE3::from_translation(shift) * truth * SE3::from_parts(turn, Vector3::zeros());
+    let rendered = make_node(2, start, k(), W, H, &e);
+    let mut cur = c.clone();
+    cur.cam_from_obj = start;
+    cur.depth = rendered
+        .depth
+        .iter()
+        .zip(&c.mask)
+        .map(|(&d, &m)| if m { d } else { 0.0 })
+        .collect();
+    g.add_node(cur).unwrap();
+    for (i, r) in [&a, &b].into_iter().enumerate() {
+        let noise = PredictionNoise {
+            scale: 1.3 + 0.5 * i as f64,
+            outlier_fraction: 0.05,
+            sigma: 0.0003,
+            seed: 10 + i as u64,
+            ..Default::default()
+        };
+        g.add_edge(r.frame, 2, make_edge(r, &c, &c.cam_from_obj, &noise))
+            .unwrap();
+        let s = align_edge(&g, r.frame, 2, 2.0, Some(2)).unwrap();
+        g.edge_mut(r.frame, 2).unwrap().world_from_edge = s;
+    }
+    (g, truth, true_depth)
+}
+
+#[test]
+fn geometric_optimisation_recovers_pose_and_depth() {
+    let (mut g, truth, true_depth) = perturbed_scene();
+    let before = g.node(2).unwrap().cam_from_obj;
+    assert!((before.rotation_distance(&truth).to_degrees() - 5.0).abs() < 1e-9);
+    assert!(((before.translation() - truth.translation()).norm() - 0.02).abs() < 1e-9);
+    let params = GeometricParams {
+        depth_stride: 2,
+        ..Default::default()
+    };
+    let report = optimize_current(&mut g, 2, &params).unwrap();
+    let after = g.node(2).unwrap().cam_from_obj;
+    let rot = after.rotation_distance(&truth).to_degrees();
+    let trans = (after.translation() - truth.translation()).norm();
+    assert!(
+        rot < 0.5 && trans < 0.002,
+        "pose off by {rot:.3} deg, {:.2} mm ({report:?})",
+        trans * 1000.0
+    );
+    assert!(
+        report.final_error < report.initial_error * 0.2,
+        "{report:?}"
+    );
+    // Depths of the current node at the sampled pixels that were used.
+    let n = g.node(2).unwrap();
+    let mut rel: Vec<f64> = Vec::new();
+    for (i, (&d, &t)) in n.depth.iter().zip(&true_depth).enumerate() {
+        let (x, y) = (i % W, i / W);
+        if x % 2 == 1 && y % 2 == 1 && d > 0.0 && t > 0.0 {
+            rel.push((f64::from(d) / f64::from(t) - 1.0).abs());
+        }
+    }
+    rel.sort_by(f64::total_cmp);
+    let median = rel[rel.len() / 2];
+    let p90 = rel[rel.len() * 9 / 10];
+    assert!(
+        rel.len() > 100 && median < 0.01 && p90 < 0.01,
+        "{} depths, median {median:.4}, p90 {p90:.4}",
+        rel.len()
+    );
+}
+
+#[test]
+fn optimisation_refuses_bad_input() {
+    let (mut g, _, _) = perturbed_scene();
+    let err = optimize_current(&mut g, 5, &GeometricParams::default()).unwrap_err();
+    assert_eq!(err, StructureError::UnknownFrame(5));
+    let err = optimize_current(
+        &mut g,
+        2,
+        &GeometricParams {
+            depth_stride: 0,
+            ..Default::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("invalid geometric parameters"), "{err}");
+    let err = optimize_current(
+        &mut g,
+        2,
+        &GeometricParams {
+            min_confidence: 100.0,
+            ..Default::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("no pixel"), "{err}");
+}
+
+#[test]
+fn schur_and_plain_sparse_solves_agree() {
+    let (mut a, _, _) = perturbed_scene();
+    let mut b = a.clone();
+    let p = GeometricParams {
+        depth_stride: 4,
+        max_iterations: 5,
+        ..Default::default()
+    };
+    let ra = optimize_current(&mut a, 2, &p).unwrap();
+    let rb = optimize_current(
+        &mut b,
+        2,
+        &GeometricParams {
+            linear_solver: GeometricSolver::Sparse,
+            ..p
+        },
+    )
+    .unwrap();
+    assert_eq!(ra.iterations, rb.iterations);
+    let (pa, pb) = (
+        a.node(2).unwrap().cam_from_obj,
+        b.node(2).unwrap().cam_from_obj,
+    );
+    assert!(
+        pa.rotation_distance(&pb) < 1e-9 && (pa.translation() - pb.translation()).norm() < 1e-9
+    );
+    assert!((ra.final_error - rb.final_error).abs() < 1e-8 * ra.final_error);
+}

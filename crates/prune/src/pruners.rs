@@ -1,0 +1,311 @@
+//! The three pruners of the paper.
+
+use gsgtrack_graph::structure::{Node, StructureGraph, align_edge};
+use gsgtrack_lie::{Action, LieGroup, Sim3};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::pnp::{PnpParams, pnp_ransac};
+use crate::{EdgeContext, PruneError, Pruner, Verdict};
+
+fn v3(p: &[f32; 3]) -> Vector3<f64> {
+    Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+}
+
+fn node(g: &StructureGraph, f: usize) -> Result<&Node, PruneError> {
+    g.node(f)
+        .ok_or_else(|| PruneError::Invalid(format!("frame {f} has no node")))
+}
+
+/// The paper's edge confidence `mu = (1/wh) sum(C_u M_u) sum(C_v M_v)`
+/// and its per-pixel form `mean(C_u M_u) mean(C_v M_v)` (= `mu / wh` for
+/// nodes of `w x h` pixels), returned as `(mu, mu_per_pixel)`.
+pub fn edge_confidence(g: &StructureGraph, u: usize, v: usize) -> Result<(f64, f64), PruneError> {
+    let e = g
+        .edge(u, v)
+        .ok_or_else(|| PruneError::Invalid(format!("no edge {u} -> {v}")))?;
+    let (nu, nv) = (node(g, u)?, node(g, v)?);
+    let sum = |c: &[f32], m: &[bool]| {
+        c.iter()
+            .zip(m)
+            .filter(|(_, m)| **m)
+            .map(|(c, _)| f64::from(*c))
+            .sum::<f64>()
+    };
+    let (su, sv) = (
+        sum(&e.confidence_u, &nu.mask),
+        sum(&e.confidence_v, &nv.mask),
+    );
+    let (wu, wv) = (nu.mask.len() as f64, nv.mask.len() as f64);
+    Ok((su * sv / (wu * wv).sqrt(), (su / wu) * (sv / wv)))
+}
+
+/// Drops an edge whose pair-prior confidence is low: the per-pixel form of
+/// the paper's `mu` (`mean(C_u M_u) mean(C_v M_v)`) below
+/// `min_mean_product`. The per-pixel form is compared rather than `mu`
+/// itself because `mu` grows with the crop size, so one threshold would
+/// not fit every resolution; both are reported.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ConfidencePruner {
+    /// Threshold `tau_c` on `mean(C_u M_u) mean(C_v M_v)`. With the object
+    /// covering about half the crop and DUSt3R-like confidences (1 = none,
+    /// 3-10 on good surfaces), good pairs score 2-20, failed pairs below
+    /// 0.5.
+    pub min_mean_product: f64,
+}
+
+impl Default for ConfidencePruner {
+    fn default() -> Self {
+        Self {
+            min_mean_product: 0.5,
+        }
+    }
+}
+
+impl Pruner for ConfidencePruner {
+    fn name(&self) -> &'static str {
+        "confidence"
+    }
+    fn judge(&self, ctx: &EdgeContext<'_>) -> Result<Verdict, PruneError> {
+        let (mu, per_pixel) = edge_confidence(ctx.graph, ctx.u, ctx.v)?;
+        let keep = per_pixel >= self.min_mean_product;
+        Ok(Verdict {
+            pruner: self.name().into(),
+            keep,
+            score: per_pixel,
+            threshold: self.min_mean_product,
+            reason: format!(
+                "mean(C_u M_u) mean(C_v M_v) = {per_pixel:.3} (mu = {mu:.1}) {} {}",
+                if keep { ">=" } else { "<" },
+                self.min_mean_product
+            ),
+        })
+    }
+}
+
+/// Symmetric Chamfer distance `0.5 mean_a d(a, B) + 0.5 mean_b d(b, A)`
+/// (k-d tree nearest neighbours); infinite if a cloud is empty.
+pub fn chamfer_distance(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+    if a.is_empty() || b.is_empty() {
+        return f64::INFINITY;
+    }
+    let one_way = |from: &[[f64; 3]], to: &[[f64; 3]]| -> f64 {
+        let Ok(tree) = ImmutableKdTree::<f64, 3>::new_from_slice(to) else {
+            return f64::INFINITY;
+        };
+        from.iter()
+            .map(|p| {
+                tree.query(p)
+                    .nearest_one::<SquaredEuclidean<f64>>()
+                    .execute()
+                    .distance
+                    .sqrt()
+            })
+            .sum::<f64>()
+            / from.len() as f64
+    };
+    0.5 * one_way(a, b) + 0.5 * one_way(b, a)
+}
+
+/// Drops an edge whose prediction of the reference node disagrees with
+/// that node's own geometry: the reference pointmap is aligned to the
+/// node's unprojected depth by weighted Umeyama Sim(3) (weights: the
+/// confidences), and the Chamfer distance between the two clouds,
+/// relative to the object diameter, must stay below `max_relative`.
+/// Garbage geometry (low texture, a failed match) cannot be aligned and
+/// scores high; a symmetric flip of the other node is not seen here (the
+/// pose-consistency pruner catches it).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ChamferPruner {
+    /// Threshold on Chamfer / object diameter.
+    pub max_relative: f64,
+    /// Pixels with confidence below this are left out.
+    pub min_confidence: f32,
+}
+
+impl Default for ChamferPruner {
+    fn default() -> Self {
+        Self {
+            max_relative: 0.04,
+            min_confidence: 2.0,
+        }
+    }
+}
+
+impl Pruner for ChamferPruner {
+    fn name(&self) -> &'static str {
+        "chamfer"
+    }
+    fn judge(&self, ctx: &EdgeContext<'_>) -> Result<Verdict, PruneError> {
+        let (target, reference) = ctx.target_and_reference();
+        let g = ctx.graph;
+        let e = g
+            .edge(ctx.u, ctx.v)
+            .ok_or_else(|| PruneError::Invalid(format!("no edge {} -> {}", ctx.u, ctx.v)))?;
+        let n = node(g, reference)?;
+        let (points, conf) = if reference == ctx.u {
+            (&e.points_u, &e.confidence_u)
+        } else {
+            (&e.points_v, &e.confidence_v)
+        };
+        let fail = |reason: String| Verdict {
+            pruner: "chamfer".into(),
+            keep: false,
+            score: f64::INFINITY,
+            threshold: self.max_relative,
+            reason,
+        };
+        let s: Sim3<f64> = match align_edge(g, ctx.u, ctx.v, self.min_confidence, Some(target)) {
+            Ok(s) => s,
+            Err(err) => {
+                return Ok(fail(format!(
+                    "cannot align the prediction of frame {reference}: {err}"
+                )));
+            }
+        };
+        let (mut pred, mut own) = (Vec::new(), Vec::new());
+        for i in 0..n.mask.len() {
+            if n.mask[i] && conf[i] >= self.min_confidence && n.depth[i] > 0.0 {
+                let p = s.act(&v3(&points[i]));
+                pred.push([p.x, p.y, p.z]);
+                let q = n.point_obj(i);
+                own.push([q.x, q.y, q.z]);
+            }
+        }
+        if pred.len() < 10 {
+            return Ok(fail(format!(
+                "only {} confident pixels on frame {reference}",
+                pred.len()
+            )));
+        }
+        let rel = chamfer_distance(&pred, &own) / ctx.object_diameter;
+        let keep = rel <= self.max_relative;
+        Ok(Verdict {
+            pruner: self.name().into(),
+            keep,
+            score: rel,
+            threshold: self.max_relative,
+            reason: format!(
+                "Chamfer of the aligned prediction of frame {reference} = {:.2} mm = {rel:.4} x diameter {} {}",
+                rel * ctx.object_diameter * 1000.0,
+                if keep { "<=" } else { ">" },
+                self.max_relative
+            ),
+        })
+    }
+}
+
+/// Drops an edge whose implied pose of the tracked frame disagrees with
+/// the tracked pose (symmetry flips, wrong matches): the edge's pointmap of
+/// the target frame, placed in the world by the Sim(3) that aligns the
+/// reference side to the reference node, gives 2D-3D matches (target pixel
+/// centre, world point); PnP-RANSAC turns them into a pose, and the
+/// relative pose reference -> target is compared with the tracked one.
+/// Translation errors are relative to the object diameter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PoseConsistencyPruner {
+    /// `tau_r`: largest rotation disagreement, degrees.
+    pub max_rotation_deg: f64,
+    /// `tau_t`: largest translation disagreement / object diameter.
+    pub max_translation_relative: f64,
+    /// Pixels with confidence below this give no match.
+    pub min_confidence: f32,
+    /// At most this many matches (an even subsample of the pixels).
+    pub max_matches: usize,
+    /// The RANSAC.
+    pub pnp: PnpParams,
+}
+
+impl Default for PoseConsistencyPruner {
+    fn default() -> Self {
+        Self {
+            max_rotation_deg: 15.0,
+            max_translation_relative: 0.25,
+            min_confidence: 2.0,
+            max_matches: 2000,
+            pnp: PnpParams::default(),
+        }
+    }
+}
+
+impl Pruner for PoseConsistencyPruner {
+    fn name(&self) -> &'static str {
+        "pose_consistency"
+    }
+    fn judge(&self, ctx: &EdgeContext<'_>) -> Result<Verdict, PruneError> {
+        let (target, reference) = ctx.target_and_reference();
+        let g = ctx.graph;
+        let e = g
+            .edge(ctx.u, ctx.v)
+            .ok_or_else(|| PruneError::Invalid(format!("no edge {} -> {}", ctx.u, ctx.v)))?;
+        let (nt, nr) = (node(g, target)?, node(g, reference)?);
+        let (points, conf) = if target == ctx.u {
+            (&e.points_u, &e.confidence_u)
+        } else {
+            (&e.points_v, &e.confidence_v)
+        };
+        let fail = |reason: String| Verdict {
+            pruner: "pose_consistency".into(),
+            keep: false,
+            score: f64::INFINITY,
+            threshold: self.max_rotation_deg,
+            reason,
+        };
+        let s = match align_edge(g, ctx.u, ctx.v, self.min_confidence, Some(target)) {
+            Ok(s) => s,
+            Err(err) => {
+                return Ok(fail(format!(
+                    "cannot place the edge by frame {reference}: {err}"
+                )));
+            }
+        };
+        let candidates: Vec<usize> = (0..nt.mask.len())
+            .filter(|&i| nt.mask[i] && conf[i] >= self.min_confidence)
+            .collect();
+        let step = candidates.len().div_ceil(self.max_matches.max(1)).max(1);
+        let (mut obj, mut pix) = (Vec::new(), Vec::new());
+        for &i in candidates.iter().step_by(step) {
+            obj.push(s.act(&v3(&points[i])));
+            pix.push(Vector2::new(
+                (i % nt.width) as f64 + 0.5,
+                (i / nt.width) as f64 + 0.5,
+            ));
+        }
+        if obj.len() < 6 {
+            return Ok(fail(format!(
+                "only {} confident pixels on frame {target}",
+                obj.len()
+            )));
+        }
+        let res = match pnp_ransac(&obj, &pix, &nt.intrinsics, &self.pnp) {
+            Ok(r) => r,
+            Err(PruneError::NoSolution(m)) => {
+                return Ok(fail(format!("PnP-RANSAC on {} matches: {m}", obj.len())));
+            }
+            Err(err) => return Err(err),
+        };
+        let rel_pnp = res.cam_from_obj * nr.cam_from_obj.inverse();
+        let rel_tracked = nt.cam_from_obj * nr.cam_from_obj.inverse();
+        let rot = rel_pnp.rotation_distance(&rel_tracked).to_degrees();
+        let trans =
+            (rel_pnp.translation() - rel_tracked.translation()).norm() / ctx.object_diameter;
+        let keep = rot <= self.max_rotation_deg && trans <= self.max_translation_relative;
+        Ok(Verdict {
+            pruner: self.name().into(),
+            keep,
+            score: rot,
+            threshold: self.max_rotation_deg,
+            reason: format!(
+                "PnP ({} of {} inliers) vs tracked relative pose {reference} -> {target}: {rot:.2} deg (max {}), translation {trans:.3} x diameter (max {})",
+                res.num_inliers,
+                obj.len(),
+                self.max_rotation_deg,
+                self.max_translation_relative
+            ),
+        })
+    }
+}

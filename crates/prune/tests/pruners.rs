@@ -1,0 +1,237 @@
+//! Each pruner drops the bad edge it is built for and keeps the good ones,
+//! on a synthetic ellipsoid scene; chains from TOML record every verdict.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use gsgtrack_graph::structure::{Edge, Node, Pinhole, StructureGraph};
+use gsgtrack_graph::testing::scene::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
+use gsgtrack_lie::rng::Rng;
+use gsgtrack_lie::{SE3, SO3};
+use gsgtrack_prune::{
+    ChainConfig, ChamferPruner, ConfidencePruner, EdgeContext, PoseConsistencyPruner, Pruner,
+    PrunerChain,
+};
+use nalgebra::Vector3;
+
+const W: usize = 128;
+const H: usize = 96;
+
+fn ellipsoid() -> Ellipsoid {
+    Ellipsoid {
+        axes: Vector3::new(0.06, 0.04, 0.03),
+    }
+}
+
+fn view(deg: f64) -> SE3<f64> {
+    let a = deg.to_radians();
+    look_at(
+        Vector3::new(0.45 * a.sin(), -0.12, -0.45 * a.cos()),
+        Vector3::new(0.0, -1.0, 0.0),
+    )
+}
+
+/// Reference frame 0, current frame 1 (tracked pose 1 degree off the truth).
+fn nodes() -> (Node, Node, SE3<f64>) {
+    let e = ellipsoid();
+    let k = Pinhole::new(280.0, 280.0, 64.0, 48.0);
+    let r = make_node(0, view(0.0), k, W, H, &e);
+    let c = make_node(1, view(20.0), k, W, H, &e);
+    let truth = c.cam_from_obj;
+    let tracked = truth
+        * SE3::from_parts(
+            SO3::exp(&Vector3::new(0.0, 1f64.to_radians(), 0.0)),
+            Vector3::zeros(),
+        );
+    (r, c, tracked)
+}
+
+fn graph_with(edge: Edge) -> StructureGraph {
+    let (r, mut c, tracked) = nodes();
+    c.cam_from_obj = tracked;
+    let mut g = StructureGraph::new();
+    g.add_node(r).unwrap();
+    g.add_node(c).unwrap();
+    g.add_edge(0, 1, edge).unwrap();
+    g
+}
+
+fn good_edge() -> Edge {
+    let (r, c, _) = nodes();
+    make_edge(
+        &r,
+        &c,
+        &c.cam_from_obj,
+        &PredictionNoise {
+            sigma: 0.0005,
+            outlier_fraction: 0.05,
+            ..Default::default()
+        },
+    )
+}
+
+/// The prior mistook the current view for its mirror under the
+/// ellipsoid's 180-degree symmetry about the object's z axis.
+fn flipped_edge() -> Edge {
+    let (r, c, _) = nodes();
+    let flip = SE3::from_parts(
+        SO3::exp(&Vector3::new(0.0, 0.0, std::f64::consts::PI)),
+        Vector3::zeros(),
+    );
+    make_edge(
+        &r,
+        &c,
+        &(c.cam_from_obj * flip),
+        &PredictionNoise {
+            sigma: 0.0005,
+            ..Default::default()
+        },
+    )
+}
+
+/// Garbage depth on the left half of the reference's object pixels (a
+/// low-texture region the prior could not match), still confident.
+fn garbage_edge() -> Edge {
+    let (r, _, _) = nodes();
+    let mut e = good_edge();
+    let mut rng = Rng::new(4);
+    let cols: Vec<usize> = (0..r.mask.len())
+        .filter(|&i| r.mask[i])
+        .map(|i| i % W)
+        .collect();
+    let mid = (cols.iter().min().unwrap() + cols.iter().max().unwrap()) / 2;
+    for i in 0..r.mask.len() {
+        if r.mask[i] && i % W < mid {
+            let f = 1.0 + 0.3 * (rng.uniform() - 0.5);
+            e.points_u[i] = e.points_u[i].map(|x| x * f as f32);
+        }
+    }
+    e
+}
+
+fn low_confidence_edge() -> Edge {
+    let mut e = good_edge();
+    for c in e.confidence_u.iter_mut().chain(e.confidence_v.iter_mut()) {
+        *c = c.min(1.5);
+    }
+    e
+}
+
+fn judge(p: &dyn Pruner, edge: Edge) -> gsgtrack_prune::Verdict {
+    let g = graph_with(edge);
+    let v = p
+        .judge(&EdgeContext {
+            graph: &g,
+            u: 0,
+            v: 1,
+            current: 1,
+            object_diameter: ellipsoid().diameter(),
+        })
+        .unwrap();
+    eprintln!("{}: {}", v.pruner, v.reason);
+    v
+}
+
+#[test]
+fn pose_consistency_drops_the_symmetry_flip() {
+    let p = PoseConsistencyPruner::default();
+    let good = judge(&p, good_edge());
+    assert!(good.keep && good.score < 3.0, "{good:?}");
+    let flip = judge(&p, flipped_edge());
+    assert!(!flip.keep && flip.score > 150.0, "{flip:?}");
+    assert!(flip.reason.contains("deg"), "{}", flip.reason);
+    // The flip's geometry is self-consistent: the other pruners keep it.
+    assert!(judge(&ChamferPruner::default(), flipped_edge()).keep);
+    assert!(judge(&ConfidencePruner::default(), flipped_edge()).keep);
+}
+
+#[test]
+fn chamfer_drops_garbage_geometry() {
+    let p = ChamferPruner::default();
+    let good = judge(&p, good_edge());
+    assert!(good.keep, "{good:?}");
+    let bad = judge(&p, garbage_edge());
+    assert!(
+        !bad.keep && bad.score > 2.0 * good.score,
+        "good {good:?}, bad {bad:?}"
+    );
+    assert!(judge(&ConfidencePruner::default(), garbage_edge()).keep);
+}
+
+#[test]
+fn confidence_drops_the_unsure_pair() {
+    let p = ConfidencePruner::default();
+    let good = judge(&p, good_edge());
+    assert!(good.keep && good.score > 1.0, "{good:?}");
+    let low = judge(&p, low_confidence_edge());
+    assert!(!low.keep && low.score < 0.5, "{low:?}");
+    // mu = (1/wh) sum sum is reported too, and is wh times the per-pixel form.
+    assert!(low.reason.contains("mu = "), "{}", low.reason);
+}
+
+#[test]
+fn chain_from_toml_prunes_and_records() {
+    let cfg: ChainConfig = toml::from_str(
+        r#"
+        short_circuit = false
+        [[pruners]]
+        kind = "confidence"
+        min_mean_product = 0.5
+        [[pruners]]
+        kind = "pose_consistency"
+        max_rotation_deg = 10.0
+        [pruners.pnp]
+        seed = 3
+        "#,
+    )
+    .unwrap();
+    let mut chain = PrunerChain::from_config(&cfg);
+    assert_eq!(chain.names(), ["confidence", "pose_consistency"]);
+
+    // Current frame 1 with a good edge from 0 and a flipped one from 2.
+    let (r, c, tracked) = nodes();
+    let r2 = make_node(2, view(45.0), r.intrinsics, W, H, &ellipsoid());
+    let flip = SE3::from_parts(
+        SO3::exp(&Vector3::new(0.0, 0.0, std::f64::consts::PI)),
+        Vector3::zeros(),
+    );
+    let bad = make_edge(
+        &r2,
+        &c,
+        &(c.cam_from_obj * flip),
+        &PredictionNoise::default(),
+    );
+    let mut g = graph_with(good_edge());
+    g.add_node(r2).unwrap();
+    g.add_edge(2, 1, bad).unwrap();
+    assert_eq!(g.node(1).unwrap().cam_from_obj, tracked);
+    let records = chain.prune(&mut g, 1, ellipsoid().diameter()).unwrap();
+    assert_eq!(g.edge_pairs(), vec![(0, 1)]);
+    assert_eq!(records.len(), 2);
+    let dropped = records.iter().find(|r| !r.keep).unwrap();
+    assert_eq!((dropped.u, dropped.v), (2, 1));
+    // Without short-circuiting every pruner gave a verdict, with reasons.
+    assert_eq!(dropped.verdicts.len(), 2);
+    assert!(
+        dropped.verdicts[0].keep && !dropped.verdicts[1].keep,
+        "{dropped:?}"
+    );
+    assert_eq!(chain.log().len(), 2);
+    let json = serde_json::to_string(chain.log()).unwrap();
+    assert!(
+        json.contains("pose_consistency") && json.contains("PnP"),
+        "{json}"
+    );
+    let _ = r;
+
+    // A typo in the configuration is an error naming the field.
+    let err = toml::from_str::<ChainConfig>("[[pruners]]\nkind = \"chamfer\"\nmax_relativ = 0.1\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("max_relativ"), "{err}");
+    let err = toml::from_str::<ChainConfig>("[[pruners]]\nkind = \"magic\"\n")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("magic"), "{err}");
+    let err = chain.prune(&mut g, 1, 0.0).unwrap_err().to_string();
+    assert!(err.contains("diameter"), "{err}");
+}
