@@ -4,7 +4,9 @@
 
 mod bench;
 mod bench_geometry;
+mod demo;
 mod eval;
+mod run;
 mod solve_g2o;
 mod synth;
 
@@ -22,6 +24,21 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Track an object through a sequence folder (BundleSDF layout): poses,
+    /// the 3DGS model, the fused point cloud and run.json.
+    ///
+    /// Outputs in OUT: poses/NNNNNN.txt (4x4 cam_from_obj; the object frame
+    /// has the first camera's axes and its origin at the first frame's
+    /// object centroid), trajectory_obj_from_cam.tum, results_bop.csv,
+    /// model.ply (3DGS), points.ply (fused keyframe depths, confidence > 2,
+    /// 5 mm voxels), renders/ at the ground-truth views when the sequence has
+    /// annotated poses, run.json (per-frame timings, iterations, losses,
+    /// keyframes, relocalisations, pruner verdicts), and checkpoint.json
+    /// while unfinished (continue with --resume).
+    Run(run::Args),
+    /// Synthesise an ho3d sequence of the shipped mustard bottle, track it
+    /// with the simulated prior, evaluate it and write the HTML report.
+    Demo(demo::Args),
     /// Optimise a g2o pose graph (SE2 or SE3) with the sparse GN/LM solver.
     SolveG2o(solve_g2o::Args),
     /// Render a synthetic sequence with ground truth (ho3d or onepose preset).
@@ -51,6 +68,8 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::SolveG2o(args) => solve_g2o::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Demo(args) => demo::run(args),
         Command::Bench(cmd) => bench::run(cmd),
         Command::Synth(args) => synth::run(args),
         Command::Eval(args) => eval::run(args),

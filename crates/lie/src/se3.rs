@@ -288,7 +288,8 @@ impl<T: Real> std::ops::Mul<Vector3<T>> for SE3<T> {
     }
 }
 
-/// Serialised as `{"quat_wxyz": [w, x, y, z], "translation": [x, y, z]}`.
+/// Serialised (the quaternion's sign as stored, for bit-exact round
+/// trips) as `{"quat_wxyz": [w, x, y, z], "translation": [x, y, z]}`.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct SE3Repr<T> {
@@ -300,7 +301,7 @@ impl<T: Real + Serialize> Serialize for SE3<T> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let t = self.translation;
         SE3Repr {
-            quat_wxyz: self.rotation.to_quat_wxyz(),
+            quat_wxyz: self.rotation.stored_wxyz(),
             translation: [t.x, t.y, t.z],
         }
         .serialize(s)
@@ -310,7 +311,7 @@ impl<T: Real + Serialize> Serialize for SE3<T> {
 impl<'de, T: Real + Deserialize<'de>> Deserialize<'de> for SE3<T> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let r = SE3Repr::<T>::deserialize(d)?;
-        let rotation = SO3::from_quat_wxyz(r.quat_wxyz).map_err(serde::de::Error::custom)?;
+        let rotation = SO3::from_stored_wxyz(r.quat_wxyz).map_err(serde::de::Error::custom)?;
         if !r.translation.iter().all(|v| v.is_finite()) {
             return Err(serde::de::Error::custom(LieError::NonFinite {
                 what: "translation",

@@ -362,7 +362,7 @@ impl<T: Real + Serialize> Serialize for Sim3<T> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let t = self.translation;
         Sim3Repr {
-            quat_wxyz: self.rotation.to_quat_wxyz(),
+            quat_wxyz: self.rotation.stored_wxyz(),
             translation: [t.x, t.y, t.z],
             scale: self.scale,
         }
@@ -373,7 +373,7 @@ impl<T: Real + Serialize> Serialize for Sim3<T> {
 impl<'de, T: Real + Deserialize<'de>> Deserialize<'de> for Sim3<T> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let r = Sim3Repr::<T>::deserialize(d)?;
-        let rotation = SO3::from_quat_wxyz(r.quat_wxyz).map_err(serde::de::Error::custom)?;
+        let rotation = SO3::from_stored_wxyz(r.quat_wxyz).map_err(serde::de::Error::custom)?;
         if !r.translation.iter().all(|v| v.is_finite()) {
             return Err(serde::de::Error::custom(LieError::NonFinite {
                 what: "translation",

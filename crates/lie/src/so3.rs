@@ -157,6 +157,32 @@ impl<T: Real> SO3<T> {
     }
 
     /// The quaternion with `w >= 0`.
+    /// The quaternion `[w, x, y, z]` with the sign as stored: what serde
+    /// writes, so that a write-then-read round trip is bit-exact (reading
+    /// either sign gives the same rotation).
+    pub(crate) fn stored_wxyz(&self) -> [T; 4] {
+        let q = self.q.quaternion();
+        [q.w, q.i, q.j, q.k]
+    }
+
+    /// Reads back what [`stored_wxyz`](Self::stored_wxyz) wrote: a
+    /// quaternion within 1e-9 of unit norm (products of many rotations
+    /// drift by more than rounding) is kept bit for bit, so that a
+    /// checkpoint resumes exactly; anything else goes through
+    /// [`from_quat_wxyz`](Self::from_quat_wxyz).
+    pub(crate) fn from_stored_wxyz(q: [T; 4]) -> Result<Self, LieError> {
+        let quat = Quaternion::new(q[0], q[1], q[2], q[3]);
+        if q.iter().all(|v| v.is_finite())
+            && (quat.norm_squared() - T::one()).abs()
+                <= c::<T>(1e-9).max(c::<T>(8.0) * T::default_epsilon())
+        {
+            return Ok(Self {
+                q: UnitQuaternion::new_unchecked(quat),
+            });
+        }
+        Self::from_quat_wxyz(q)
+    }
+
     fn canonical(&self) -> Quaternion<T> {
         let q = *self.q.quaternion();
         if q.w < T::zero() { -q } else { q }
@@ -304,7 +330,8 @@ impl<T: Real> std::ops::Mul<Vector3<T>> for SO3<T> {
     }
 }
 
-/// Serialised as `{"quat_wxyz": [w, x, y, z]}`.
+/// Serialised as `{"quat_wxyz": [w, x, y, z]}`, the sign as stored (`w`
+/// may be negative), so that round trips are bit-exact.
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct SO3Repr<T> {
@@ -314,7 +341,7 @@ pub(crate) struct SO3Repr<T> {
 impl<T: Real + Serialize> Serialize for SO3<T> {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         SO3Repr {
-            quat_wxyz: self.to_quat_wxyz(),
+            quat_wxyz: self.stored_wxyz(),
         }
         .serialize(s)
     }
@@ -323,6 +350,6 @@ impl<T: Real + Serialize> Serialize for SO3<T> {
 impl<'de, T: Real + Deserialize<'de>> Deserialize<'de> for SO3<T> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let r = SO3Repr::<T>::deserialize(d)?;
-        SO3::from_quat_wxyz(r.quat_wxyz).map_err(serde::de::Error::custom)
+        SO3::from_stored_wxyz(r.quat_wxyz).map_err(serde::de::Error::custom)
     }
 }

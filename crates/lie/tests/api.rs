@@ -180,3 +180,29 @@ fn operators_match_methods() {
         (e * nalgebra::Vector2::new(1.0, 0.0) - nalgebra::Vector2::new(1.0, 1.0)).norm() < 1e-15
     );
 }
+
+#[test]
+fn serde_round_trips_are_bit_exact_for_either_quaternion_sign() {
+    for q in [[-0.6, 0.48, 0.0, 0.64], [0.6, -0.48, 0.0, -0.64]] {
+        let r = SO3::<f64>::from_quat_wxyz(q).unwrap();
+        let t = SE3::from_parts(r, Vector3::new(0.1, -0.2, 0.3));
+        let back: SE3<f64> = serde_json::from_str(&serde_json::to_string(&t).unwrap()).unwrap();
+        assert_eq!(back, t);
+        // The same rotation, its log unchanged to the last bit.
+        assert_eq!(back.log(), t.log());
+        let back: SO3<f64> = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+        assert_eq!(back, r);
+        let s = Sim3::new(r, Vector3::new(1.0, 2.0, 3.0), 0.7).unwrap();
+        let back: Sim3<f64> = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+        assert_eq!(back, s);
+    }
+    // A product of many rotations drifts off unit norm by more than
+    // rounding; its state still reads back bit for bit.
+    let q = nalgebra::Quaternion::new(0.6, 0.48, 0.0, 0.64) * (1.0 + 3e-12);
+    let r = SO3::from_unit_quaternion(nalgebra::UnitQuaternion::new_unchecked(q));
+    let back: SO3<f64> = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+    assert_eq!(back, r);
+    // Far from unit (a hand-written file): normalised.
+    let back: SO3<f64> = serde_json::from_str(r#"{"quat_wxyz":[2.0,0.0,0.0,0.0]}"#).unwrap();
+    assert_eq!(back.to_quat_wxyz(), [1.0, 0.0, 0.0, 0.0]);
+}

@@ -1,6 +1,6 @@
 //! The three pruners of the paper.
 
-use gsgtrack_graph::structure::{Node, StructureGraph, align_edge};
+use gsgtrack_graph::structure::{Node, StructureGraph, align_edge, align_edge_to_source};
 use gsgtrack_lie::{Action, LieGroup, Sim3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Vector2, Vector3};
@@ -210,7 +210,8 @@ impl Pruner for ChamferPruner {
 pub struct PoseConsistencyPruner {
     /// `tau_r`: largest rotation disagreement, degrees.
     pub max_rotation_deg: f64,
-    /// `tau_t`: largest translation disagreement / object diameter.
+    /// `tau_t`: largest disagreement of the object's position in the target
+    /// camera, as a fraction of the object diameter.
     pub max_translation_relative: f64,
     /// Pixels with confidence below this give no match.
     pub min_confidence: f32,
@@ -255,7 +256,15 @@ impl Pruner for PoseConsistencyPruner {
             threshold: self.max_rotation_deg,
             reason,
         };
-        let s = match align_edge(g, ctx.u, ctx.v, self.min_confidence, Some(target)) {
+        // The edge frame is the source camera's (DUSt3R's convention): place
+        // it by that camera's pose and a fitted scale when the reference is
+        // the source, by a free Sim(3) otherwise.
+        let placed = if reference == ctx.u {
+            align_edge_to_source(g, ctx.u, ctx.v, self.min_confidence)
+        } else {
+            align_edge(g, ctx.u, ctx.v, self.min_confidence, Some(target))
+        };
+        let s = match placed {
             Ok(s) => s,
             Err(err) => {
                 return Ok(fail(format!(
@@ -291,8 +300,11 @@ impl Pruner for PoseConsistencyPruner {
         let rel_pnp = res.cam_from_obj * nr.cam_from_obj.inverse();
         let rel_tracked = nt.cam_from_obj * nr.cam_from_obj.inverse();
         let rot = rel_pnp.rotation_distance(&rel_tracked).to_degrees();
-        let trans =
-            (rel_pnp.translation() - rel_tracked.translation()).norm() / ctx.object_diameter;
+        // The object's position in the target camera: what an object-size
+        // tolerance means. (The relative pose's own translation would mix in
+        // the rotation error times the camera distance.)
+        let trans = (res.cam_from_obj.translation() - nt.cam_from_obj.translation()).norm()
+            / ctx.object_diameter;
         let keep = rot <= self.max_rotation_deg && trans <= self.max_translation_relative;
         Ok(Verdict {
             pruner: self.name().into(),

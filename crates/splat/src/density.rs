@@ -26,6 +26,11 @@ pub struct DensityParams {
     /// Children per split (2), whose scales are divided by
     /// `0.8 * split_children` (1.6).
     pub split_children: usize,
+    /// Largest model size densification may reach (ours; 3DGS has no cap,
+    /// `None`). At the cap the Gaussians with the largest gradients are
+    /// densified first and the rest wait; an online tracker needs the cap
+    /// to keep its per-frame cost bounded.
+    pub max_gaussians: Option<usize>,
 }
 
 impl Default for DensityParams {
@@ -37,6 +42,7 @@ impl Default for DensityParams {
             max_screen_radius: Some(20.0),
             max_world_fraction: 0.1,
             split_children: 2,
+            max_gaussians: None,
         }
     }
 }
@@ -126,17 +132,57 @@ pub fn densify_and_prune(
     extent: f32,
     rng: &mut Rng,
 ) -> DensityReport {
+    let mut tags = Vec::new();
+    densify_and_prune_tagged(model, adam, stats, params, extent, rng, &mut tags)
+}
+
+/// [`densify_and_prune`] keeping a caller's per-Gaussian tag (e.g. the
+/// frame that inserted it) in step with the model: clones and split
+/// children inherit their parent's tag, pruned Gaussians drop theirs.
+/// `tags` is padded with 0 if shorter than the model.
+pub fn densify_and_prune_tagged(
+    model: &mut GaussianModel,
+    adam: &mut Adam,
+    stats: &mut DensityStats,
+    params: &DensityParams,
+    extent: f32,
+    rng: &mut Rng,
+    tags: &mut Vec<u32>,
+) -> DensityReport {
     let n = model.len();
+    tags.resize(n, 0);
     let k = model.sh_rest_len();
     let mut report = DensityReport::default();
     let big = params.percent_dense * extent;
     let mut split_source = vec![false; n];
-    for i in 0..n {
-        if stats.average(i) < params.grad_threshold {
-            continue;
-        }
+    let mut candidates: Vec<usize> = (0..n)
+        .filter(|&i| stats.average(i) >= params.grad_threshold)
+        .collect();
+    if params.max_gaussians.is_some() {
+        // Largest gradient first, so that a cap keeps the most needed.
+        candidates.sort_by(|&a, &b| {
+            stats
+                .average(b)
+                .total_cmp(&stats.average(a))
+                .then(a.cmp(&b))
+        });
+    }
+    let mut room = params
+        .max_gaussians
+        .map_or(usize::MAX, |m| m.saturating_sub(n));
+    for i in candidates {
         let s = model.scale(i);
         let smax = s[0].max(s[1]).max(s[2]);
+        // Net growth: a clone adds one, a split replaces one by its children.
+        let growth = if smax <= big {
+            1
+        } else {
+            params.split_children.saturating_sub(1)
+        };
+        if growth > room {
+            continue;
+        }
+        room -= growth;
         if smax <= big {
             // Clone: an identical copy (it moves apart under optimisation).
             model.means.push(model.means[i]);
@@ -146,6 +192,7 @@ pub fn densify_and_prune(
             model.colors.push(model.colors[i]);
             let rest: Vec<f32> = model.sh_rest[i * k..(i + 1) * k].to_vec();
             model.sh_rest.extend(rest);
+            tags.push(tags[i]);
             report.cloned += 1;
         } else {
             split_source[i] = true;
@@ -182,6 +229,7 @@ pub fn densify_and_prune(
             model.colors.push(model.colors[i]);
             let rest: Vec<f32> = model.sh_rest[i * k..(i + 1) * k].to_vec();
             model.sh_rest.extend(rest);
+            tags.push(tags[i]);
         }
         report.split += 1;
     }
@@ -207,6 +255,8 @@ pub fn densify_and_prune(
     report.pruned = pruned_total - report.split;
     adam.retain(&keep, k);
     model.retain(&keep);
+    let mut it = keep.iter();
+    tags.retain(|_| it.next().copied().unwrap_or(false));
     stats.reset(model.len());
     report
 }

@@ -17,7 +17,7 @@ pub fn sh_coeffs(degree: usize) -> usize {
 /// higher spherical-harmonics bands up to degree 3 (`sh_rest`, band-major
 /// then channel: `[N][(d+1)^2 - 1][3]`); its PLY form is
 /// `f_dc = (rgb - 0.5) / C0` as in 3DGS.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GaussianModel {
     /// Centres in the world (object) frame.
     pub means: Vec<[f32; 3]>,

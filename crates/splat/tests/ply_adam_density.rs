@@ -2,7 +2,9 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_splat::density::{DensityParams, DensityStats, densify_and_prune, reset_opacity};
+use gsgtrack_splat::density::{
+    DensityParams, DensityStats, densify_and_prune, densify_and_prune_tagged, reset_opacity,
+};
 use gsgtrack_splat::rng::Rng;
 use gsgtrack_splat::{Adam, GaussianModel, Gradients, LearningRates, RenderOutput, ply};
 use proptest::prelude::*;
@@ -208,4 +210,83 @@ fn density_control_clones_splits_and_prunes() {
     adam.step(&mut m, &zero_grads(5, 0)).unwrap();
     reset_opacity(&mut m, &mut adam, 0.01);
     assert!((0..m.len()).all(|i| m.opacity(i) <= 0.0100001));
+}
+
+#[test]
+fn density_cap_densifies_the_largest_gradients_first() {
+    let q = [1.0, 0.0, 0.0, 0.0];
+    let mut m = GaussianModel::new(0).unwrap();
+    // Five small Gaussians, all above the threshold, gradients rising.
+    for i in 0..5 {
+        m.push(
+            [0.1 * i as f32, 0.0, 1.0],
+            q,
+            [0.001; 3],
+            0.5,
+            [0.1 * i as f32, 0.0, 0.0],
+        );
+    }
+    let mut adam = Adam::new(LearningRates::default());
+    let mut g = zero_grads(5, 0);
+    adam.step(&mut m, &g).unwrap();
+    g.mean2d_norm = vec![1e-3, 2e-3, 3e-3, 4e-3, 5e-3];
+    let render = RenderOutput {
+        radii: vec![3.0; 5],
+        ..Default::default()
+    };
+    let mut stats = DensityStats::default();
+    stats.update(&g, &render);
+    let params = DensityParams {
+        max_gaussians: Some(7),
+        ..DensityParams::default()
+    };
+    let mut tags = vec![10, 11, 12, 13, 14];
+    let rep = densify_and_prune_tagged(
+        &mut m,
+        &mut adam,
+        &mut stats,
+        &params,
+        1.0,
+        &mut Rng::new(1),
+        &mut tags,
+    );
+    // Room for two clones: the two largest gradients (tags 14, 13).
+    assert_eq!((rep.cloned, rep.split, rep.pruned), (2, 0, 0));
+    assert_eq!(m.len(), 7);
+    assert_eq!(tags, vec![10, 11, 12, 13, 14, 14, 13]);
+    // At the cap nothing more is added; without one everything is.
+    stats.update(
+        &zero_grads(7, 0),
+        &RenderOutput {
+            radii: vec![3.0; 7],
+            ..Default::default()
+        },
+    );
+    let rep = densify_and_prune(
+        &mut m,
+        &mut adam,
+        &mut stats,
+        &params,
+        1.0,
+        &mut Rng::new(1),
+    );
+    assert_eq!(rep.cloned, 0);
+    let mut g = zero_grads(7, 0);
+    g.mean2d_norm = vec![1e-3; 7];
+    stats.update(
+        &g,
+        &RenderOutput {
+            radii: vec![3.0; 7],
+            ..Default::default()
+        },
+    );
+    let rep = densify_and_prune(
+        &mut m,
+        &mut adam,
+        &mut stats,
+        &DensityParams::default(),
+        1.0,
+        &mut Rng::new(1),
+    );
+    assert_eq!((rep.cloned, m.len()), (7, 14));
 }

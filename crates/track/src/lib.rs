@@ -1,4 +1,39 @@
-//! The GSGTrack tracker: cropping, pair priors, 3DGS initialisation and
-//! mapping, pose tracking, keyframes, the structure graph and its
-//! geometric optimisation, relocalisation, configuration. Not built yet:
-//! see the project's issues.
+//! The GSGTrack tracker (DESIGN.md steps 1-9): crop, pair prior, first-frame
+//! 3DGS initialisation by entropy-guided insertion, pose tracking against
+//! the model (photometric + distance-transform silhouette loss), keyframes
+//! by rotation geodesic distance, the structure graph with its pruner chain
+//! and confidence-aware geometric optimisation, joint model + pose
+//! refinement with mask-based pruning, and relocalisation by the pair
+//! prior and PnP-RANSAC.
+//!
+//! ```no_run
+//! use gsgtrack_track::{Tracker, TrackerConfig, Frame};
+//! # fn frames() -> Vec<Frame> { Vec::new() }
+//! # fn prior() -> Box<dyn gsgtrack_track::prior::PairPrior> { unimplemented!() }
+//! let mut tracker = Tracker::new(TrackerConfig::default(), prior(), gsgtrack_splat::CpuRenderer::new())?;
+//! for f in frames() {
+//!     let r = tracker.step(&f)?;
+//!     println!("frame {}: {:?}", r.frame, r.status);
+//! }
+//! let reconstruction = tracker.finish();
+//! # Ok::<(), gsgtrack_track::TrackError>(())
+//! ```
+
+#![deny(missing_docs)]
+
+pub mod config;
+pub mod crop;
+mod error;
+pub mod frame;
+pub mod insert;
+pub mod optim;
+pub mod prior;
+mod tracker;
+
+pub use config::TrackerConfig;
+pub use error::TrackError;
+pub use frame::{Frame, View};
+pub use tracker::{
+    FrameResult, FrameStatus, GeometricSummary, Keyframe, Reconstruction, Timings, Tracker,
+    TrackerState,
+};

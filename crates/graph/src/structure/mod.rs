@@ -26,7 +26,8 @@ use serde::{Deserialize, Serialize};
 
 pub use camera::Pinhole;
 pub use optimize::{
-    GeometricParams, GeometricReport, GeometricSolver, PixelFactor, align_edge, optimize_current,
+    GeometricParams, GeometricReport, GeometricSolver, PixelFactor, align_edge,
+    align_edge_to_source, optimize_current,
 };
 
 /// Why a structure-graph operation was refused.

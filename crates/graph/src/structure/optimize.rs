@@ -70,6 +70,20 @@ pub struct GeometricParams {
     pub relative_error_tol: f64,
     /// How each Gauss-Newton step is solved.
     pub linear_solver: GeometricSolver,
+    /// Prior holding each edge's Sim(3) near the source camera's frame,
+    /// `(rotation sigma in degrees, translation sigma in metres)`, its scale
+    /// free (ours; `None` for a free Sim(3)). DUSt3R's pointmaps are in the
+    /// source camera's frame, so this is what the edge frame is; without it
+    /// a distorted source pointmap rotates the Sim(3) and the error passes
+    /// to the current pose.
+    pub edge_frame_prior: Option<(f64, f64)>,
+    /// Prior on the current pose at its starting value (the tracked pose),
+    /// `(rotation sigma in degrees, translation sigma in metres)` (ours;
+    /// `None`: none). Photometric tracking measures the translation far
+    /// better than a pair prior whose relative translation is off by a few
+    /// percent of the object distance; this fuses the two instead of
+    /// letting the graph overwrite the tracker.
+    pub current_pose_prior: Option<(f64, f64)>,
 }
 
 /// The linear solver of the geometric optimisation.
@@ -95,6 +109,8 @@ impl Default for GeometricParams {
             max_iterations: 300,
             relative_error_tol: 1e-6,
             linear_solver: GeometricSolver::Schur,
+            edge_frame_prior: Some((0.5, 0.002)),
+            current_pose_prior: Some((5.0, 0.003)),
         }
     }
 }
@@ -291,6 +307,18 @@ pub fn optimize_current(
         values.insert(pose_key(slot), n.cam_from_obj.inverse());
         if f != current {
             fg.fix(pose_key(slot));
+        } else if let Some((rot_deg, trans_m)) = params.current_pose_prior {
+            let (r, t) = (rot_deg.to_radians().max(1e-9), trans_m.max(1e-9));
+            let noise = NoiseModel::diagonal_sigmas(&[t, t, t, r, r, r])
+                .map_err(|err| StructureError::Invalid(err.to_string()))?;
+            fg.add(
+                crate::factor::PriorFactor::<SE3<f64>, 6>::new(
+                    pose_key(slot),
+                    n.cam_from_obj.inverse(),
+                    noise,
+                )
+                .map_err(|err| StructureError::Invalid(err.to_string()))?,
+            );
         }
     }
     let point_noise = NoiseModel::isotropic(3, params.point_sigma_m)
@@ -304,6 +332,23 @@ pub fn optimize_current(
             .edge(u, v)
             .ok_or_else(|| StructureError::Invalid(format!("no edge {u} -> {v}")))?;
         values.insert(edge_key(eslot), e.world_from_edge);
+        if let Some((rot_deg, trans_m)) = params.edge_frame_prior {
+            // The edge frame is camera u's (DUSt3R's convention): hold the
+            // Sim(3)'s rotation and translation near u's pose, scale free.
+            if let Some(nu) = graph.node(u) {
+                let o = nu.cam_from_obj.inverse();
+                let anchor = Sim3::new(*o.rotation(), *o.translation(), e.world_from_edge.scale())
+                    .map_err(|err| StructureError::Invalid(err.to_string()))?;
+                let r = rot_deg.to_radians().max(1e-9);
+                let t = trans_m.max(1e-9);
+                let noise = NoiseModel::diagonal_sigmas(&[t, t, t, r, r, r, 1e3])
+                    .map_err(|err| StructureError::Invalid(err.to_string()))?;
+                fg.add(
+                    crate::factor::PriorFactor::<Sim3<f64>, 7>::new(edge_key(eslot), anchor, noise)
+                        .map_err(|err| StructureError::Invalid(err.to_string()))?,
+                );
+            }
+        }
         for (f, points, conf) in [
             (u, &e.points_u, &e.confidence_u),
             (v, &e.points_v, &e.confidence_v),
@@ -486,4 +531,56 @@ pub fn align_edge(
         s = fit(&trimmed)?;
     }
     Ok(s)
+}
+
+/// The `world_from_edge` of edge `u -> v` when, as for DUSt3R, the edge
+/// frame is camera `u`'s frame up to scale: `obj_from_cam_u` composed with
+/// a scale, the confidence-weighted median of `depth_u / X_u.z` over `u`'s
+/// mask pixels with a depth and confidence >= `min_confidence`. Only one
+/// number is fitted, so the placement does not inherit the rotation error
+/// a free Sim(3) picks up from a distorted pointmap.
+pub fn align_edge_to_source(
+    graph: &StructureGraph,
+    u: usize,
+    v: usize,
+    min_confidence: f32,
+) -> Result<Sim3<f64>, StructureError> {
+    let e = graph
+        .edge(u, v)
+        .ok_or_else(|| StructureError::Invalid(format!("no edge {u} -> {v}")))?;
+    let n = graph.node(u).ok_or(StructureError::UnknownFrame(u))?;
+    let mut ratios: Vec<(f64, f64)> = (0..n.mask.len())
+        .filter(|&i| {
+            n.mask[i]
+                && n.depth[i] > 0.0
+                && e.confidence_u[i] >= min_confidence
+                && e.points_u[i][2] > 0.0
+        })
+        .map(|i| {
+            (
+                f64::from(n.depth[i]) / f64::from(e.points_u[i][2]),
+                f64::from(e.confidence_u[i]),
+            )
+        })
+        .collect();
+    if ratios.len() < 3 {
+        return Err(StructureError::Invalid(format!(
+            "edge {u} -> {v}: only {} confident pixels with a depth on frame {u}",
+            ratios.len()
+        )));
+    }
+    ratios.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = ratios.iter().map(|r| r.1).sum();
+    let mut acc = 0.0;
+    let mut scale = ratios[ratios.len() / 2].0;
+    for (r, w) in &ratios {
+        acc += w;
+        if acc >= 0.5 * total {
+            scale = *r;
+            break;
+        }
+    }
+    let obj_from_cam = n.cam_from_obj.inverse();
+    Sim3::new(*obj_from_cam.rotation(), *obj_from_cam.translation(), scale)
+        .map_err(|err| StructureError::Invalid(format!("edge {u} -> {v}: {err}")))
 }

@@ -1,0 +1,329 @@
+//! `gsgtrack run`: track a sequence folder and write the outputs; the
+//! runner shared with `demo` and `bench track`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use gsgtrack_eval::io::image::write_rgb8;
+use gsgtrack_eval::io::text::write_atomic;
+use gsgtrack_eval::io::{BopResult, Sequence, write_bop_csv, write_pose, write_tum};
+use gsgtrack_eval::metrics::voxel_downsample;
+use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_lie::LieGroup;
+use gsgtrack_splat::{Camera, CpuRenderer, Intrinsics};
+use gsgtrack_track::prior::{FilePrior, GroundTruthFrame, PairPrior, SimulatedPrior};
+use gsgtrack_track::{Frame, Tracker, TrackerConfig, TrackerState};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Track a sequence and write poses, the 3DGS model, the fused point cloud
+/// and run.json.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Tracker configuration (TOML), e.g. configs/gsgtrack.toml.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Sequence folder: rgb/, masks/, cam_K.txt (and depth/, annotated_poses/
+    /// for the simulated prior and the first-frame scale).
+    #[arg(long)]
+    pub seq: PathBuf,
+    /// Output folder (created).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Pair prior: `simulated` (from the sequence's ground truth) or
+    /// `file:DIR` (pairs precomputed by scripts/dust3r_pairs.py).
+    #[arg(long, default_value = "simulated")]
+    pub prior: String,
+    /// Continue from OUT/checkpoint.json (same configuration and sequence).
+    #[arg(long)]
+    pub resume: bool,
+    /// Track only the first N frames.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// What a run produced, for the callers that evaluate it.
+pub struct RunSummary {
+    /// Frames tracked.
+    pub frames: usize,
+    /// Frames per second (tracking only).
+    pub fps: f64,
+    /// Keyframes.
+    pub keyframes: usize,
+}
+
+fn prior_for(spec: &str, seq: &Sequence, cfg: &TrackerConfig) -> Result<Box<dyn PairPrior>> {
+    if spec == "simulated" {
+        let seq = seq.clone();
+        let source = Box::new(move |i: usize| {
+            let bad = |m: String| gsgtrack_track::TrackError::Prior(m);
+            let depth = seq
+                .depth(i)
+                .map_err(|e| bad(e.to_string()))?
+                .ok_or_else(|| {
+                    bad(format!(
+                        "the simulated prior needs {}/depth/{}.png",
+                        seq.dir.display(),
+                        seq.frames[i]
+                    ))
+                })?;
+            let pose = seq
+                .pose(i)
+                .map_err(|e| bad(e.to_string()))?
+                .ok_or_else(|| {
+                    bad(format!(
+                        "the simulated prior needs {}/annotated_poses/{}.txt",
+                        seq.dir.display(),
+                        seq.frames[i]
+                    ))
+                })?;
+            Ok(GroundTruthFrame {
+                cam_from_obj: pose,
+                depth,
+                width: seq.width,
+                height: seq.height,
+            })
+        });
+        Ok(Box::new(SimulatedPrior::new(
+            source,
+            cfg.prior.simulated.clone(),
+            cfg.seed,
+        )?))
+    } else if let Some(dir) = spec.strip_prefix("file:") {
+        Ok(Box::new(FilePrior::new(dir)?))
+    } else {
+        bail!("--prior must be 'simulated' or 'file:DIR', got '{spec}'")
+    }
+}
+
+fn pinhole(k: &Intrinsics) -> Pinhole {
+    Pinhole::new(
+        f64::from(k.fx),
+        f64::from(k.fy),
+        f64::from(k.cx),
+        f64::from(k.cy),
+    )
+}
+
+fn load_frame(seq: &Sequence, i: usize, want_depth: bool) -> Result<Frame> {
+    let rgb = seq.rgb(i)?;
+    let mask = seq.mask(i)?.with_context(|| format!("{}/masks/{}.png is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)", seq.dir.display(), seq.frames[i]))?;
+    let depth = if want_depth { seq.depth(i)? } else { None };
+    Ok(Frame {
+        index: i,
+        width: seq.width,
+        height: seq.height,
+        rgb,
+        mask,
+        intrinsics: pinhole(&seq.intrinsics),
+        depth,
+    })
+}
+
+/// The checkpoint: the state plus what it was computed from.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Checkpoint {
+    config: TrackerConfig,
+    sequence: String,
+    prior: String,
+    state: TrackerState,
+}
+
+/// Runs the tracker over `seq` into `out`; `progress` shows a bar.
+pub fn track_sequence(
+    cfg: &TrackerConfig,
+    seq_dir: &Path,
+    out: &Path,
+    prior_spec: &str,
+    resume: bool,
+    limit: Option<usize>,
+    progress: bool,
+) -> Result<RunSummary> {
+    let seq = Sequence::open(seq_dir)?;
+    let n = limit.map_or(seq.len(), |l| l.min(seq.len()));
+    if n == 0 {
+        bail!("{}: no frames to track", seq_dir.display());
+    }
+    std::fs::create_dir_all(out.join("poses"))
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    let ckpt_path = out.join("checkpoint.json");
+    let seq_name = seq.dir.display().to_string();
+    let mut tracker = if resume && ckpt_path.is_file() {
+        let text = std::fs::read_to_string(&ckpt_path)
+            .with_context(|| format!("cannot read {}", ckpt_path.display()))?;
+        let c: Checkpoint = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a checkpoint", ckpt_path.display()))?;
+        if c.config != *cfg || c.sequence != seq_name || c.prior != prior_spec {
+            bail!(
+                "{} was written for another configuration, sequence or prior; remove it or drop --resume",
+                ckpt_path.display()
+            );
+        }
+        Tracker::from_state(
+            cfg.clone(),
+            prior_for(prior_spec, &seq, cfg)?,
+            CpuRenderer::new(),
+            c.state,
+        )?
+    } else {
+        if resume {
+            eprintln!(
+                "note: {} not found, starting from the first frame",
+                ckpt_path.display()
+            );
+        }
+        Tracker::new(
+            cfg.clone(),
+            prior_for(prior_spec, &seq, cfg)?,
+            CpuRenderer::new(),
+        )?
+    };
+    let start = tracker.frames_done();
+    let bar = if progress {
+        let b = ProgressBar::new(n as u64);
+        b.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        b.set_prefix("track");
+        b.set_position(start as u64);
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let t0 = Instant::now();
+    let want_depth = matches!(
+        cfg.scale,
+        gsgtrack_track::config::ScaleConfig::FirstFrameDepth
+    );
+    for i in start..n {
+        let frame = load_frame(&seq, i, want_depth && i == 0)?;
+        let r = tracker
+            .step(&frame)
+            .with_context(|| format!("frame {i} ({})", seq.frames[i]))?;
+        write_pose(
+            &out.join("poses").join(format!("{}.txt", seq.frames[i])),
+            &r.cam_from_obj,
+        )?;
+        let done = i + 1 - start;
+        bar.set_position((i + 1) as u64);
+        bar.set_message(format!(
+            "{:.2} fps, loss {:.4}, {} Gaussians{}",
+            done as f64 / t0.elapsed().as_secs_f64(),
+            r.tracking_loss,
+            r.gaussians,
+            if r.keyframe { ", keyframe" } else { "" }
+        ));
+        if cfg.checkpoint_every > 0 && (i + 1) % cfg.checkpoint_every == 0 && i + 1 < n {
+            let c = Checkpoint {
+                config: cfg.clone(),
+                sequence: seq_name.clone(),
+                prior: prior_spec.to_string(),
+                state: tracker.state(),
+            };
+            write_atomic(&ckpt_path, &serde_json::to_string(&c)?)?;
+        }
+    }
+    bar.finish_and_clear();
+    let elapsed = t0.elapsed().as_secs_f64();
+    if n < seq.len() {
+        // Stopped early (--frames): keep a checkpoint so --resume goes on.
+        let c = Checkpoint {
+            config: cfg.clone(),
+            sequence: seq_name.clone(),
+            prior: prior_spec.to_string(),
+            state: tracker.state(),
+        };
+        write_atomic(&ckpt_path, &serde_json::to_string(&c)?)?;
+    } else if ckpt_path.is_file() {
+        std::fs::remove_file(&ckpt_path)
+            .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
+    }
+    // Renders at the ground-truth views (aligned by the first frame).
+    let results = tracker.results().to_vec();
+    if let (Ok(Some(g0)), Some(first)) = (seq.pose(0), results.first()) {
+        std::fs::create_dir_all(out.join("renders"))?;
+        let fix = g0.inverse() * first.cam_from_obj;
+        for (i, name) in seq.frames.iter().enumerate().take(n) {
+            if let Some(gi) = seq.pose(i)? {
+                let cam = Camera::new(seq.intrinsics, seq.width, seq.height, (gi * fix).cast())?;
+                let img = tracker.render(&cam)?;
+                write_rgb8(
+                    &out.join("renders").join(format!("{name}.png")),
+                    seq.width,
+                    seq.height,
+                    &img.rgb,
+                )?;
+            }
+        }
+    }
+    let rec = tracker.finish();
+    gsgtrack_splat::ply::write(&rec.model, out.join("model.ply"))?;
+    let fused = voxel_downsample(&rec.fused_points, 0.005);
+    let fused_f32: Vec<[f32; 3]> = fused
+        .iter()
+        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+        .collect();
+    gsgtrack_splat::ply::write_points(out.join("points.ply"), &fused_f32, None)?;
+    let tum: Vec<(f64, gsgtrack_lie::SE3<f64>)> = rec
+        .results
+        .iter()
+        .map(|r| (r.frame as f64, r.cam_from_obj.inverse()))
+        .collect();
+    write_tum(&out.join("trajectory_obj_from_cam.tum"), &tum)?;
+    let bop: Vec<BopResult> = rec
+        .results
+        .iter()
+        .map(|r| BopResult {
+            scene_id: 0,
+            im_id: r.frame as u32,
+            obj_id: 1,
+            score: r.iou,
+            cam_from_obj: r.cam_from_obj,
+            time: r.seconds.total,
+        })
+        .collect();
+    write_bop_csv(&out.join("results_bop.csv"), &bop)?;
+    let keyframes = rec.results.iter().filter(|r| r.keyframe).count();
+    let tracked = n - start;
+    let fps = tracked as f64 / elapsed.max(1e-9);
+    let run = serde_json::json!({
+        "sequence": seq_name,
+        "prior": prior_spec,
+        "config": cfg,
+        "frames": n,
+        "resumed_at": start,
+        "seconds": elapsed,
+        "fps": fps,
+        "keyframes": keyframes,
+        "relocalisations": rec.results.iter().filter(|r| r.status == gsgtrack_track::FrameStatus::Relocalised).count(),
+        "lost": rec.results.iter().filter(|r| r.status == gsgtrack_track::FrameStatus::Lost).count(),
+        "edges_pruned": rec.results.iter().flat_map(|r| &r.pruning).filter(|p| !p.keep).count(),
+        "gaussians": rec.model.len(),
+        "object_diameter_m": rec.diameter,
+        "per_frame": rec.results,
+    });
+    write_atomic(&out.join("run.json"), &format!("{run:#}\n"))?;
+    Ok(RunSummary {
+        frames: n,
+        fps,
+        keyframes,
+    })
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let cfg = TrackerConfig::load(&a.config)?;
+    let s = track_sequence(&cfg, &a.seq, &a.out, &a.prior, a.resume, a.frames, !a.quiet)?;
+    println!(
+        "tracked {} frames ({} keyframes) at {:.2} fps into {}",
+        s.frames,
+        s.keyframes,
+        s.fps,
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,415 @@
+//! `gsgtrack run` end to end on short synthetic `ho3d` sequences at a small
+//! working size: the tracker beats a standing-still baseline by a margin a
+//! broken pipeline cannot reach, writes every output, resumes to the same
+//! bytes as an uninterrupted run, relocalises after the mask disappears for
+//! ten frames, and names what is wrong with bad input.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use gsgtrack_eval::io::image::write_gray8;
+
+/// The small working size and short schedules of the tests (the paper's
+/// schedules at 128 x 128 are configs/gsgtrack.toml).
+const TEST_CONFIG: &str = r#"
+checkpoint_every = 5
+[crop]
+size = [64, 64]
+[init]
+gaussians = 1200
+iterations = 150
+[tracking]
+iterations = 50
+[mapping]
+iterations = 40
+insert_gaussians = 300
+"#;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_gsgtrack"))
+}
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gsg-track-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(out: Output) -> Output {
+    assert!(
+        out.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// A synthetic `ho3d` sequence at 320 x 240 (f = 307): at 160 x 120 the
+/// object spans some 30 x 50 noisy pixels and tracking its depth fails.
+fn synth(dir: &Path, frames: usize, seed: u64) -> PathBuf {
+    let seq = dir.join("seq");
+    let mesh = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../assets/ycb/006_mustard_bottle_textured.gltf");
+    ok(bin()
+        .args([
+            "synth",
+            "--preset",
+            "ho3d",
+            "--width",
+            "320",
+            "--height",
+            "240",
+            "--frames",
+            &frames.to_string(),
+            "--seed",
+            &seed.to_string(),
+            "--object",
+        ])
+        .arg(mesh)
+        .arg("--out")
+        .arg(&seq)
+        .output()
+        .unwrap());
+    seq
+}
+
+fn config(dir: &Path) -> PathBuf {
+    let p = dir.join("test.toml");
+    std::fs::write(&p, TEST_CONFIG).unwrap();
+    p
+}
+
+fn run(cfg: &Path, seq: &Path, out: &Path, extra: &[&str]) -> Output {
+    bin()
+        .args(["run", "--quiet", "--config"])
+        .arg(cfg)
+        .arg("--seq")
+        .arg(seq)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+/// `gsgtrack eval --json` of a prediction folder (ADD/ADD-S AUC up to 10 cm).
+fn eval(pred: &Path, seq: &Path, report: &Path) -> serde_json::Value {
+    let out = ok(bin()
+        .args(["eval", "--json", "--auc-max", "0.1", "--pred"])
+        .arg(pred)
+        .arg("--gt")
+        .arg(seq)
+        .arg("--out")
+        .arg(report)
+        .output()
+        .unwrap());
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn read_json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+fn frame_names(seq: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(seq.join("rgb"))
+        .unwrap()
+        .map(|e| {
+            e.unwrap()
+                .path()
+                .file_stem()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn tracks_better_than_standing_still_writes_everything_and_resumes_exactly() {
+    let dir = tmpdir("e2e");
+    let frames = 24;
+    let seq = synth(&dir, frames, 3);
+    let cfg = config(&dir);
+    let full = dir.join("full");
+    let out = ok(run(&cfg, &seq, &full, &[]));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("tracked {frames} frames")));
+
+    // The standing-still baseline: the first frame's true pose everywhere
+    // (what a tracker that never moves scores after the first-frame
+    // alignment of the evaluation).
+    let still = dir.join("still");
+    std::fs::create_dir_all(still.join("poses")).unwrap();
+    let names = frame_names(&seq);
+    for n in &names {
+        std::fs::copy(
+            seq.join("annotated_poses")
+                .join(format!("{}.txt", names[0])),
+            still.join("poses").join(format!("{n}.txt")),
+        )
+        .unwrap();
+    }
+    let ours = eval(&full, &seq, &dir.join("report"));
+    let base = eval(&still, &seq, &dir.join("report-still"));
+    let (a, b) = (
+        ours["adds_auc"].as_f64().unwrap(),
+        base["adds_auc"].as_f64().unwrap(),
+    );
+    eprintln!(
+        "ADD-S AUC@10cm: tracker {a:.1}, standing still {b:.1}; ADD {:.1} vs {:.1}",
+        ours["add_auc"], base["add_auc"]
+    );
+    assert!(
+        a > 60.0 && a > b + 20.0,
+        "tracker ADD-S AUC {a:.1}, standing still {b:.1}"
+    );
+    assert!(ours["add_auc"].as_f64().unwrap() > base["add_auc"].as_f64().unwrap() + 15.0);
+    assert!(
+        ours["psnr"].as_f64().unwrap() > 10.0 && ours["chamfer_cm"].as_f64().unwrap() < 5.0,
+        "{ours}"
+    );
+
+    // Every output.
+    assert_eq!(
+        std::fs::read_dir(full.join("poses")).unwrap().count(),
+        frames
+    );
+    assert_eq!(
+        std::fs::read_dir(full.join("renders")).unwrap().count(),
+        frames
+    );
+    for f in ["model.ply", "points.ply"] {
+        let b = std::fs::read(full.join(f)).unwrap();
+        assert!(
+            b.starts_with(b"ply\nformat binary_little_endian 1.0\n") && b.len() > 1000,
+            "{f}"
+        );
+    }
+    let tum = std::fs::read_to_string(full.join("trajectory_obj_from_cam.tum")).unwrap();
+    assert_eq!(tum.lines().filter(|l| !l.starts_with('#')).count(), frames);
+    let bop = std::fs::read_to_string(full.join("results_bop.csv")).unwrap();
+    assert_eq!(bop.lines().count(), frames + 1);
+    let runj = read_json(&full.join("run.json"));
+    assert_eq!(runj["per_frame"].as_array().unwrap().len(), frames);
+    assert_eq!(runj["per_frame"][0]["status"], "initialised");
+    assert!(
+        runj["keyframes"].as_u64().unwrap() >= 2,
+        "{}",
+        runj["keyframes"]
+    );
+    assert!(
+        runj["per_frame"][1]["tracking_iterations"]
+            .as_u64()
+            .unwrap()
+            >= 1
+    );
+    assert!(
+        !full.join("checkpoint.json").exists(),
+        "a finished run keeps no checkpoint"
+    );
+
+    // Stop after 10 frames, resume: the same bytes as the uninterrupted run.
+    let split = dir.join("split");
+    ok(run(&cfg, &seq, &split, &["--frames", "10"]));
+    assert!(split.join("checkpoint.json").is_file());
+    assert_eq!(std::fs::read_dir(split.join("poses")).unwrap().count(), 10);
+    ok(run(&cfg, &seq, &split, &["--resume"]));
+    assert!(!split.join("checkpoint.json").exists());
+    for n in &names {
+        let p = format!("poses/{n}.txt");
+        assert_eq!(
+            std::fs::read_to_string(full.join(&p)).unwrap(),
+            std::fs::read_to_string(split.join(&p)).unwrap(),
+            "{p} differs after --resume"
+        );
+    }
+    assert!(
+        std::fs::read(full.join("model.ply")).unwrap()
+            == std::fs::read(split.join("model.ply")).unwrap(),
+        "model.ply differs after --resume"
+    );
+    assert_eq!(read_json(&split.join("run.json"))["resumed_at"], 10);
+
+    // A checkpoint of another configuration is refused.
+    ok(run(&cfg, &seq, &split, &["--frames", "6"]));
+    let other = dir.join("other.toml");
+    std::fs::write(
+        &other,
+        TEST_CONFIG.replace("iterations = 40", "iterations = 41"),
+    )
+    .unwrap();
+    let out = run(&other, &seq, &split, &["--resume"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("another configuration"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn relocalises_after_the_mask_is_missing_for_ten_frames() {
+    let dir = tmpdir("reloc");
+    let frames = 26;
+    let seq = synth(&dir, frames, 5);
+    let names = frame_names(&seq);
+    let (w, h) = (320, 240);
+    for n in &names[12..22] {
+        write_gray8(
+            &seq.join("masks").join(format!("{n}.png")),
+            w,
+            h,
+            &vec![0u8; w * h],
+        )
+        .unwrap();
+    }
+    let out = dir.join("out");
+    ok(run(&config(&dir), &seq, &out, &[]));
+    let runj = read_json(&out.join("run.json"));
+    let status: Vec<String> = runj["per_frame"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["status"].as_str().unwrap().to_string())
+        .collect();
+    assert!(status[12..22].iter().all(|s| s == "lost"), "{status:?}");
+    assert_eq!(status[22], "relocalised", "{status:?}");
+    assert!(status[23..].iter().all(|s| s == "tracked"), "{status:?}");
+    assert_eq!(runj["lost"], 10);
+    // After recovery the pose is back near the truth (the object rotated
+    // some 30 degrees while it was not seen).
+    let m = eval(&out, &seq, &dir.join("report"));
+    let per = read_json(&dir.join("report/metrics.json"));
+    let per = per["per_frame"].as_array().unwrap();
+    for f in &per[22..] {
+        let r = f["rotation_error_deg"].as_f64().unwrap();
+        let t = f["translation_error_m"].as_f64().unwrap();
+        assert!(
+            r < 20.0 && t < 0.05,
+            "frame {}: {r:.1} deg, {:.1} cm after relocalisation ({m})",
+            f["frame"],
+            100.0 * t
+        );
+    }
+    let lost_err = per[21]["rotation_error_deg"].as_f64().unwrap();
+    let back = per[22]["rotation_error_deg"].as_f64().unwrap();
+    assert!(
+        back < 0.5 * lost_err,
+        "relocalised {back:.1} deg, the stale pose {lost_err:.1} deg"
+    );
+    eprintln!("rotation error: {lost_err:.1} deg while lost, {back:.1} deg relocalised");
+}
+
+fn stderr_of(out: &Output) -> String {
+    assert!(
+        !out.status.success(),
+        "expected a failure, got stdout {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn bad_inputs_give_clear_errors() {
+    let dir = tmpdir("bad");
+    let seq = synth(&dir, 3, 1);
+    let cfg = config(&dir);
+    let names = frame_names(&seq);
+    let copy = |tag: &str| -> PathBuf {
+        let d = dir.join(tag);
+        for sub in ["rgb", "masks", "depth", "annotated_poses"] {
+            std::fs::create_dir_all(d.join(sub)).unwrap();
+            for e in std::fs::read_dir(seq.join(sub)).unwrap() {
+                let p = e.unwrap().path();
+                std::fs::copy(&p, d.join(sub).join(p.file_name().unwrap())).unwrap();
+            }
+        }
+        std::fs::copy(seq.join("cam_K.txt"), d.join("cam_K.txt")).unwrap();
+        d
+    };
+
+    // Malformed configuration: the file and the key.
+    let bad_cfg = dir.join("bad.toml");
+    std::fs::write(&bad_cfg, "[tracking]\nlr = 1\n").unwrap();
+    let e = stderr_of(&run(&bad_cfg, &seq, &dir.join("o1"), &[]));
+    assert!(e.contains("bad.toml") && e.contains("lr"), "{e}");
+
+    // A missing mask file.
+    let s = copy("nomask");
+    std::fs::remove_file(s.join("masks").join(format!("{}.png", names[1]))).unwrap();
+    let e = stderr_of(&run(&cfg, &s, &dir.join("o2"), &[]));
+    assert!(
+        e.contains(&format!("masks/{}.png", names[1])) && e.contains("missing"),
+        "{e}"
+    );
+
+    // An empty mask on the first frame.
+    let s = copy("empty0");
+    write_gray8(
+        &s.join("masks").join(format!("{}.png", names[0])),
+        320,
+        240,
+        &vec![0u8; 320 * 240],
+    )
+    .unwrap();
+    let e = stderr_of(&run(&cfg, &s, &dir.join("o3"), &[]));
+    assert!(e.contains("first frame") && e.contains("mask"), "{e}");
+
+    // Frames of different sizes.
+    let s = copy("size");
+    write_gray8(
+        &s.join("rgb").join(format!("{}.png", names[2])),
+        80,
+        60,
+        &vec![100u8; 80 * 60],
+    )
+    .unwrap();
+    let e = stderr_of(&run(&cfg, &s, &dir.join("o4"), &[]));
+    assert!(
+        e.contains(&format!("rgb/{}.png", names[2])) && e.contains("320"),
+        "{e}"
+    );
+
+    // Malformed intrinsics.
+    let s = copy("camk");
+    std::fs::write(s.join("cam_K.txt"), "614 0 319.5\n0 614\n0 0 1\n").unwrap();
+    let e = stderr_of(&run(&cfg, &s, &dir.join("o5"), &[]));
+    assert!(e.contains("cam_K.txt"), "{e}");
+
+    // No frames at all, an unknown prior, a missing prior folder.
+    let s = dir.join("norgb");
+    std::fs::create_dir_all(s.join("rgb")).unwrap();
+    std::fs::copy(seq.join("cam_K.txt"), s.join("cam_K.txt")).unwrap();
+    let e = stderr_of(&run(&cfg, &s, &dir.join("o6"), &[]));
+    assert!(e.contains("no .png frames"), "{e}");
+    let e = stderr_of(&run(&cfg, &seq, &dir.join("o7"), &["--prior", "dust3r"]));
+    assert!(e.contains("--prior") && e.contains("dust3r"), "{e}");
+    let e = stderr_of(&run(
+        &cfg,
+        &seq,
+        &dir.join("o8"),
+        &["--prior", "file:/nonexistent/pairs"],
+    ));
+    assert!(
+        e.contains("/nonexistent/pairs") && e.contains("does not exist"),
+        "{e}"
+    );
+    // A prior folder without the pair the tracker asks for.
+    let empty = dir.join("pairs");
+    std::fs::create_dir_all(&empty).unwrap();
+    let e = stderr_of(&run(
+        &cfg,
+        &seq,
+        &dir.join("o9"),
+        &["--prior", &format!("file:{}", empty.display())],
+    ));
+    assert!(
+        e.contains("000000_000000.npz") && e.contains("dust3r_pairs.py"),
+        "{e}"
+    );
+}

@@ -1,0 +1,125 @@
+//! Input frames and their working-size crops.
+
+use gsgtrack_graph::structure::Pinhole;
+use serde::{Deserialize, Serialize};
+
+use crate::TrackError;
+use crate::crop::Crop;
+
+/// One input frame at full resolution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Index in the sequence (0-based, consecutive).
+    pub index: usize,
+    /// Image width.
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+    /// Interleaved RGB in `[0, 1]`.
+    pub rgb: Vec<f32>,
+    /// Object mask (visible part).
+    pub mask: Vec<bool>,
+    /// Intrinsics, continuous pixel coordinates.
+    pub intrinsics: Pinhole,
+    /// Depth in metres (0 = none), only used as the scale source of the
+    /// first frame when configured so.
+    pub depth: Option<Vec<f32>>,
+}
+
+impl Frame {
+    /// Checks sizes and values.
+    pub fn validate(&self) -> Result<(), TrackError> {
+        let n = self.width * self.height;
+        let bad = |m: String| TrackError::Input(format!("frame {}: {m}", self.index));
+        if n == 0 {
+            return Err(bad("empty image".into()));
+        }
+        if self.rgb.len() != 3 * n {
+            return Err(bad(format!(
+                "RGB has {} values for {}x{} pixels",
+                self.rgb.len(),
+                self.width,
+                self.height
+            )));
+        }
+        if self.mask.len() != n {
+            return Err(bad(format!(
+                "mask has {} pixels, the image {}x{}",
+                self.mask.len(),
+                self.width,
+                self.height
+            )));
+        }
+        if let Some(d) = &self.depth
+            && d.len() != n
+        {
+            return Err(bad(format!(
+                "depth has {} pixels, the image {}x{}",
+                d.len(),
+                self.width,
+                self.height
+            )));
+        }
+        if !self.rgb.iter().all(|v| v.is_finite()) {
+            return Err(bad("RGB holds NaN or infinite values".into()));
+        }
+        self.intrinsics.validate().map_err(bad)
+    }
+
+    /// Whether the mask is empty (the object is not visible).
+    pub fn mask_is_empty(&self) -> bool {
+        !self.mask.iter().any(|&m| m)
+    }
+}
+
+/// A frame cropped around its mask and scaled to the working size.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct View {
+    /// Frame index.
+    pub frame: usize,
+    /// The crop transform.
+    pub crop: Crop,
+    /// Intrinsics of the crop.
+    pub intrinsics: Pinhole,
+    /// RGB of the crop.
+    pub rgb: Vec<f32>,
+    /// Mask of the crop.
+    pub mask: Vec<bool>,
+}
+
+impl View {
+    /// Crops `frame`; `None` if its mask is empty.
+    pub fn of(frame: &Frame, size: [usize; 2], margin: f64) -> Option<Self> {
+        let crop = Crop::around_mask(&frame.mask, frame.width, frame.height, size, margin)?;
+        Some(Self {
+            frame: frame.index,
+            intrinsics: crop.intrinsics(&frame.intrinsics),
+            rgb: crop.resample_bilinear(&frame.rgb, frame.width, frame.height, 3),
+            mask: crop.resample_nearest(&frame.mask, frame.width, frame.height, false),
+            crop,
+        })
+    }
+
+    /// Working width.
+    pub fn width(&self) -> usize {
+        self.crop.width
+    }
+
+    /// Working height.
+    pub fn height(&self) -> usize {
+        self.crop.height
+    }
+
+    /// Pixels.
+    pub fn pixels(&self) -> usize {
+        self.crop.width * self.crop.height
+    }
+
+    /// Grey level (mean of the channels) of each pixel.
+    pub fn grey(&self) -> Vec<f32> {
+        self.rgb
+            .chunks_exact(3)
+            .map(|c| (c[0] + c[1] + c[2]) / 3.0)
+            .collect()
+    }
+}

@@ -1,0 +1,85 @@
+//! Pair priors (DESIGN.md step 2): a generalized stereo network's dense
+//! pointmaps for an image pair, behind the [`PairPrior`] trait.
+//!
+//! DUSt3R's official weights cannot be downloaded here, so two priors are
+//! provided: [`SimulatedPrior`] (for synthetic sequences, from their ground
+//! truth, with DUSt3R-like noise and failures) and [`FilePrior`] (pairs
+//! computed offline by `scripts/dust3r_pairs.py` with the real model).
+
+mod file;
+mod simulated;
+
+use serde::{Deserialize, Serialize};
+
+pub use file::{FilePrior, read_npz};
+pub use simulated::{
+    GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior, SimulatedProfile,
+};
+
+use crate::TrackError;
+use crate::frame::View;
+
+/// A pair prediction: one point per pixel of each view, both in the frame
+/// of view `u`'s camera up to an unknown scale, with confidences (>= 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PairPrediction {
+    /// Points of view `u`'s pixels.
+    pub points_u: Vec<[f32; 3]>,
+    /// Points of view `v`'s pixels, in `u`'s frame.
+    pub points_v: Vec<[f32; 3]>,
+    /// Confidence per pixel of `u`.
+    pub confidence_u: Vec<f32>,
+    /// Confidence per pixel of `v`.
+    pub confidence_v: Vec<f32>,
+}
+
+impl PairPrediction {
+    /// Checks the sizes against the views and that everything is finite.
+    pub fn validate(&self, u: &View, v: &View) -> Result<(), TrackError> {
+        let (nu, nv) = (u.pixels(), v.pixels());
+        if self.points_u.len() != nu
+            || self.confidence_u.len() != nu
+            || self.points_v.len() != nv
+            || self.confidence_v.len() != nv
+        {
+            return Err(TrackError::Prior(format!(
+                "pair ({}, {}): prediction sizes {} / {} / {} / {} do not match the views' {nu} and {nv} pixels",
+                u.frame,
+                v.frame,
+                self.points_u.len(),
+                self.confidence_u.len(),
+                self.points_v.len(),
+                self.confidence_v.len()
+            )));
+        }
+        let finite = self
+            .points_u
+            .iter()
+            .chain(&self.points_v)
+            .flatten()
+            .all(|x| x.is_finite())
+            && self
+                .confidence_u
+                .iter()
+                .chain(&self.confidence_v)
+                .all(|c| c.is_finite());
+        if !finite {
+            return Err(TrackError::Prior(format!(
+                "pair ({}, {}): the prediction holds NaN or infinite values",
+                u.frame, v.frame
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A generalized stereo network: pointmaps of both views in `u`'s camera
+/// frame (up to scale) with confidences. `u == v` is the single-image use
+/// (DUSt3R on the pair `(F0, F0)`).
+pub trait PairPrior: Send {
+    /// A name for logs and `run.json`.
+    fn name(&self) -> String;
+    /// Predicts the pair. Must depend only on the two views (not on call
+    /// order), so that a resumed run repeats an uninterrupted one.
+    fn infer(&mut self, u: &View, v: &View) -> Result<PairPrediction, TrackError>;
+}

@@ -1,0 +1,142 @@
+//! The TOML configuration: the shipped files hold every hyper-parameter
+//! (no key left to a hidden default), `configs/gsgtrack.toml` is exactly
+//! `TrackerConfig::default()`, unknown keys and impossible values are
+//! errors naming the field, and every ablation file parses.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use gsgtrack_track::TrackerConfig;
+
+fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+/// Every dotted key path of a TOML value (array-of-table entries by index).
+fn keys(v: &toml::Value, prefix: &str, out: &mut BTreeSet<String>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, x) in t {
+                keys(x, &format!("{prefix}{k}."), out);
+            }
+        }
+        toml::Value::Array(a) if a.iter().all(toml::Value::is_table) && !a.is_empty() => {
+            for (i, x) in a.iter().enumerate() {
+                keys(x, &format!("{prefix}{i}."), out);
+            }
+        }
+        _ => {
+            out.insert(prefix.trim_end_matches('.').to_string());
+        }
+    }
+}
+
+#[test]
+fn shipped_config_is_the_default_and_lists_every_parameter() {
+    let path = configs().join("gsgtrack.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let cfg = TrackerConfig::load(&path).unwrap();
+    assert_eq!(
+        cfg,
+        TrackerConfig::default(),
+        "configs/gsgtrack.toml must equal TrackerConfig::default()"
+    );
+    let mut in_file = BTreeSet::new();
+    keys(
+        &toml::from_str::<toml::Value>(&text).unwrap(),
+        "",
+        &mut in_file,
+    );
+    let mut all = BTreeSet::new();
+    keys(
+        &toml::Value::try_from(TrackerConfig::default()).unwrap(),
+        "",
+        &mut all,
+    );
+    let missing: Vec<_> = all.difference(&in_file).collect();
+    assert!(
+        missing.is_empty(),
+        "configs/gsgtrack.toml does not list {missing:?}"
+    );
+    // A serialised configuration reads back to itself.
+    let again: TrackerConfig = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
+    assert_eq!(again, cfg);
+}
+
+#[test]
+fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
+    let demo = TrackerConfig::load(&configs().join("demo.toml")).unwrap();
+    assert!(demo.crop.size[0] <= TrackerConfig::default().crop.size[0]);
+    let dir = configs().join("ablations");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let c = TrackerConfig::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert_ne!(
+                c,
+                TrackerConfig::default(),
+                "{} changes nothing",
+                p.display()
+            );
+            n += 1;
+        }
+    }
+    assert!(
+        n >= 5,
+        "expected the paper's five ablations in {}, found {n}",
+        dir.display()
+    );
+    let g = TrackerConfig::load(&dir.join("no_graph.toml")).unwrap();
+    assert!(!g.graph.enabled);
+    let s = TrackerConfig::load(&dir.join("silhouette.toml")).unwrap();
+    assert!(s.tracking.silhouette && s.graph.enabled);
+}
+
+#[test]
+fn unknown_keys_and_bad_values_are_errors_naming_the_field() {
+    let err = TrackerConfig::from_toml("[tracking]\niteratons = 5\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("x.toml") && err.contains("iteratons"), "{err}");
+    let err = TrackerConfig::from_toml("sede = 1\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("sede"), "{err}");
+    let err = TrackerConfig::from_toml("[crop]\nsize = [8, 8]\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("crop.size"), "{err}");
+    let err = TrackerConfig::from_toml("[tracking]\nlr_translation = -1.0\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("tracking.lr_translation"), "{err}");
+    let err = TrackerConfig::from_toml(
+        "[prior.simulated]\ngarbage_rate = 0.8\nflip_rate = 0.5\n",
+        "x.toml",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("prior.simulated") && err.contains("garbage_rate"),
+        "{err}"
+    );
+    let err = TrackerConfig::from_toml("[[graph.pruners.pruners]]\nkind = \"magic\"\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("magic"), "{err}");
+    let err = TrackerConfig::from_toml("[tracking\n", "x.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("x.toml"), "{err}");
+    let err = TrackerConfig::load(Path::new("/nonexistent/c.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("/nonexistent/c.toml"), "{err}");
+    // A partial file takes the defaults for the rest.
+    let c = TrackerConfig::from_toml("[tracking]\nsilhouette = false\n", "x.toml").unwrap();
+    assert!(!c.tracking.silhouette);
+    assert_eq!(c.mapping, TrackerConfig::default().mapping);
+}
