@@ -25,6 +25,10 @@ pub enum BenchCommand {
     /// Time PnP-RANSAC on a 5000-match oracle case, against OpenCV's
     /// solvePnPRansac through Python when available.
     Pnp(crate::bench_geometry::PnpArgs),
+    /// Track full-length synthetic ho3d sequences of the shipped objects
+    /// with the simulated prior: ADD-S / ADD AUC, PSNR, SSIM, Chamfer and
+    /// frames per second, against a standing-still baseline.
+    Track(crate::bench_track::TrackArgs),
 }
 
 /// Options of `bench render`.
@@ -49,6 +53,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Render(a) => render(a),
         BenchCommand::Structure(a) => crate::bench_geometry::structure(a),
         BenchCommand::Pnp(a) => crate::bench_geometry::pnp(a),
+        BenchCommand::Track(a) => crate::bench_track::track(a),
     }
 }
 

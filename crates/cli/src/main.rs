@@ -4,6 +4,7 @@
 
 mod bench;
 mod bench_geometry;
+mod bench_track;
 mod demo;
 mod eval;
 mod run;

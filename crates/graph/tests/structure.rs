@@ -287,3 +287,22 @@ fn schur_and_plain_sparse_solves_agree() {
     );
     assert!((ra.final_error - rb.final_error).abs() < 1e-8 * ra.final_error);
 }
+
+#[test]
+fn weighted_median_takes_the_half_weight_point() {
+    use gsgtrack_graph::structure::weighted_median;
+    assert_eq!(weighted_median(&mut []), None);
+    // Unsorted input; the weight of 3.0 dominates.
+    let mut v = [(5.0, 1.0), (3.0, 10.0), (1.0, 1.0), (4.0, 1.0)];
+    assert_eq!(weighted_median(&mut v), Some(3.0));
+    assert_eq!(v.map(|p| p.0), [1.0, 3.0, 4.0, 5.0]);
+    // Equal weights: the lower median; zero weights: the plain median.
+    assert_eq!(
+        weighted_median(&mut [(2.0, 1.0), (1.0, 1.0), (3.0, 1.0), (4.0, 1.0)]),
+        Some(2.0)
+    );
+    assert_eq!(
+        weighted_median(&mut [(2.0, 0.0), (1.0, 0.0), (3.0, 0.0)]),
+        Some(2.0)
+    );
+}

@@ -93,10 +93,20 @@ pub struct TrackingConfig {
     pub silhouette: bool,
     /// Its weight against the L1 photometric loss (ours).
     pub silhouette_weight: f64,
-    /// Photometric loss inside the mask only (ours): the rendered object
-    /// outside the visible mask is then judged by the silhouette term
-    /// alone, which keeps an occluder's hole from dragging the pose.
+    /// Photometric loss inside the mask only (ours; default off). Outside
+    /// the visible mask may be an occluder, where a black target drags the
+    /// pose; but the whole-crop loss is what keeps the translation from
+    /// drifting (README "Tracker": with this and
+    /// `mapping.photometric_in_mask` on, the 60-frame demo scores ADD-S /
+    /// ADD AUC 84.9 / 76.5 instead of 96.8 / 93.1, with a better model).
     pub photometric_in_mask: bool,
+    /// Leave out of the whole-crop photometric loss the pixels outside the
+    /// mask but inside its convex hull (ours; default on): there the object
+    /// is most likely hidden by an occluder (fingers across it), and a black
+    /// target pushes the object away from the hand, i.e. the depth drifts.
+    /// On the 100-frame `ho3d` mustard bottle: ADD-S / ADD AUC 92.8 / 85.4
+    /// with it, 28.4 / 23.2 without (the depth ran off by 70 cm).
+    pub ignore_occluded: bool,
 }
 
 impl Default for TrackingConfig {
@@ -111,6 +121,7 @@ impl Default for TrackingConfig {
             silhouette: false,
             silhouette_weight: 0.05,
             photometric_in_mask: false,
+            ignore_occluded: true,
         }
     }
 }
@@ -231,6 +242,20 @@ pub struct MappingConfig {
     /// New Gaussians projecting outside the mask of at least this many
     /// reference frames are pruned after the refinement (ours: 2).
     pub prune_outside_views: usize,
+    /// Keyframe refinement's L1 photometric loss inside the mask only
+    /// (ours; default off). Outside the visible mask is background *or an
+    /// occluder*: a black target there teaches the model that the part of
+    /// the object under the hand is empty, and every keyframe erases some
+    /// more of it (the reason the default model's PSNR at the true views
+    /// is low). On alone, the floaters it no longer removes drag the
+    /// whole-crop tracking away; with `tracking.photometric_in_mask` it
+    /// gives the better model and rotation but worse translation (see
+    /// `TrackingConfig::photometric_in_mask`).
+    pub photometric_in_mask: bool,
+    /// The same hull-gap rule as `tracking.ignore_occluded`, for the
+    /// keyframe refinement (ours; default off: on the 100-frame mustard
+    /// bottle its first 40 frames' rotation error grew faster with it).
+    pub ignore_occluded: bool,
     /// Density-control thresholds (3DGS's defaults; the paper's "size
     /// threshold 3" is not specific enough to map onto them, so 3DGS's
     /// screen-radius limit of 20 pixels is kept), with a model-size cap of
@@ -249,6 +274,8 @@ impl Default for MappingConfig {
             refine_pose: true,
             insert_gaussians: 800,
             prune_outside_views: 2,
+            photometric_in_mask: false,
+            ignore_occluded: false,
             density: DensityParams {
                 max_gaussians: Some(8000),
                 ..DensityParams::default()

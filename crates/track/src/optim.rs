@@ -42,6 +42,84 @@ pub fn masked_target(view: &View) -> Vec<f32> {
         .collect()
 }
 
+/// Pixels outside the mask but inside its convex hull: where an occluder
+/// (a hand across the object) most likely hides the object, rather than
+/// background. Convex hull of the mask pixels' corners (monotone chain),
+/// tested at pixel centres.
+pub fn hull_gaps(mask: &[bool], width: usize, height: usize) -> Vec<bool> {
+    let mut pts: Vec<(f64, f64)> = Vec::new();
+    for y in 0..height {
+        // The row's extreme mask pixels suffice for the hull.
+        let row = &mask[y * width..(y + 1) * width];
+        if let (Some(x0), Some(x1)) = (row.iter().position(|&m| m), row.iter().rposition(|&m| m)) {
+            for x in [x0, x1 + 1] {
+                pts.push((x as f64, y as f64));
+                pts.push((x as f64, (y + 1) as f64));
+            }
+        }
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    pts.dedup();
+    if pts.len() < 3 {
+        return vec![false; mask.len()];
+    }
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    // Andrew's monotone chain: lower hull left to right, upper right to left.
+    let mut hull: Vec<(f64, f64)> = Vec::with_capacity(2 * pts.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let ordered: Vec<(f64, f64)> = if pass == 0 {
+            pts.clone()
+        } else {
+            pts.iter().rev().copied().collect()
+        };
+        for p in ordered {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    let n = hull.len();
+    (0..mask.len())
+        .map(|i| {
+            if mask[i] || n < 3 {
+                return false;
+            }
+            let c = ((i % width) as f64 + 0.5, (i / width) as f64 + 0.5);
+            (0..n).all(|k| cross(hull[k], hull[(k + 1) % n], c) >= 0.0)
+        })
+        .collect()
+}
+
+/// Per-pixel weights of the photometric loss: the mask when `in_mask`;
+/// otherwise 1 everywhere except 0 in the mask's hull gaps when
+/// `ignore_occluded` (see [`hull_gaps`]); `None`: uniform.
+pub fn photometric_weights(view: &View, in_mask: bool, ignore_occluded: bool) -> Option<Vec<f32>> {
+    if in_mask {
+        return Some(
+            view.mask
+                .iter()
+                .map(|&m| if m { 1.0 } else { 0.0 })
+                .collect(),
+        );
+    }
+    if !ignore_occluded {
+        return None;
+    }
+    Some(
+        hull_gaps(&view.mask, view.width(), view.height())
+            .iter()
+            .map(|&g| if g { 0.0 } else { 1.0 })
+            .collect(),
+    )
+}
+
 /// Adam on a pose tangent, rotating about the object centre: with `c` the
 /// object origin in the camera frame, the left perturbation is
 /// `xi = Ad(translation c) xi_c`, which decouples rotation from
@@ -130,11 +208,7 @@ pub fn track_pose<R: Renderer>(
 ) -> Result<TrackOutcome, TrackError> {
     let settings = RenderSettings::default();
     let target = masked_target(view);
-    let weights: Vec<f32> = view
-        .mask
-        .iter()
-        .map(|&m| if m { 1.0 } else { 0.0 })
-        .collect();
+    let weights = photometric_weights(view, cfg.photometric_in_mask, cfg.ignore_occluded);
     let maps = if cfg.silhouette {
         Some(SilhouetteMaps::new(
             &view.mask,
@@ -152,11 +226,7 @@ pub fn track_pose<R: Renderer>(
     for it in 0..cfg.iterations {
         let cam = camera(view, &pose)?;
         let out = r.render(model, &cam, &settings)?;
-        let (l1, g_rgb) = loss::l1_rgb(
-            &out.rgb,
-            &target,
-            cfg.photometric_in_mask.then_some(&weights[..]),
-        )?;
+        let (l1, g_rgb) = loss::l1_rgb(&out.rgb, &target, weights.as_deref())?;
         let mut total = l1;
         let g_alpha = match &maps {
             Some(m) => {
@@ -209,162 +279,6 @@ pub fn track_pose<R: Renderer>(
     })
 }
 
-/// The tracking objective at `pose`: L1 on the masked image (inside the
-/// mask only if so configured) plus the weighted silhouette loss, and its
-/// gradients with respect to the images.
-struct Objective<'a> {
-    view: &'a View,
-    target: Vec<f32>,
-    weights: Vec<f32>,
-    maps: Option<SilhouetteMaps>,
-    cfg: &'a TrackingConfig,
-}
-
-impl Objective<'_> {
-    fn eval<R: Renderer>(
-        &self,
-        r: &mut R,
-        model: &GaussianModel,
-        pose: &SE3<f64>,
-        want_grad: bool,
-    ) -> Result<(f64, Option<[f64; 6]>, RenderOutput), TrackError> {
-        let settings = RenderSettings::default();
-        let cam = camera(self.view, pose)?;
-        let out = r.render(model, &cam, &settings)?;
-        let (l1, g_rgb) = loss::l1_rgb(
-            &out.rgb,
-            &self.target,
-            self.cfg.photometric_in_mask.then_some(&self.weights[..]),
-        )?;
-        let mut total = l1;
-        let mut g_alpha = None;
-        if let Some(m) = &self.maps {
-            let (ls, g) = loss::silhouette(&out.alpha, m)?;
-            total += self.cfg.silhouette_weight * ls;
-            g_alpha = Some(
-                g.iter()
-                    .map(|x| x * self.cfg.silhouette_weight as f32)
-                    .collect::<Vec<f32>>(),
-            );
-        }
-        let grad = if want_grad {
-            Some(
-                r.backward(
-                    model,
-                    &cam,
-                    &settings,
-                    &OutputGrads {
-                        rgb: Some(&g_rgb),
-                        alpha: g_alpha.as_deref(),
-                        depth: None,
-                    },
-                )?
-                .pose,
-            )
-        } else {
-            None
-        };
-        Ok((total, grad, out))
-    }
-}
-
-/// Pose-only tracking by preconditioned gradient descent with a
-/// backtracking line search: coordinates `(t, r theta)` (translation, and
-/// rotation about the object centre times the object radius `radius`, so
-/// both move surface points by comparable amounts); each step is accepted
-/// only if the loss decreases, else halved; stops when the accepted step
-/// moves surface points by less than `stop_update_norm` metres.
-pub fn track_pose_line_search<R: Renderer>(
-    r: &mut R,
-    model: &GaussianModel,
-    view: &View,
-    start: &SE3<f64>,
-    cfg: &TrackingConfig,
-    radius: f64,
-) -> Result<TrackOutcome, TrackError> {
-    let obj = Objective {
-        view,
-        target: masked_target(view),
-        weights: view
-            .mask
-            .iter()
-            .map(|&m| if m { 1.0 } else { 0.0 })
-            .collect(),
-        maps: if cfg.silhouette {
-            Some(SilhouetteMaps::new(
-                &view.mask,
-                view.width(),
-                view.height(),
-            )?)
-        } else {
-            None
-        },
-        cfg,
-    };
-    let radius = radius.max(1e-3);
-    let mut pose = *start;
-    let (mut f, g, _) = obj.eval(r, model, &pose, true)?;
-    let mut g = g.unwrap_or([0.0; 6]);
-    let mut step_len = cfg.lr_translation; // metres of surface motion
-    let mut iterations = 0;
-    let mut evals = 1;
-    while iterations < cfg.iterations && evals < 3 * cfg.iterations {
-        iterations += 1;
-        let c = *pose.translation();
-        let gl = Vector6::from_column_slice(&g);
-        let (g_rho, g_phi) = (
-            gl.fixed_rows::<3>(0).into_owned(),
-            gl.fixed_rows::<3>(3).into_owned(),
-        );
-        // Gradient in (t, r theta) coordinates about the object centre.
-        let g_c_phi = g_phi - c.cross(&g_rho);
-        let gu = Vector6::new(
-            g_rho.x,
-            g_rho.y,
-            g_rho.z,
-            g_c_phi.x / radius,
-            g_c_phi.y / radius,
-            g_c_phi.z / radius,
-        );
-        let norm = gu.norm();
-        if norm < 1e-300 {
-            break;
-        }
-        let mut accepted = false;
-        for _ in 0..6 {
-            let du = -gu * (step_len / norm);
-            let (s_t, s_phi) = (
-                du.fixed_rows::<3>(0).into_owned(),
-                du.fixed_rows::<3>(3).into_owned() / radius,
-            );
-            let rho: Vector3<f64> = s_t - c.cross(&s_phi);
-            let left = Vector6::new(rho.x, rho.y, rho.z, s_phi.x, s_phi.y, s_phi.z);
-            let cand = SE3::exp(&left) * pose;
-            let (fc, gc, _) = obj.eval(r, model, &cand, true)?;
-            evals += 1;
-            if fc < f {
-                pose = cand;
-                f = fc;
-                g = gc.unwrap_or([0.0; 6]);
-                accepted = true;
-                break;
-            }
-            step_len *= 0.5;
-        }
-        if !accepted || step_len < cfg.stop_update_norm {
-            break;
-        }
-        step_len *= 1.5;
-    }
-    let out = r.render(model, &camera(view, &pose)?, &RenderSettings::default())?;
-    Ok(TrackOutcome {
-        pose,
-        iterations,
-        loss: f,
-        iou: silhouette_iou(&out.alpha, &view.mask),
-    })
-}
-
 /// One view of a refinement: the crop, its masked target, a depth target
 /// with confidences (0 depth: none), and its pose.
 pub struct MapView<'a> {
@@ -394,6 +308,12 @@ pub struct RefineSettings<'a> {
     pub refine_pose: bool,
     /// Pose learning rates `(translation, rotation)`.
     pub pose_lr: (f64, f64),
+    /// L1 photometric loss inside the masks only (else over the whole crop
+    /// against the masked image, black outside).
+    pub photometric_in_mask: bool,
+    /// Leave the masks' hull gaps (likely occluders) out of the whole-crop
+    /// loss (see [`hull_gaps`]).
+    pub ignore_occluded: bool,
 }
 
 /// Joint refinement: the views take turns (view 0, the current keyframe,
@@ -414,6 +334,10 @@ pub fn refine<R: Renderer>(
 ) -> Result<(f64, SE3<f64>), TrackError> {
     let settings = RenderSettings::default();
     let targets: Vec<Vec<f32>> = views.iter().map(|v| masked_target(v.view)).collect();
+    let weights: Vec<Option<Vec<f32>>> = views
+        .iter()
+        .map(|v| photometric_weights(v.view, s.photometric_in_mask, s.ignore_occluded))
+        .collect();
     let masks: Vec<Vec<f32>> = views
         .iter()
         .map(|v| {
@@ -440,7 +364,7 @@ pub fn refine<R: Renderer>(
         let pose = if k == 0 { pose0 } else { v.pose };
         let cam = camera(v.view, &pose)?;
         let out = r.render(model, &cam, &settings)?;
-        let (l1, g_rgb) = loss::l1_rgb(&out.rgb, &targets[k], None)?;
+        let (l1, g_rgb) = loss::l1_rgb(&out.rgb, &targets[k], weights[k].as_deref())?;
         let mut total = l1;
         let g_depth = if s.depth_weight > 0.0 && v.depth.iter().any(|&d| d > 0.0) {
             match loss::depth_l1(&out.depth, v.depth, v.confidence, Some(&masks[k])) {

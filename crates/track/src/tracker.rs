@@ -475,6 +475,8 @@ impl<R: Renderer> Tracker<R> {
             depth_weight: self.cfg.init.depth_weight,
             refine_pose: false,
             pose_lr: (0.0, 0.0),
+            photometric_in_mask: false,
+            ignore_occluded: false,
         };
         let views = [MapView {
             view: &view,
@@ -871,6 +873,8 @@ impl<R: Renderer> Tracker<R> {
                 self.cfg.tracking.lr_translation * 0.2,
                 self.cfg.tracking.lr_rotation * 0.2,
             ),
+            photometric_in_mask: m.photometric_in_mask,
+            ignore_occluded: m.ignore_occluded,
         };
         let window: Vec<Keyframe> = self
             .keyframes
@@ -1003,17 +1007,9 @@ impl<R: Renderer> Tracker<R> {
             if ratios.len() < 3 {
                 continue;
             }
-            ratios.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let half = 0.5 * ratios.iter().map(|r| r.1).sum::<f64>();
-            let mut acc = 0.0;
-            let mut scale = ratios[ratios.len() / 2].0;
-            for (r, w) in &ratios {
-                acc += w;
-                if acc >= half {
-                    scale = *r;
-                    break;
-                }
-            }
+            let Some(scale) = gsgtrack_graph::structure::weighted_median(&mut ratios) else {
+                continue;
+            };
             let Ok(s) =
                 gsgtrack_lie::Sim3::new(*obj_from_kf.rotation(), *obj_from_kf.translation(), scale)
             else {

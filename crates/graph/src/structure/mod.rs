@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 pub use camera::Pinhole;
 pub use optimize::{
     GeometricParams, GeometricReport, GeometricSolver, PixelFactor, align_edge,
-    align_edge_to_source, optimize_current,
+    align_edge_to_source, optimize_current, weighted_median,
 };
 
 /// Why a structure-graph operation was refused.

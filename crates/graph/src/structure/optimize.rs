@@ -569,18 +569,27 @@ pub fn align_edge_to_source(
             ratios.len()
         )));
     }
-    ratios.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let total: f64 = ratios.iter().map(|r| r.1).sum();
-    let mut acc = 0.0;
-    let mut scale = ratios[ratios.len() / 2].0;
-    for (r, w) in &ratios {
-        acc += w;
-        if acc >= 0.5 * total {
-            scale = *r;
-            break;
-        }
-    }
+    let scale = weighted_median(&mut ratios).unwrap_or(1.0);
     let obj_from_cam = n.cam_from_obj.inverse();
     Sim3::new(*obj_from_cam.rotation(), *obj_from_cam.translation(), scale)
         .map_err(|err| StructureError::Invalid(format!("edge {u} -> {v}: {err}")))
+}
+
+/// The weighted median of `(value, weight)` pairs: the smallest value at
+/// which the cumulative weight reaches half the total (sorts the slice by
+/// value; `None` if empty; the plain median if every weight is 0).
+pub fn weighted_median(pairs: &mut [(f64, f64)]) -> Option<f64> {
+    if pairs.is_empty() {
+        return None;
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let half = 0.5 * pairs.iter().map(|p| p.1).sum::<f64>();
+    let mut acc = 0.0;
+    for (v, w) in pairs.iter() {
+        acc += w;
+        if half > 0.0 && acc >= half {
+            return Some(*v);
+        }
+    }
+    Some(pairs[pairs.len() / 2].0)
 }

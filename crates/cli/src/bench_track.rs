@@ -1,0 +1,158 @@
+//! `gsgtrack bench track`: the tracker on full-length synthetic `ho3d`
+//! sequences of the shipped objects, with accuracy, reconstruction and
+//! speed, against a standing-still baseline evaluated in the same run.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use gsgtrack_eval::io::Sequence;
+use gsgtrack_eval::report::{EvalOptions, Prediction, evaluate, model_from_mesh};
+use gsgtrack_eval::synth::mesh::Mesh;
+use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
+use gsgtrack_track::TrackerConfig;
+
+/// Options of `bench track`.
+#[derive(clap::Args, Debug)]
+pub struct TrackArgs {
+    /// Tracker configuration (default: the built-in defaults, which equal
+    /// configs/gsgtrack.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Frames per sequence.
+    #[arg(long, default_value_t = 100)]
+    frames: usize,
+    /// Objects (shipped glTF names in assets/ycb, or paths).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "006_mustard_bottle_textured.gltf,010_potted_meat_can_textured.gltf"
+    )]
+    objects: Vec<String>,
+    /// Sequence seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Work folder (sequences and tracker outputs are kept there).
+    #[arg(long, default_value = "gsgtrack-bench-track")]
+    out: PathBuf,
+}
+
+/// One object's figures.
+struct Row {
+    name: String,
+    frames: usize,
+    adds: f64,
+    add: f64,
+    rot: f64,
+    psnr: Option<f64>,
+    ssim: Option<f64>,
+    chamfer: Option<f64>,
+    fps: f64,
+    still_adds: f64,
+    still_add: f64,
+}
+
+pub fn track(a: TrackArgs) -> Result<()> {
+    let cfg = match &a.config {
+        Some(p) => TrackerConfig::load(p)?,
+        None => TrackerConfig::default(),
+    };
+    let mut rows = Vec::new();
+    for obj in &a.objects {
+        let path = if PathBuf::from(obj).is_file() {
+            PathBuf::from(obj)
+        } else {
+            crate::demo::asset(obj)
+        };
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let dir = a.out.join(&name);
+        let seq_dir = dir.join("sequence");
+        eprintln!(
+            "bench track: synthesising {} ho3d frames of {name} (640 x 480) ...",
+            a.frames
+        );
+        let mesh =
+            Mesh::read_gltf(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        Synthesizer::new(&mesh, SynthParams::new(Preset::Ho3d, a.frames, a.seed))?.write(
+            &seq_dir,
+            &name,
+            |_, _| {},
+        )?;
+        let t0 = Instant::now();
+        let s = crate::run::track_sequence(
+            &cfg,
+            &seq_dir,
+            &dir.join("track"),
+            "simulated",
+            false,
+            None,
+            true,
+        )?;
+        eprintln!(
+            "bench track: {name}: {} frames in {:.0} s",
+            s.frames,
+            t0.elapsed().as_secs_f64()
+        );
+        let gt = Sequence::open(&seq_dir)?;
+        let model = model_from_mesh(&mesh, 50_000);
+        let opts = EvalOptions::default();
+        let e = evaluate(
+            &gt,
+            &Prediction::open(dir.join("track"), &gt.frames)?,
+            &model,
+            &opts,
+        )?;
+        // The peer: the first frame's pose held for the whole sequence.
+        let still = dir.join("standing-still");
+        std::fs::create_dir_all(still.join("poses"))?;
+        let first = gt
+            .pose(0)?
+            .context("the synthetic sequence has no pose for frame 0")?;
+        for f in &gt.frames {
+            gsgtrack_eval::io::write_pose(&still.join("poses").join(format!("{f}.txt")), &first)?;
+        }
+        let b = evaluate(&gt, &Prediction::open(&still, &gt.frames)?, &model, &opts)?;
+        let m = &e.summary;
+        rows.push(Row {
+            name,
+            frames: s.frames,
+            adds: m.adds_auc,
+            add: m.add_auc,
+            rot: m.mean_rotation_error_deg,
+            psnr: m.psnr,
+            ssim: m.ssim,
+            chamfer: m.chamfer_cm,
+            fps: s.fps,
+            still_adds: b.summary.adds_auc,
+            still_add: b.summary.add_auc,
+        });
+    }
+    let opt = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |x| format!("{x:.d$}"));
+    println!(
+        "gsgtrack bench track: synthetic ho3d, simulated prior (reference profile), AUCs over [0, 0.3] m"
+    );
+    println!(
+        "| object | frames | ADD-S AUC | ADD AUC | mean rot. err. deg | PSNR | SSIM | Chamfer cm | fps | standing still ADD-S / ADD |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {:.2} | {:.2} | {:.1} | {} | {} | {} | {:.2} | {:.2} / {:.2} |",
+            r.name,
+            r.frames,
+            r.adds,
+            r.add,
+            r.rot,
+            opt(r.psnr, 2),
+            opt(r.ssim, 3),
+            opt(r.chamfer, 2),
+            r.fps,
+            r.still_adds,
+            r.still_add
+        );
+    }
+    Ok(())
+}
