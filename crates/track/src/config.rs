@@ -71,7 +71,10 @@ pub struct TrackingConfig {
     /// Track at all (the ablation "without tracking" keeps the previous
     /// pose until the geometric optimisation).
     pub enabled: bool,
-    /// Iteration limit (paper: 100).
+    /// Iteration limit (paper: 100; ours: 50). On the 100-frame `ho3d`
+    /// sequences 50 scores as well as 100 (ADD-S / ADD AUC 93.0 / 85.9 and
+    /// 94.3 / 88.8 against 92.8 / 85.4 and 93.6 / 87.7) at 1.2x the speed;
+    /// 30 loses a little (91.8 / 84.0 on the mustard bottle).
     pub iterations: usize,
     /// Stop when the pose update norm falls below this (paper: 1e-4).
     pub stop_update_norm: f64,
@@ -104,6 +107,7 @@ pub struct TrackingConfig {
     /// mask but inside its convex hull (ours; default on): there the object
     /// is most likely hidden by an occluder (fingers across it), and a black
     /// target pushes the object away from the hand, i.e. the depth drifts.
+    /// The silhouette term, when on, does not penalise alpha there either.
     /// On the 100-frame `ho3d` mustard bottle: ADD-S / ADD AUC 92.8 / 85.4
     /// with it, 28.4 / 23.2 without (the depth ran off by 70 cm).
     pub ignore_occluded: bool,
@@ -113,7 +117,7 @@ impl Default for TrackingConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            iterations: 100,
+            iterations: 50,
             stop_update_norm: 1e-4,
             lr_translation: 1e-3,
             lr_rotation: 5e-3,

@@ -210,11 +210,21 @@ pub fn track_pose<R: Renderer>(
     let target = masked_target(view);
     let weights = photometric_weights(view, cfg.photometric_in_mask, cfg.ignore_occluded);
     let maps = if cfg.silhouette {
-        Some(SilhouetteMaps::new(
-            &view.mask,
-            view.width(),
-            view.height(),
-        )?)
+        let mut m = SilhouetteMaps::new(&view.mask, view.width(), view.height())?;
+        if cfg.ignore_occluded {
+            // Rendered alpha in a hull gap is not penalised: the object may
+            // well be there, under the occluder.
+            for (d, gap) in
+                m.outside
+                    .iter_mut()
+                    .zip(hull_gaps(&view.mask, view.width(), view.height()))
+            {
+                if gap {
+                    *d = 0.0;
+                }
+            }
+        }
+        Some(m)
     } else {
         None
     };
