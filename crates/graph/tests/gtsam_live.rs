@@ -14,20 +14,11 @@ use gsgtrack_graph::g2o::{G2oGraph, G2oPose};
 use gsgtrack_graph::optimizer::{GaussNewton, LevenbergMarquardt, Optimizer};
 use gsgtrack_graph::robust::Huber;
 use gsgtrack_graph::{FactorGraph, Key, NoiseModel, Values};
-use gsgtrack_lie::testing::external_required;
 use gsgtrack_lie::{SE2, SE3};
 use serde_json::Value;
 
 fn python() -> Option<std::ffi::OsString> {
-    let p = std::env::var_os("GSGTRACK_PYTHON");
-    if p.is_none() {
-        assert!(
-            !external_required(),
-            "CI=true but GSGTRACK_PYTHON is not set: the live GTSAM cross-check must run in CI"
-        );
-        eprintln!("skipped: set GSGTRACK_PYTHON to a Python with gtsam (scripts/test.sh does)");
-    }
-    p
+    gsgtrack_lie::testing::python_or_skip("gtsam")
 }
 
 fn fixture(name: &str) -> PathBuf {

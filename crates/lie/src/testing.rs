@@ -255,6 +255,24 @@ pub fn external_required() -> bool {
     std::env::var("CI").is_ok_and(|v| v.eq_ignore_ascii_case("true") || v == "1")
 }
 
+/// The Python of the cross-check tests, `$GSGTRACK_PYTHON` (scripts/test.sh
+/// sets it); `None` with a "skipped" line naming `needs` when unset.
+///
+/// # Panics
+/// When unset under `CI=true` ([`external_required`]): a cross-check that
+/// must run in CI may not skip silently.
+pub fn python_or_skip(needs: &str) -> Option<std::ffi::OsString> {
+    let p = std::env::var_os("GSGTRACK_PYTHON");
+    if p.is_none() {
+        assert!(
+            !external_required(),
+            "CI=true but GSGTRACK_PYTHON is not set: the tests needing {needs} must run in CI"
+        );
+        eprintln!("skipped: set GSGTRACK_PYTHON to a Python with {needs} (scripts/test.sh does)");
+    }
+    p
+}
+
 /// The `*.json` files in `$GSGTRACK_ORACLE_DIR/<kind>/`, sorted; empty when
 /// the variable is unset. A variable naming a missing folder is an error,
 /// so a typo cannot silently skip the extra cases.

@@ -11,20 +11,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use gsgtrack_graph::structure::Pinhole;
-use gsgtrack_lie::testing::external_required;
 use gsgtrack_track::prior::{FilePrior, PairPrior, read_npz};
 use gsgtrack_track::{Frame, View};
 
 fn python() -> Option<std::ffi::OsString> {
-    let p = std::env::var_os("GSGTRACK_PYTHON");
-    if p.is_none() {
-        assert!(
-            !external_required(),
-            "CI=true but GSGTRACK_PYTHON is not set: the numpy round trip must run in CI"
-        );
-        eprintln!("skipped: set GSGTRACK_PYTHON to a Python with numpy (scripts/test.sh does)");
-    }
-    p
+    gsgtrack_lie::testing::python_or_skip("numpy")
 }
 
 fn tmpdir(tag: &str) -> PathBuf {
