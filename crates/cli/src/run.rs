@@ -59,27 +59,18 @@ fn prior_for(spec: &str, seq: &Sequence, cfg: &TrackerConfig) -> Result<Box<dyn 
     if spec == "simulated" {
         let seq = seq.clone();
         let source = Box::new(move |i: usize| {
-            let bad = |m: String| gsgtrack_track::TrackError::Prior(m);
-            let depth = seq
-                .depth(i)
-                .map_err(|e| bad(e.to_string()))?
-                .ok_or_else(|| {
-                    bad(format!(
-                        "the simulated prior needs {}/depth/{}.png",
-                        seq.dir.display(),
-                        seq.frames[i]
-                    ))
-                })?;
-            let pose = seq
-                .pose(i)
-                .map_err(|e| bad(e.to_string()))?
-                .ok_or_else(|| {
-                    bad(format!(
-                        "the simulated prior needs {}/annotated_poses/{}.txt",
-                        seq.dir.display(),
-                        seq.frames[i]
-                    ))
-                })?;
+            use gsgtrack_track::TrackError;
+            // A read error, or the ground truth the prior is built from missing.
+            fn need<T>(
+                r: Result<Option<T>, gsgtrack_eval::EvalError>,
+                file: String,
+            ) -> Result<T, TrackError> {
+                r.map_err(|e| TrackError::Prior(e.to_string()))?
+                    .ok_or_else(|| TrackError::Prior(format!("the simulated prior needs {file}")))
+            }
+            let (dir, name) = (seq.dir.display(), &seq.frames[i]);
+            let depth = need(seq.depth(i), format!("{dir}/depth/{name}.png"))?;
+            let pose = need(seq.pose(i), format!("{dir}/annotated_poses/{name}.txt"))?;
             Ok(GroundTruthFrame {
                 cam_from_obj: pose,
                 depth,

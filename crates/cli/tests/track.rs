@@ -6,10 +6,14 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use gsgtrack_eval::io::image::write_gray8;
+
+use common::{bin, tmpdir};
 
 /// The small working size and short schedules of the tests (the paper's
 /// schedules at 128 x 128 are configs/gsgtrack.toml).
@@ -26,17 +30,6 @@ iterations = 50
 iterations = 40
 insert_gaussians = 300
 "#;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_gsgtrack"))
-}
-
-fn tmpdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gsg-track-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn ok(out: Output) -> Output {
     assert!(

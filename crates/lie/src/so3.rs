@@ -156,7 +156,6 @@ impl<T: Real> SO3<T> {
         }
     }
 
-    /// The quaternion with `w >= 0`.
     /// The quaternion `[w, x, y, z]` with the sign as stored: what serde
     /// writes, so that a write-then-read round trip is bit-exact (reading
     /// either sign gives the same rotation).
@@ -183,6 +182,7 @@ impl<T: Real> SO3<T> {
         Self::from_quat_wxyz(q)
     }
 
+    /// The quaternion with `w >= 0`.
     fn canonical(&self) -> Quaternion<T> {
         let q = *self.q.quaternion();
         if q.w < T::zero() { -q } else { q }

@@ -1,9 +1,11 @@
 //! The three pruners of the paper.
 
-use gsgtrack_graph::structure::{Node, StructureGraph, align_edge, align_edge_to_source};
+use gsgtrack_graph::structure::{
+    Node, StructureGraph, align_edge, align_edge_to_source, pixel_centre,
+};
 use gsgtrack_lie::{Action, LieGroup, Sim3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::pnp::{PnpParams, pnp_ransac};
@@ -279,10 +281,7 @@ impl Pruner for PoseConsistencyPruner {
         let (mut obj, mut pix) = (Vec::new(), Vec::new());
         for &i in candidates.iter().step_by(step) {
             obj.push(s.act(&v3(&points[i])));
-            pix.push(Vector2::new(
-                (i % nt.width) as f64 + 0.5,
-                (i / nt.width) as f64 + 0.5,
-            ));
+            pix.push(pixel_centre(i, nt.width));
         }
         if obj.len() < 6 {
             return Ok(fail(format!(

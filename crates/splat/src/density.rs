@@ -151,7 +151,6 @@ pub fn densify_and_prune_tagged(
 ) -> DensityReport {
     let n = model.len();
     tags.resize(n, 0);
-    let k = model.sh_rest_len();
     let mut report = DensityReport::default();
     let big = params.percent_dense * extent;
     let mut split_source = vec![false; n];
@@ -185,14 +184,7 @@ pub fn densify_and_prune_tagged(
         room -= growth;
         if smax <= big {
             // Clone: an identical copy (it moves apart under optimisation).
-            model.means.push(model.means[i]);
-            model.rotations.push(model.rotations[i]);
-            model.log_scales.push(model.log_scales[i]);
-            model.opacity_logits.push(model.opacity_logits[i]);
-            model.colors.push(model.colors[i]);
-            let rest: Vec<f32> = model.sh_rest[i * k..(i + 1) * k].to_vec();
-            model.sh_rest.extend(rest);
-            tags.push(tags[i]);
+            push_copy(model, tags, i, model.means[i], model.log_scales[i]);
             report.cloned += 1;
         } else {
             split_source[i] = true;
@@ -218,18 +210,14 @@ pub fn densify_and_prune_tagged(
                 r[1][0] * z[0] + r[1][1] * z[1] + r[1][2] * z[2],
                 r[2][0] * z[0] + r[2][1] * z[1] + r[2][2] * z[2],
             ];
-            model
-                .means
-                .push([m[0] + off[0], m[1] + off[1], m[2] + off[2]]);
-            model.rotations.push(model.rotations[i]);
-            model
-                .log_scales
-                .push(model.log_scales[i].map(|l| l - shrink));
-            model.opacity_logits.push(model.opacity_logits[i]);
-            model.colors.push(model.colors[i]);
-            let rest: Vec<f32> = model.sh_rest[i * k..(i + 1) * k].to_vec();
-            model.sh_rest.extend(rest);
-            tags.push(tags[i]);
+            let mean = [m[0] + off[0], m[1] + off[1], m[2] + off[2]];
+            push_copy(
+                model,
+                tags,
+                i,
+                mean,
+                model.log_scales[i].map(|l| l - shrink),
+            );
         }
         report.split += 1;
     }
@@ -253,12 +241,43 @@ pub fn densify_and_prune_tagged(
     // Moments: new Gaussians start at zero (appended), then the prune.
     let pruned_total = keep.iter().filter(|k| !**k).count();
     report.pruned = pruned_total - report.split;
-    adam.retain(&keep, k);
-    model.retain(&keep);
-    let mut it = keep.iter();
-    tags.retain(|_| it.next().copied().unwrap_or(false));
+    retain_tagged(model, adam, tags, &keep);
     stats.reset(model.len());
     report
+}
+
+/// Appends a copy of Gaussian `i` (rotation, opacity, colour, SH, tag) at
+/// `mean` with `log_scales`: a clone or a split child.
+fn push_copy(
+    model: &mut GaussianModel,
+    tags: &mut Vec<u32>,
+    i: usize,
+    mean: [f32; 3],
+    log_scales: [f32; 3],
+) {
+    let k = model.sh_rest_len();
+    model.means.push(mean);
+    model.rotations.push(model.rotations[i]);
+    model.log_scales.push(log_scales);
+    model.opacity_logits.push(model.opacity_logits[i]);
+    model.colors.push(model.colors[i]);
+    let rest: Vec<f32> = model.sh_rest[i * k..(i + 1) * k].to_vec();
+    model.sh_rest.extend(rest);
+    tags.push(tags[i]);
+}
+
+/// Keeps the Gaussians where `keep` is true, with their Adam moments and
+/// their entries of `tags` (tags beyond the model are dropped).
+pub fn retain_tagged(
+    model: &mut GaussianModel,
+    adam: &mut Adam,
+    tags: &mut Vec<u32>,
+    keep: &[bool],
+) {
+    adam.retain(keep, model.sh_rest_len());
+    model.retain(keep);
+    let mut it = keep.iter();
+    tags.retain(|_| it.next().copied().unwrap_or(false));
 }
 
 /// Caps every opacity at `max` (3DGS: 0.01) and zeroes the opacity moments.

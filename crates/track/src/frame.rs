@@ -115,6 +115,14 @@ impl View {
         self.crop.width * self.crop.height
     }
 
+    /// The mask as per-pixel loss weights (1 inside, 0 outside).
+    pub fn mask_weights(&self) -> Vec<f32> {
+        self.mask
+            .iter()
+            .map(|&m| if m { 1.0 } else { 0.0 })
+            .collect()
+    }
+
     /// Grey level (mean of the channels) of each pixel.
     pub fn grey(&self) -> Vec<f32> {
         self.rgb

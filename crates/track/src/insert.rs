@@ -138,15 +138,9 @@ pub fn insert_entropy_guided(
                     let pixels_per = (block.len() as f64 / share as f64).max(1.0);
                     let radius = (c.footprint * pixels_per.sqrt() * RADIUS_FACTOR).max(1e-5) as f32;
                     let p = c.point;
-                    model.push(
-                        [p.x as f32, p.y as f32, p.z as f32],
-                        [1.0, 0.0, 0.0, 0.0],
-                        [radius; 3],
-                        0.7,
-                        c.color,
-                    );
-                    added += 1;
-                    for j in 1..=inward {
+                    // The surface point (j = 0), then its companions along
+                    // the negative normal.
+                    for j in 0..=inward {
                         let q = p - c.normal * (f64::from(radius) * 1.5 * j as f64);
                         model.push(
                             [q.x as f32, q.y as f32, q.z as f32],

@@ -7,7 +7,7 @@ use gsgtrack_lie::{LieGroup, SE3};
 use gsgtrack_splat::density::{DensityParams, DensityStats, densify_and_prune_tagged};
 use gsgtrack_splat::loss::{self, SilhouetteMaps};
 use gsgtrack_splat::{
-    Adam, Camera, GaussianModel, Intrinsics, OutputGrads, RenderOutput, RenderSettings, Renderer,
+    Adam, Camera, GaussianModel, Intrinsics, OutputGrads, RenderSettings, Renderer,
 };
 use nalgebra::{Vector3, Vector6};
 
@@ -98,26 +98,18 @@ pub fn hull_gaps(mask: &[bool], width: usize, height: usize) -> Vec<bool> {
 }
 
 /// Per-pixel weights of the photometric loss: the mask when `in_mask`;
-/// otherwise 1 everywhere except 0 in the mask's hull gaps when
-/// `ignore_occluded` (see [`hull_gaps`]); `None`: uniform.
-pub fn photometric_weights(view: &View, in_mask: bool, ignore_occluded: bool) -> Option<Vec<f32>> {
+/// otherwise 1 everywhere except 0 in the mask's hull `gaps` when given
+/// (see [`hull_gaps`]); `None`: uniform.
+pub fn photometric_weights(view: &View, in_mask: bool, gaps: Option<&[bool]>) -> Option<Vec<f32>> {
     if in_mask {
-        return Some(
-            view.mask
-                .iter()
-                .map(|&m| if m { 1.0 } else { 0.0 })
-                .collect(),
-        );
+        return Some(view.mask_weights());
     }
-    if !ignore_occluded {
-        return None;
-    }
-    Some(
-        hull_gaps(&view.mask, view.width(), view.height())
-            .iter()
-            .map(|&g| if g { 0.0 } else { 1.0 })
-            .collect(),
-    )
+    gaps.map(|g| g.iter().map(|&g| if g { 0.0 } else { 1.0 }).collect())
+}
+
+/// The hull gaps of `view`'s mask if `ignore_occluded`.
+fn gaps_if(view: &View, ignore_occluded: bool) -> Option<Vec<bool>> {
+    ignore_occluded.then(|| hull_gaps(&view.mask, view.width(), view.height()))
 }
 
 /// Adam on a pose tangent, rotating about the object centre: with `c` the
@@ -208,21 +200,19 @@ pub fn track_pose<R: Renderer>(
 ) -> Result<TrackOutcome, TrackError> {
     let settings = RenderSettings::default();
     let target = masked_target(view);
-    let weights = photometric_weights(view, cfg.photometric_in_mask, cfg.ignore_occluded);
+    let gaps = gaps_if(view, cfg.ignore_occluded);
+    let weights = photometric_weights(view, cfg.photometric_in_mask, gaps.as_deref());
     let maps = if cfg.silhouette {
         let mut m = SilhouetteMaps::new(&view.mask, view.width(), view.height())?;
-        if cfg.ignore_occluded {
-            // Rendered alpha in a hull gap is not penalised: the object may
-            // well be there, under the occluder.
-            for (d, gap) in
-                m.outside
-                    .iter_mut()
-                    .zip(hull_gaps(&view.mask, view.width(), view.height()))
-            {
-                if gap {
-                    *d = 0.0;
-                }
-            }
+        // Rendered alpha in a hull gap is not penalised: the object may well
+        // be there, under the occluder.
+        for (d, _) in m
+            .outside
+            .iter_mut()
+            .zip(gaps.iter().flatten())
+            .filter(|(_, g)| **g)
+        {
+            *d = 0.0;
         }
         Some(m)
     } else {
@@ -232,7 +222,6 @@ pub fn track_pose<R: Renderer>(
     let mut adam = PoseAdam::default();
     let mut loss_value = 0.0;
     let mut iterations = 0;
-    let mut last: Option<RenderOutput> = None;
     for it in 0..cfg.iterations {
         let cam = camera(view, &pose)?;
         let out = r.render(model, &cam, &settings)?;
@@ -269,17 +258,15 @@ pub fn track_pose<R: Renderer>(
             0.98f64.powi(it as i32),
         );
         pose = next;
-        last = Some(out);
         if norm < cfg.stop_update_norm {
             break;
         }
     }
-    let iou = match last {
-        Some(_) => {
-            let out = r.render(model, &camera(view, &pose)?, &settings)?;
-            silhouette_iou(&out.alpha, &view.mask)
-        }
-        None => 0.0,
+    let iou = if iterations > 0 {
+        let out = r.render(model, &camera(view, &pose)?, &settings)?;
+        silhouette_iou(&out.alpha, &view.mask)
+    } else {
+        0.0
     };
     Ok(TrackOutcome {
         pose,
@@ -346,18 +333,12 @@ pub fn refine<R: Renderer>(
     let targets: Vec<Vec<f32>> = views.iter().map(|v| masked_target(v.view)).collect();
     let weights: Vec<Option<Vec<f32>>> = views
         .iter()
-        .map(|v| photometric_weights(v.view, s.photometric_in_mask, s.ignore_occluded))
-        .collect();
-    let masks: Vec<Vec<f32>> = views
-        .iter()
         .map(|v| {
-            v.view
-                .mask
-                .iter()
-                .map(|&m| if m { 1.0 } else { 0.0 })
-                .collect()
+            let gaps = gaps_if(v.view, s.ignore_occluded);
+            photometric_weights(v.view, s.photometric_in_mask, gaps.as_deref())
         })
         .collect();
+    let masks: Vec<Vec<f32>> = views.iter().map(|v| v.view.mask_weights()).collect();
     let mut pose0 = views
         .first()
         .map(|v| v.pose)

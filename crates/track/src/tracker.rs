@@ -4,14 +4,15 @@ use std::time::Instant;
 
 use gsgtrack_graph::structure::{
     Edge, GeometricReport, Node, StructureGraph, StructureSnapshot, align_edge_to_source,
-    optimize_current,
+    optimize_current, pixel_centre, source_frame_scale,
 };
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{Action, LieGroup, SE3};
 use gsgtrack_prune::pnp::pnp_ransac;
 use gsgtrack_prune::{EdgeRecord, PrunerChain};
+use gsgtrack_splat::density::retain_tagged;
 use gsgtrack_splat::{Adam, GaussianModel, LearningRates, RenderOutput, RenderSettings, Renderer};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::TrackError;
@@ -111,6 +112,28 @@ pub struct FrameResult {
     pub seconds: Timings,
 }
 
+impl FrameResult {
+    /// A frame's result before tracking details: `cam_from_obj` as both
+    /// the final and the tracked pose, no keyframe, no graph, no mapping.
+    fn new(frame: usize, cam_from_obj: SE3<f64>, status: FrameStatus, gaussians: usize) -> Self {
+        Self {
+            frame,
+            cam_from_obj,
+            tracked_cam_from_obj: cam_from_obj,
+            status,
+            keyframe: false,
+            tracking_iterations: 0,
+            tracking_loss: 0.0,
+            iou: 0.0,
+            mapping_loss: None,
+            geometric: None,
+            pruning: Vec::new(),
+            gaussians,
+            seconds: Timings::default(),
+        }
+    }
+}
+
 /// A stored keyframe: its crop, pose and depth target.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Keyframe {
@@ -147,10 +170,8 @@ pub struct TrackerState {
     pub diameter: f64,
     /// The generator.
     pub rng: Rng,
-    /// Per-frame results so far.
+    /// Per-frame results so far (the pruner verdicts included).
     pub results: Vec<FrameResult>,
-    /// Pruner verdicts so far.
-    pub prune_log: Vec<EdgeRecord>,
 }
 
 /// The tracker's end product.
@@ -255,8 +276,6 @@ impl<R: Renderer> Tracker<R> {
         t.diameter = s.diameter;
         t.rng = s.rng;
         t.results = s.results;
-        // The chain's log is rebuilt from the per-frame records.
-        let _ = s.prune_log;
         Ok(t)
     }
 
@@ -274,11 +293,6 @@ impl<R: Renderer> Tracker<R> {
             diameter: self.diameter,
             rng: self.rng.clone(),
             results: self.results.clone(),
-            prune_log: self
-                .results
-                .iter()
-                .flat_map(|r| r.pruning.clone())
-                .collect(),
         }
     }
 
@@ -340,21 +354,7 @@ impl<R: Renderer> Tracker<R> {
             (None, false) => {
                 self.lost = true;
                 let pose = self.last_pose.unwrap_or_else(SE3::identity);
-                FrameResult {
-                    frame: frame.index,
-                    cam_from_obj: pose,
-                    tracked_cam_from_obj: pose,
-                    status: FrameStatus::Lost,
-                    keyframe: false,
-                    tracking_iterations: 0,
-                    tracking_loss: 0.0,
-                    iou: 0.0,
-                    mapping_loss: None,
-                    geometric: None,
-                    pruning: Vec::new(),
-                    gaussians: self.model.len(),
-                    seconds: timings.clone(),
-                }
+                FrameResult::new(frame.index, pose, FrameStatus::Lost, self.model.len())
             }
             (Some(view), true) => self.initialise(frame, view, &mut timings)?,
             (Some(view), false) => self.track(view, &mut timings)?,
@@ -394,11 +394,10 @@ impl<R: Renderer> Tracker<R> {
         let pred = self.infer(&view, &view, timings)?;
         let t = Instant::now();
         let (w, h) = (view.width(), view.height());
-        let usable: Vec<usize> = (0..w * h)
-            .filter(|&i| {
-                view.mask[i] && pred.confidence_u[i] >= MIN_CONFIDENCE && pred.points_u[i][2] > 0.0
-            })
-            .collect();
+        let usable_at = |i: usize| {
+            view.mask[i] && pred.confidence_u[i] >= MIN_CONFIDENCE && pred.points_u[i][2] > 0.0
+        };
+        let usable: Vec<usize> = (0..w * h).filter(|&i| usable_at(i)).collect();
         if usable.len() < 20 {
             return Err(TrackError::Input(format!(
                 "frame {}: only {} confident object pixels in the first pointmap",
@@ -441,12 +440,7 @@ impl<R: Renderer> Tracker<R> {
             ScaleConfig::None => 1.0,
         };
         let points: Vec<Option<Vector3<f64>>> = (0..w * h)
-            .map(|i| {
-                (view.mask[i]
-                    && pred.confidence_u[i] >= MIN_CONFIDENCE
-                    && pred.points_u[i][2] > 0.0)
-                    .then(|| v3(&pred.points_u[i]) * self.scale)
-            })
+            .map(|i| usable_at(i).then(|| v3(&pred.points_u[i]) * self.scale))
             .collect();
         let cam_pts: Vec<Vector3<f64>> = points.iter().flatten().copied().collect();
         let centroid = cam_pts.iter().fold(Vector3::zeros(), |a, p| a + p) / cam_pts.len() as f64;
@@ -498,19 +492,15 @@ impl<R: Renderer> Tracker<R> {
         self.add_keyframe(&view, pose, node_depth, confidence)?;
         timings.mapping = t.elapsed().as_secs_f64();
         Ok(FrameResult {
-            frame: frame.index,
-            cam_from_obj: pose,
-            tracked_cam_from_obj: pose,
-            status: FrameStatus::Initialised,
             keyframe: true,
-            tracking_iterations: 0,
-            tracking_loss: 0.0,
             iou: 1.0,
             mapping_loss: Some(loss),
-            geometric: None,
-            pruning: Vec::new(),
-            gaussians: self.model.len(),
-            seconds: Timings::default(),
+            ..FrameResult::new(
+                frame.index,
+                pose,
+                FrameStatus::Initialised,
+                self.model.len(),
+            )
         })
     }
 
@@ -549,16 +539,8 @@ impl<R: Renderer> Tracker<R> {
         confidence: Vec<f32>,
     ) -> Result<(), TrackError> {
         if self.graph.node(view.frame).is_none() {
-            self.graph.add_node(Node {
-                frame: view.frame,
-                cam_from_obj: pose,
-                intrinsics: view.intrinsics,
-                width: view.width(),
-                height: view.height(),
-                mask: view.mask.clone(),
-                depth: depth.clone(),
-                confidence: confidence.clone(),
-            })?;
+            self.graph
+                .add_node(node_of(view, pose, depth.clone(), confidence.clone()))?;
         }
         self.keyframes.push(Keyframe {
             view: view.clone(),
@@ -678,19 +660,11 @@ impl<R: Renderer> Tracker<R> {
             .all(|k| k.cam_from_obj.rotation_distance(&pose) > threshold)
             || (interval > 0 && since >= interval);
         let mut result = FrameResult {
-            frame: view.frame,
-            cam_from_obj: pose,
-            tracked_cam_from_obj: pose,
-            status,
             keyframe: is_keyframe,
             tracking_iterations: outcome.iterations,
             tracking_loss: outcome.loss,
             iou: outcome.iou,
-            mapping_loss: None,
-            geometric: None,
-            pruning: Vec::new(),
-            gaussians: self.model.len(),
-            seconds: Timings::default(),
+            ..FrameResult::new(view.frame, pose, status, self.model.len())
         };
         if !is_keyframe {
             return Ok(result);
@@ -703,16 +677,8 @@ impl<R: Renderer> Tracker<R> {
         let mut depth = rendered.clone();
         let mut confidence = vec![1.0f32; view.pixels()];
         if self.cfg.graph.enabled {
-            self.graph.add_node(Node {
-                frame: view.frame,
-                cam_from_obj: pose,
-                intrinsics: view.intrinsics,
-                width: view.width(),
-                height: view.height(),
-                mask: view.mask.clone(),
-                depth: rendered.clone(),
-                confidence: confidence.clone(),
-            })?;
+            self.graph
+                .add_node(node_of(&view, pose, rendered.clone(), confidence.clone()))?;
             let chosen = self
                 .cfg
                 .graph
@@ -752,7 +718,7 @@ impl<R: Renderer> Tracker<R> {
                     }
                 }
             }
-            if self.cfg.graph.prune && self.graph.edges_of(view.frame).iter().any(|_| true) {
+            if self.cfg.graph.prune && !self.graph.edges_of(view.frame).is_empty() {
                 result.pruning =
                     self.chain
                         .prune(&mut self.graph, view.frame, self.diameter.max(1e-6))?;
@@ -840,11 +806,8 @@ impl<R: Renderer> Tracker<R> {
         let points: Vec<Option<Vector3<f64>>> = (0..view.pixels())
             .map(|i| {
                 (depth[i] > 0.0).then(|| {
-                    let (x, y) = (
-                        (i % view.width()) as f64 + 0.5,
-                        (i / view.width()) as f64 + 0.5,
-                    );
-                    view.intrinsics.unproject(x, y, f64::from(depth[i]))
+                    view.intrinsics
+                        .unproject_pixel(i, view.width(), f64::from(depth[i]))
                 })
             })
             .collect();
@@ -954,17 +917,14 @@ impl<R: Renderer> Tracker<R> {
             }
         }
         if keep.iter().any(|k| !k) {
-            let kept: Vec<bool> = keep.clone();
-            self.adam.retain(&kept, self.model.sh_rest_len());
-            self.model.retain(&kept);
-            let mut it = kept.iter();
-            self.tags.retain(|_| it.next().copied().unwrap_or(false));
+            retain_tagged(&mut self.model, &mut self.adam, &mut self.tags, &keep);
         }
     }
 
-    /// Step 4's relocalisation: the pair prior against the nearest stored
-    /// keyframes, each edge placed by the keyframe's geometry (weighted
-    /// Umeyama Sim(3)), PnP-RANSAC on the current pixels; the pose with the
+    /// Step 4's relocalisation: the pair prior against the most recent
+    /// stored keyframes, each edge placed in the keyframe's camera frame
+    /// with its scale fitted to the keyframe's depth, PnP-RANSAC on the
+    /// current pixels; the pose with the
     /// most inliers (at least `min_inliers`).
     fn relocalise(
         &mut self,
@@ -979,35 +939,15 @@ impl<R: Renderer> Tracker<R> {
             let pred = self.infer(&kf.view, view, timings)?;
             let min_c = self.cfg.graph.geometric.min_confidence;
             let obj_from_kf = kf.cam_from_obj.inverse();
-            let (mut src, mut dst, mut wts) = (Vec::new(), Vec::new(), Vec::new());
-            for i in 0..kf.view.pixels() {
-                if kf.view.mask[i] && kf.depth[i] > 0.0 && pred.confidence_u[i] >= min_c {
-                    let (x, y) = (
-                        (i % kf.view.width()) as f64 + 0.5,
-                        (i / kf.view.width()) as f64 + 0.5,
-                    );
-                    src.push(v3(&pred.points_u[i]));
-                    dst.push(obj_from_kf.act(&kf.view.intrinsics.unproject(
-                        x,
-                        y,
-                        f64::from(kf.depth[i]),
-                    )));
-                    wts.push(f64::from(pred.confidence_u[i]));
-                }
-            }
-            // The edge frame is the keyframe's camera up to scale: fit the
-            // scale (weighted median of depth ratios), place it by the pose.
-            let mut ratios: Vec<(f64, f64)> = src
-                .iter()
-                .zip(&dst)
-                .zip(&wts)
-                .filter(|((a, _), _)| a.z > 0.0)
-                .map(|((a, b), w)| (kf.cam_from_obj.act(b).z / a.z, *w))
-                .collect();
-            if ratios.len() < 3 {
-                continue;
-            }
-            let Some(scale) = gsgtrack_graph::structure::weighted_median(&mut ratios) else {
+            // The edge frame is the keyframe's camera up to scale (as in
+            // `align_edge_to_source`): fit the scale, place it by the pose.
+            let Ok(scale) = source_frame_scale(
+                &kf.view.mask,
+                &kf.depth,
+                &pred.points_u,
+                &pred.confidence_u,
+                min_c,
+            ) else {
                 continue;
             };
             let Ok(s) =
@@ -1019,10 +959,7 @@ impl<R: Renderer> Tracker<R> {
             for i in 0..view.pixels() {
                 if view.mask[i] && pred.confidence_v[i] >= min_c {
                     obj.push(s.act(&v3(&pred.points_v[i])));
-                    pix.push(Vector2::new(
-                        (i % view.width()) as f64 + 0.5,
-                        (i / view.width()) as f64 + 0.5,
-                    ));
+                    pix.push(pixel_centre(i, view.width()));
                 }
             }
             if obj.len() < self.cfg.reloc.min_inliers {
@@ -1047,12 +984,11 @@ impl<R: Renderer> Tracker<R> {
             let obj_from_cam = k.cam_from_obj.inverse();
             for i in 0..k.view.pixels() {
                 if k.view.mask[i] && k.depth[i] > 0.0 && k.confidence[i] > 2.0 {
-                    let (x, y) = (
-                        (i % k.view.width()) as f64 + 0.5,
-                        (i / k.view.width()) as f64 + 0.5,
-                    );
-                    let p =
-                        obj_from_cam.act(&k.view.intrinsics.unproject(x, y, f64::from(k.depth[i])));
+                    let p = obj_from_cam.act(&k.view.intrinsics.unproject_pixel(
+                        i,
+                        k.view.width(),
+                        f64::from(k.depth[i]),
+                    ));
                     pts.push([p.x, p.y, p.z]);
                     cols.push([
                         k.view.rgb[3 * i],
@@ -1069,6 +1005,20 @@ impl<R: Renderer> Tracker<R> {
             fused_colors: cols,
             diameter: self.diameter,
         }
+    }
+}
+
+/// The structure-graph node of a keyframe view.
+fn node_of(view: &View, cam_from_obj: SE3<f64>, depth: Vec<f32>, confidence: Vec<f32>) -> Node {
+    Node {
+        frame: view.frame,
+        cam_from_obj,
+        intrinsics: view.intrinsics,
+        width: view.width(),
+        height: view.height(),
+        mask: view.mask.clone(),
+        depth,
+        confidence,
     }
 }
 

@@ -54,14 +54,15 @@ fn an_l_shape_gaps_its_concave_corner_and_weights_follow() {
         depth: None,
     };
     let v = View::of(&f, [20, 20], 0.0).unwrap();
-    assert_eq!(photometric_weights(&v, false, false), None);
-    let inm = photometric_weights(&v, true, false).unwrap();
+    let g = hull_gaps(&v.mask, v.width(), v.height());
+    assert_eq!(photometric_weights(&v, false, None), None);
+    // Inside the mask only, whatever the gaps.
+    let inm = photometric_weights(&v, true, Some(&g)).unwrap();
     assert_eq!(
         inm.iter().filter(|&&x| x == 1.0).count(),
         v.mask.iter().filter(|&&m| m).count()
     );
-    let occ = photometric_weights(&v, false, true).unwrap();
-    let g = hull_gaps(&v.mask, v.width(), v.height());
+    let occ = photometric_weights(&v, false, Some(&g)).unwrap();
     assert!(occ.iter().zip(&g).all(|(w, g)| (*w == 0.0) == *g));
     assert!(g.iter().any(|&x| x));
 }

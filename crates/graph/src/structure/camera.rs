@@ -3,6 +3,12 @@
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
+/// The centre of pixel `i` of a row-major image `width` pixels wide, in
+/// continuous coordinates: `(i % width + 0.5, i / width + 0.5)`.
+pub fn pixel_centre(i: usize, width: usize) -> Vector2<f64> {
+    Vector2::new((i % width) as f64 + 0.5, (i / width) as f64 + 0.5)
+}
+
 /// Pinhole intrinsics in continuous pixel coordinates: pixel `(i, j)` has
 /// its centre at `(i + 0.5, j + 0.5)` (OpenCV's `cx`, `cy` plus 0.5).
 /// Projection: `u = fx x / z + cx`, `v = fy y / z + cy`.
@@ -64,6 +70,13 @@ impl Pinhole {
     /// position `(u, v)`.
     pub fn unproject(&self, u: f64, v: f64, z: f64) -> Vector3<f64> {
         Vector3::new((u - self.cx) / self.fx * z, (v - self.cy) / self.fy * z, z)
+    }
+
+    /// The point at depth `z` through the centre of pixel `i` of a
+    /// row-major image `width` pixels wide (see [`pixel_centre`]).
+    pub fn unproject_pixel(&self, i: usize, width: usize, z: f64) -> Vector3<f64> {
+        let c = pixel_centre(i, width);
+        self.unproject(c.x, c.y, z)
     }
 
     /// The unit bearing through `(u, v)`.

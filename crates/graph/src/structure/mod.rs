@@ -24,10 +24,10 @@ use petgraph::stable_graph::{EdgeIndex, NodeIndex, StableDiGraph};
 use petgraph::visit::{EdgeRef, IntoEdgeReferences};
 use serde::{Deserialize, Serialize};
 
-pub use camera::Pinhole;
+pub use camera::{Pinhole, pixel_centre};
 pub use optimize::{
     GeometricParams, GeometricReport, GeometricSolver, PixelFactor, align_edge,
-    align_edge_to_source, optimize_current, weighted_median,
+    align_edge_to_source, optimize_current, source_frame_scale, weighted_median,
 };
 
 /// Why a structure-graph operation was refused.
@@ -103,8 +103,9 @@ impl Node {
 
     /// Pixel `i` unprojected with its depth, in the object frame.
     pub fn point_obj(&self, i: usize) -> nalgebra::Vector3<f64> {
-        let (u, v) = ((i % self.width) as f64 + 0.5, (i / self.width) as f64 + 0.5);
-        let p = self.intrinsics.unproject(u, v, f64::from(self.depth[i]));
+        let p = self
+            .intrinsics
+            .unproject_pixel(i, self.width, f64::from(self.depth[i]));
         gsgtrack_lie::Action::act(&gsgtrack_lie::LieGroup::inverse(&self.cam_from_obj), &p)
     }
 }

@@ -307,10 +307,8 @@ pub fn optimize_current(
         values.insert(pose_key(slot), n.cam_from_obj.inverse());
         if f != current {
             fg.fix(pose_key(slot));
-        } else if let Some((rot_deg, trans_m)) = params.current_pose_prior {
-            let (r, t) = (rot_deg.to_radians().max(1e-9), trans_m.max(1e-9));
-            let noise = NoiseModel::diagonal_sigmas(&[t, t, t, r, r, r])
-                .map_err(|err| StructureError::Invalid(err.to_string()))?;
+        } else if let Some(sigmas) = params.current_pose_prior {
+            let noise = rigid_prior_noise(sigmas, None)?;
             fg.add(
                 crate::factor::PriorFactor::<SE3<f64>, 6>::new(
                     pose_key(slot),
@@ -332,17 +330,15 @@ pub fn optimize_current(
             .edge(u, v)
             .ok_or_else(|| StructureError::Invalid(format!("no edge {u} -> {v}")))?;
         values.insert(edge_key(eslot), e.world_from_edge);
-        if let Some((rot_deg, trans_m)) = params.edge_frame_prior {
+        if let Some(sigmas) = params.edge_frame_prior {
             // The edge frame is camera u's (DUSt3R's convention): hold the
             // Sim(3)'s rotation and translation near u's pose, scale free.
             if let Some(nu) = graph.node(u) {
                 let o = nu.cam_from_obj.inverse();
                 let anchor = Sim3::new(*o.rotation(), *o.translation(), e.world_from_edge.scale())
                     .map_err(|err| StructureError::Invalid(err.to_string()))?;
-                let r = rot_deg.to_radians().max(1e-9);
-                let t = trans_m.max(1e-9);
-                let noise = NoiseModel::diagonal_sigmas(&[t, t, t, r, r, r, 1e3])
-                    .map_err(|err| StructureError::Invalid(err.to_string()))?;
+                // The scale is free: a sigma far beyond any log-scale.
+                let noise = rigid_prior_noise(sigmas, Some(1e3))?;
                 fg.add(
                     crate::factor::PriorFactor::<Sim3<f64>, 7>::new(edge_key(eslot), anchor, noise)
                         .map_err(|err| StructureError::Invalid(err.to_string()))?,
@@ -365,11 +361,10 @@ pub fn optimize_current(
                     values.insert(dk, d0);
                     depth_vars.push((slot, i, d0));
                 }
-                let (px, py) = ((i % n.width) as f64 + 0.5, (i / n.width) as f64 + 0.5);
                 let p = points[i];
                 fg.add(PixelFactor {
                     keys: [pose_key(slot), dk, edge_key(eslot)],
-                    ray: n.intrinsics.unproject(px, py, 1.0),
+                    ray: n.intrinsics.unproject_pixel(i, n.width, 1.0),
                     target: Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])),
                     weight: f64::from(c),
                     noise: huber_noise.clone(),
@@ -533,6 +528,19 @@ pub fn align_edge(
     Ok(s)
 }
 
+/// The noise of a prior on a pose `(rho, phi[, sigma])` from `(rotation
+/// sigma in degrees, translation sigma in metres)` and, for Sim(3), the
+/// log-scale sigma.
+fn rigid_prior_noise(
+    (rot_deg, trans_m): (f64, f64),
+    log_scale: Option<f64>,
+) -> Result<NoiseModel, StructureError> {
+    let (r, t) = (rot_deg.to_radians().max(1e-9), trans_m.max(1e-9));
+    let mut sigmas = vec![t, t, t, r, r, r];
+    sigmas.extend(log_scale);
+    NoiseModel::diagonal_sigmas(&sigmas).map_err(|err| StructureError::Invalid(err.to_string()))
+}
+
 /// The `world_from_edge` of edge `u -> v` when, as for DUSt3R, the edge
 /// frame is camera `u`'s frame up to scale: `obj_from_cam_u` composed with
 /// a scale, the confidence-weighted median of `depth_u / X_u.z` over `u`'s
@@ -549,30 +557,54 @@ pub fn align_edge_to_source(
         .edge(u, v)
         .ok_or_else(|| StructureError::Invalid(format!("no edge {u} -> {v}")))?;
     let n = graph.node(u).ok_or(StructureError::UnknownFrame(u))?;
-    let mut ratios: Vec<(f64, f64)> = (0..n.mask.len())
+    let scale = source_frame_scale(
+        &n.mask,
+        &n.depth,
+        &e.points_u,
+        &e.confidence_u,
+        min_confidence,
+    )
+    .map_err(|count| {
+        StructureError::Invalid(format!(
+            "edge {u} -> {v}: only {count} confident pixels with a depth on frame {u}"
+        ))
+    })?;
+    let obj_from_cam = n.cam_from_obj.inverse();
+    Sim3::new(*obj_from_cam.rotation(), *obj_from_cam.translation(), scale)
+        .map_err(|err| StructureError::Invalid(format!("edge {u} -> {v}: {err}")))
+}
+
+/// The scale of a pointmap given in its camera's frame up to scale (as
+/// DUSt3R's source pointmap): the confidence-weighted median of
+/// `depth / X.z` over the pixels inside `mask` with a depth, confidence >=
+/// `min_confidence` and `X.z > 0`. `Err(count)` when fewer than 3 pixels
+/// qualify.
+pub fn source_frame_scale(
+    mask: &[bool],
+    depth: &[f32],
+    points: &[[f32; 3]],
+    confidence: &[f32],
+    min_confidence: f32,
+) -> Result<f64, usize> {
+    let mut ratios: Vec<(f64, f64)> = (0..mask
+        .len()
+        .min(depth.len())
+        .min(points.len())
+        .min(confidence.len()))
         .filter(|&i| {
-            n.mask[i]
-                && n.depth[i] > 0.0
-                && e.confidence_u[i] >= min_confidence
-                && e.points_u[i][2] > 0.0
+            mask[i] && depth[i] > 0.0 && confidence[i] >= min_confidence && points[i][2] > 0.0
         })
         .map(|i| {
             (
-                f64::from(n.depth[i]) / f64::from(e.points_u[i][2]),
-                f64::from(e.confidence_u[i]),
+                f64::from(depth[i]) / f64::from(points[i][2]),
+                f64::from(confidence[i]),
             )
         })
         .collect();
     if ratios.len() < 3 {
-        return Err(StructureError::Invalid(format!(
-            "edge {u} -> {v}: only {} confident pixels with a depth on frame {u}",
-            ratios.len()
-        )));
+        return Err(ratios.len());
     }
-    let scale = weighted_median(&mut ratios).unwrap_or(1.0);
-    let obj_from_cam = n.cam_from_obj.inverse();
-    Sim3::new(*obj_from_cam.rotation(), *obj_from_cam.translation(), scale)
-        .map_err(|err| StructureError::Invalid(format!("edge {u} -> {v}: {err}")))
+    weighted_median(&mut ratios).ok_or(0)
 }
 
 /// The weighted median of `(value, weight)` pairs: the smallest value at

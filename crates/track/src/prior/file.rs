@@ -266,7 +266,6 @@ impl PairPrior for FilePrior {
             confidence_u: to_f32(take(&arrays, "conf_u", &[h, w], &path)?),
             confidence_v: to_f32(take(&arrays, "conf_v", &[v.height(), v.width()], &path)?),
         };
-        out.validate(u, v)?;
         Ok(out)
     }
 }

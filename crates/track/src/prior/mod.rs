@@ -80,6 +80,8 @@ pub trait PairPrior: Send {
     /// A name for logs and `run.json`.
     fn name(&self) -> String;
     /// Predicts the pair. Must depend only on the two views (not on call
-    /// order), so that a resumed run repeats an uninterrupted one.
+    /// order), so that a resumed run repeats an uninterrupted one. The
+    /// tracker checks every prediction with [`PairPrediction::validate`]
+    /// (sizes, finite values), so implementations need not.
     fn infer(&mut self, u: &View, v: &View) -> Result<PairPrediction, TrackError>;
 }

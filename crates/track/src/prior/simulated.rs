@@ -458,7 +458,6 @@ impl PairPrior for SimulatedPrior {
             confidence_u,
             confidence_v,
         };
-        out.validate(u, v)?;
         Ok(out)
     }
 }
