@@ -2,6 +2,7 @@
 //! tracking from RGB video with 3D Gaussians and a geometric structure
 //! graph, and the factor-graph framework under it).
 
+mod ablate;
 mod bench;
 mod bench_geometry;
 mod bench_track;
@@ -60,6 +61,16 @@ enum Command {
     /// BundleSDF evaluates. The report folder gets metrics.json, index.html
     /// and recall.png, errors.png, trajectory.png.
     Eval(eval::Args),
+    /// Run a TOML suite of (configuration, sequence) pairs and tabulate
+    /// them like the paper's tables (ablations, baselines).
+    ///
+    /// Every pair is tracked, evaluated as `gsgtrack eval` does, and kept in
+    /// OUT/runs/CONFIG/SEQUENCE/; a finished pair is skipped when the sweep
+    /// runs again, an interrupted one resumes from its checkpoint. Writes
+    /// OUT/table.md and OUT/index.html (one row per configuration: ADD-S,
+    /// ADD, PSNR, SSIM, Chamfer, APE, RPE, fps averaged over the sequences,
+    /// and per-sequence ADD-S / ADD) with ADD-S and ADD recall plots.
+    Ablate(ablate::Args),
     /// Benchmarks (not tests): timings of the building blocks.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -74,6 +85,7 @@ fn main() -> std::process::ExitCode {
         Command::Bench(cmd) => bench::run(cmd),
         Command::Synth(args) => synth::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Ablate(args) => ablate::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

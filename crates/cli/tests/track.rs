@@ -406,3 +406,79 @@ fn bad_inputs_give_clear_errors() {
         "{e}"
     );
 }
+
+/// `tracking.method = "pair_pnp"` (the DUSt3R-like baseline) chains the pose
+/// by PnP on the pair prior between consecutive frames: with a noise-free
+/// prior the chain stays on the true trajectory without any photometric
+/// iteration, and with the reference profile's noise and failures (garbage
+/// pairs, symmetry flips, which nothing prunes here) it drifts.
+#[test]
+fn pair_pnp_chains_consecutive_frames_from_the_prior() {
+    let dir = tmpdir("pnp-chain");
+    let seq = synth(&dir, 10, 5);
+    // TEST_CONFIG's schedule with the baseline's switches.
+    let chain = r#"
+checkpoint_every = 5
+[crop]
+size = [64, 64]
+[init]
+gaussians = 1200
+iterations = 150
+[tracking]
+method = "pair_pnp"
+[graph]
+enabled = false
+[keyframe]
+max_interval = 1
+[mapping]
+iterations = 40
+insert_gaussians = 300
+refine_pose = false
+"#;
+    let clean = r#"
+[prior.simulated]
+rotation_noise_deg = 0.0
+rotation_noise_fraction = 0.0
+translation_noise_fraction = 0.0
+depth_field_sigma = 0.0
+depth_white_sigma = 0.0
+garbage_rate = 0.0
+flip_rate = 0.0
+"#;
+    let mut errs = Vec::new();
+    for (tag, extra) in [("clean", clean), ("noisy", "")] {
+        let cfg = dir.join(format!("{tag}.toml"));
+        std::fs::write(&cfg, format!("{chain}{extra}")).unwrap();
+        let out = dir.join(tag);
+        ok(run(&cfg, &seq, &out, &[]));
+        let runj = read_json(&out.join("run.json"));
+        let frames = runj["per_frame"].as_array().unwrap();
+        assert!(
+            frames[1..]
+                .iter()
+                .all(|f| f["keyframe"] == true && f["tracking_iterations"] == 0),
+            "every frame a keyframe, none tracked photometrically"
+        );
+        let e = eval(&out, &seq, &dir.join(format!("report-{tag}")));
+        errs.push(e["mean_rotation_error_deg"].as_f64().unwrap());
+        if tag == "clean" {
+            assert!(
+                e["adds_auc"].as_f64().unwrap() > 90.0,
+                "clean prior chain: {e}"
+            );
+        }
+    }
+    eprintln!(
+        "PnP chain mean rotation error: clean {:.2} deg, noisy {:.2} deg",
+        errs[0], errs[1]
+    );
+    assert!(
+        errs[0] < 1.5,
+        "clean prior chain rotation error {} deg",
+        errs[0]
+    );
+    assert!(
+        errs[1] > errs[0],
+        "noise did not make the chain drift: {errs:?}"
+    );
+}

@@ -64,6 +64,24 @@ impl Default for InitConfig {
     }
 }
 
+/// How a frame's pose is tracked before the structure graph sees it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackingMethod {
+    /// Photometric (and optionally silhouette) alignment of the frozen 3DGS
+    /// model (the paper's step 5).
+    #[default]
+    Photometric,
+    /// No rendering: the pair prior between the last keyframe and this
+    /// frame, its source pointmap scaled to the keyframe's depth and placed
+    /// by the keyframe's pose, then PnP-RANSAC on this frame's pixels (the
+    /// `reloc` settings). With `keyframe.max_interval = 1` that chains the
+    /// pose between consecutive frames from the prior alone: the
+    /// DUSt3R-like baseline of `configs/ablation/baselines.toml`. The
+    /// placed pointmap is also the keyframe's depth target.
+    PairPnp,
+}
+
 /// Pose tracking (DESIGN.md step 5).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -71,6 +89,8 @@ pub struct TrackingConfig {
     /// Track at all (the ablation "without tracking" keeps the previous
     /// pose until the geometric optimisation).
     pub enabled: bool,
+    /// Photometric alignment (default) or PnP on the pair prior.
+    pub method: TrackingMethod,
     /// Iteration limit (paper: 100; ours: 50). On the 100-frame `ho3d`
     /// sequences 50 scores as well as 100 (ADD-S / ADD AUC 93.0 / 85.9 and
     /// 94.3 / 88.8 against 92.8 / 85.4 and 93.6 / 87.7) at 1.2x the speed;
@@ -117,6 +137,7 @@ impl Default for TrackingConfig {
     fn default() -> Self {
         Self {
             enabled: true,
+            method: TrackingMethod::Photometric,
             iterations: 50,
             stop_update_norm: 1e-4,
             lr_translation: 1e-3,
@@ -260,6 +281,14 @@ pub struct MappingConfig {
     /// keyframe refinement (ours; default off: on the 100-frame mustard
     /// bottle its first 40 frames' rotation error grew faster with it).
     pub ignore_occluded: bool,
+    /// Where the structure graph gives no depth target (graph off, or no
+    /// edge survived), take it from the pair prior between the previous
+    /// keyframe and this one, scaled to the previous keyframe's depth and
+    /// placed by its pose, instead of the model's own render (ours; default
+    /// off). New Gaussians then come from the prior's geometry: the
+    /// GS-SLAM-like baseline of `configs/ablation/baselines.toml` (graph
+    /// off, this on).
+    pub insert_from_prior: bool,
     /// Density-control thresholds (3DGS's defaults; the paper's "size
     /// threshold 3" is not specific enough to map onto them, so 3DGS's
     /// screen-radius limit of 20 pixels is kept), with a model-size cap of
@@ -280,6 +309,7 @@ impl Default for MappingConfig {
             prune_outside_views: 2,
             photometric_in_mask: false,
             ignore_occluded: false,
+            insert_from_prior: false,
             density: DensityParams {
                 max_gaussians: Some(8000),
                 ..DensityParams::default()

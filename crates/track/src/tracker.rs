@@ -16,7 +16,7 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::TrackError;
-use crate::config::{ScaleConfig, TrackerConfig};
+use crate::config::{ScaleConfig, TrackerConfig, TrackingMethod};
 use crate::frame::{Frame, View};
 use crate::insert::{Candidate, insert_entropy_guided, normals};
 use crate::optim::{MapView, RefineSettings, camera, refine, silhouette_iou, track_pose};
@@ -207,6 +207,15 @@ pub struct Tracker<R: Renderer> {
     rng: Rng,
     results: Vec<FrameResult>,
     chain: PrunerChain,
+}
+
+/// A pair prediction's target pointmap in the object frame.
+struct Placed {
+    /// Object-frame point per pixel of the target view (`None`: outside
+    /// the mask or below the confidence threshold).
+    points: Vec<Option<Vector3<f64>>>,
+    /// The prior's confidence per target pixel.
+    confidence: Vec<f32>,
 }
 
 /// Pixels below this prior confidence are not used for geometry (the
@@ -625,7 +634,19 @@ impl<R: Renderer> Tracker<R> {
             start = pose;
             status = FrameStatus::Relocalised;
         }
-        let outcome = if self.cfg.tracking.enabled {
+        // The pair prior placed against the last keyframe, when a setting
+        // needs it (PnP tracking, or a depth target from the prior).
+        let mut placed: Option<Placed> = None;
+        let pnp_tracking = self.cfg.tracking.enabled
+            && self.cfg.tracking.method == TrackingMethod::PairPnp
+            && status != FrameStatus::Relocalised;
+        if pnp_tracking && let Some(kf) = self.keyframes.last().cloned() {
+            placed = self.place_pair(&kf, &view, timings)?;
+            if let Some(pose) = placed.as_ref().and_then(|p| self.pnp_placed(p, &view)) {
+                start = pose.1;
+            }
+        }
+        let outcome = if self.cfg.tracking.enabled && !pnp_tracking {
             track_pose(
                 &mut self.renderer,
                 &self.model,
@@ -676,6 +697,7 @@ impl<R: Renderer> Tracker<R> {
         let rendered = self.node_depth(&view, &pose, &empty)?;
         let mut depth = rendered.clone();
         let mut confidence = vec![1.0f32; view.pixels()];
+        let mut depth_from_graph = false;
         if self.cfg.graph.enabled {
             self.graph
                 .add_node(node_of(&view, pose, rendered.clone(), confidence.clone()))?;
@@ -730,6 +752,7 @@ impl<R: Renderer> Tracker<R> {
                         if let Some(n) = self.graph.node(view.frame) {
                             pose = n.cam_from_obj;
                             depth = n.depth.clone();
+                            depth_from_graph = true;
                         }
                         if self.cfg.graph.keep_tracked_translation && self.cfg.tracking.enabled {
                             // The graph fixes the rotation the photometric loss
@@ -762,6 +785,26 @@ impl<R: Renderer> Tracker<R> {
                 }
             }
         }
+        if !depth_from_graph
+            && (pnp_tracking || self.cfg.mapping.insert_from_prior)
+            && let Some(kf) = self.keyframes.last().cloned()
+        {
+            if placed.is_none() {
+                placed = self.place_pair(&kf, &view, timings)?;
+            }
+            if let Some(p) = &placed {
+                // The prior's geometry where it has some, the render elsewhere.
+                for (i, q) in p.points.iter().enumerate() {
+                    if let Some(q) = q {
+                        let z = pose.act(q).z;
+                        if z > 0.0 {
+                            depth[i] = z as f32;
+                            confidence[i] = p.confidence[i];
+                        }
+                    }
+                }
+            }
+        }
         timings.graph = t.elapsed().as_secs_f64() - (timings.prior - prior_before);
         // Step 9: insertion, refinement, mask-based pruning.
         let t = Instant::now();
@@ -771,12 +814,9 @@ impl<R: Renderer> Tracker<R> {
             n.cam_from_obj = pose;
             n.confidence = confidence.clone();
         }
-        let node_depth = if self.graph.node(view.frame).is_some() {
-            depth.clone()
-        } else {
-            rendered
-        };
-        self.add_keyframe(&view, pose, node_depth, confidence)?;
+        // The keyframe keeps its depth target: the graph's, the prior's, or
+        // (when neither gave one) the render.
+        self.add_keyframe(&view, pose, depth, confidence)?;
         timings.mapping = t.elapsed().as_secs_f64();
         result.cam_from_obj = pose;
         result.mapping_loss = Some(loss);
@@ -921,11 +961,70 @@ impl<R: Renderer> Tracker<R> {
         }
     }
 
+    /// The pair prior between keyframe `kf` and `view`, placed in the
+    /// object frame: the edge frame is the keyframe's camera up to scale
+    /// (as in `align_edge_to_source`), so the scale is fitted to the
+    /// keyframe's depth and the keyframe's pose places it. `None` when too
+    /// few pixels qualify for the scale fit.
+    fn place_pair(
+        &mut self,
+        kf: &Keyframe,
+        view: &View,
+        timings: &mut Timings,
+    ) -> Result<Option<Placed>, TrackError> {
+        let pred = self.infer(&kf.view, view, timings)?;
+        let min_c = self.cfg.graph.geometric.min_confidence;
+        let obj_from_kf = kf.cam_from_obj.inverse();
+        let Ok(scale) = source_frame_scale(
+            &kf.view.mask,
+            &kf.depth,
+            &pred.points_u,
+            &pred.confidence_u,
+            min_c,
+        ) else {
+            return Ok(None);
+        };
+        let Ok(s) =
+            gsgtrack_lie::Sim3::new(*obj_from_kf.rotation(), *obj_from_kf.translation(), scale)
+        else {
+            return Ok(None);
+        };
+        let points = (0..view.pixels())
+            .map(|i| {
+                (view.mask[i] && pred.confidence_v[i] >= min_c)
+                    .then(|| s.act(&v3(&pred.points_v[i])))
+            })
+            .collect();
+        Ok(Some(Placed {
+            points,
+            confidence: pred.confidence_v,
+        }))
+    }
+
+    /// PnP-RANSAC (the `reloc` settings) of placed points against this
+    /// view's pixels: `(inliers, cam_from_obj)` with at least
+    /// `reloc.min_inliers` inliers.
+    fn pnp_placed(&self, placed: &Placed, view: &View) -> Option<(usize, SE3<f64>)> {
+        let (mut obj, mut pix) = (Vec::new(), Vec::new());
+        for (i, p) in placed.points.iter().enumerate() {
+            if let Some(p) = p {
+                obj.push(*p);
+                pix.push(pixel_centre(i, view.width()));
+            }
+        }
+        let min = self.cfg.reloc.min_inliers;
+        if obj.len() < min {
+            return None;
+        }
+        pnp_ransac(&obj, &pix, &view.intrinsics, &self.cfg.reloc.pnp)
+            .ok()
+            .filter(|r| r.num_inliers >= min)
+            .map(|r| (r.num_inliers, r.cam_from_obj))
+    }
+
     /// Step 4's relocalisation: the pair prior against the most recent
-    /// stored keyframes, each edge placed in the keyframe's camera frame
-    /// with its scale fitted to the keyframe's depth, PnP-RANSAC on the
-    /// current pixels; the pose with the
-    /// most inliers (at least `min_inliers`).
+    /// stored keyframes ([`Self::place_pair`]), PnP-RANSAC on the current
+    /// pixels; the pose with the most inliers (at least `min_inliers`).
     fn relocalise(
         &mut self,
         view: &View,
@@ -936,40 +1035,13 @@ impl<R: Renderer> Tracker<R> {
         let mut best: Option<(usize, SE3<f64>)> = None;
         for &ki in order.iter().take(self.cfg.reloc.max_keyframes) {
             let kf = self.keyframes[ki].clone();
-            let pred = self.infer(&kf.view, view, timings)?;
-            let min_c = self.cfg.graph.geometric.min_confidence;
-            let obj_from_kf = kf.cam_from_obj.inverse();
-            // The edge frame is the keyframe's camera up to scale (as in
-            // `align_edge_to_source`): fit the scale, place it by the pose.
-            let Ok(scale) = source_frame_scale(
-                &kf.view.mask,
-                &kf.depth,
-                &pred.points_u,
-                &pred.confidence_u,
-                min_c,
-            ) else {
+            let Some(placed) = self.place_pair(&kf, view, timings)? else {
                 continue;
             };
-            let Ok(s) =
-                gsgtrack_lie::Sim3::new(*obj_from_kf.rotation(), *obj_from_kf.translation(), scale)
-            else {
-                continue;
-            };
-            let (mut obj, mut pix) = (Vec::new(), Vec::new());
-            for i in 0..view.pixels() {
-                if view.mask[i] && pred.confidence_v[i] >= min_c {
-                    obj.push(s.act(&v3(&pred.points_v[i])));
-                    pix.push(pixel_centre(i, view.width()));
-                }
-            }
-            if obj.len() < self.cfg.reloc.min_inliers {
-                continue;
-            }
-            if let Ok(r) = pnp_ransac(&obj, &pix, &view.intrinsics, &self.cfg.reloc.pnp)
-                && r.num_inliers >= self.cfg.reloc.min_inliers
-                && best.as_ref().is_none_or(|(n, _)| r.num_inliers > *n)
+            if let Some((n, pose)) = self.pnp_placed(&placed, view)
+                && best.as_ref().is_none_or(|(m, _)| n > *m)
             {
-                best = Some((r.num_inliers, r.cam_from_obj));
+                best = Some((n, pose));
             }
         }
         Ok(best.map(|(_, p)| p))
