@@ -4,8 +4,8 @@
 //! A suite file (e.g. `configs/ablation/paper_table3.toml`) lists
 //! `[[sequence]]`s, synthesised from a preset, object and seed or read from
 //! an existing folder, and `[[config]]`s, each a base TOML plus overrides.
-//! Each pair is one job: `gsgtrack ablate --suite S --out O --only
-//! CONFIG/SEQUENCE` tracks the sequence, evaluates it exactly as
+//! Each pair is one job: `gsgtrack ablate --out O --only CONFIG/SEQUENCE`
+//! (which reads the suite as resolved when the sweep started) tracks the sequence, evaluates it exactly as
 //! `gsgtrack eval` does and writes `O/runs/CONFIG/SEQUENCE/result.json`
 //! last, so a pair with a result is finished and a sweep started again
 //! skips it. The runner starts up to `--jobs` such jobs as child processes
@@ -46,7 +46,7 @@ Examples:
 pub struct Args {
     /// Suite file (TOML): [[sequence]] and [[config]] tables (see
     /// configs/ablation/paper_table3.toml).
-    #[arg(long, required_unless_present = "merge")]
+    #[arg(long, required_unless_present_any = ["merge", "only"])]
     suite: Option<PathBuf>,
     /// Output folder of the sweep (created).
     #[arg(long, required_unless_present = "merge")]
@@ -62,9 +62,12 @@ pub struct Args {
     /// Tabulate the results already in this sweep folder (no runs).
     #[arg(long, conflicts_with_all = ["suite", "emit_jobs", "only"])]
     merge: Option<PathBuf>,
-    /// Run one pair, CONFIG/SEQUENCE, in this process (what the runner and
-    /// the emitted jobs call).
-    #[arg(long, value_name = "CONFIG/SEQUENCE")]
+    /// Run one pair, CONFIG/SEQUENCE, of the sweep in --out, in this
+    /// process (what the runner and the emitted jobs call). It reads the
+    /// suite as resolved when the sweep started (OUT/suite.json), so
+    /// editing the suite or its configuration files does not change a
+    /// sweep under way.
+    #[arg(long, value_name = "CONFIG/SEQUENCE", conflicts_with = "suite")]
     only: Option<String>,
     /// Run the pair even if it has a result (with --only).
     #[arg(long, requires = "only")]
@@ -198,7 +201,7 @@ struct PairResult {
     fps: f64,
     frames: usize,
     keyframes: usize,
-    /// Threads the tracker had (RAYON_NUM_THREADS or the machine's).
+    /// Threads the tracker had.
     threads: usize,
     /// Wall time of the pair (tracking and evaluation), seconds.
     seconds: f64,
@@ -464,12 +467,10 @@ fn ground_truth_model(s: &ResolvedSequence) -> Result<GroundTruthModel> {
     })
 }
 
+/// Worker threads of this process (--threads, RAYON_NUM_THREADS or one
+/// per core).
 fn threads() -> usize {
-    std::env::var("RAYON_NUM_THREADS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .filter(|&n| n > 0)
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    rayon::current_num_threads()
 }
 
 /// Tracks and evaluates one pair, writing its result last.
@@ -479,7 +480,13 @@ fn run_pair(out: &Path, c: &ResolvedConfig, s: &ResolvedSequence) -> Result<Pair
     let cfg = TrackerConfig::from_toml(&c.toml, &format!("config '{}'", c.name))?;
     let dir = pair_dir(out, &c.name, &s.name);
     let track = dir.join("track");
-    let resume = track.join("checkpoint.json").is_file();
+    // Continue an interrupted run; a checkpoint of another configuration (the
+    // suite was edited) is set aside and the pair starts over.
+    let resume = crate::run::resumable(&cfg, &s.dir, &track, &s.spec.prior);
+    if !resume && track.exists() {
+        std::fs::remove_dir_all(&track)
+            .with_context(|| format!("cannot clear {}", track.display()))?;
+    }
     let run = crate::run::track_sequence(&cfg, &s.dir, &track, &s.spec.prior, resume, None, false)?;
     // Exactly `gsgtrack eval --pred track --gt SEQ [--model MESH] --out eval`.
     let gt = Sequence::open(&s.dir)?;
@@ -517,46 +524,41 @@ fn sh_quote(s: &str) -> String {
     }
 }
 
-fn job_args(suite: &Path, out: &Path, c: &str, s: &str) -> Vec<String> {
-    let abs = |p: &Path| {
-        std::path::absolute(p)
-            .unwrap_or_else(|_| p.to_path_buf())
-            .display()
-            .to_string()
-    };
+fn job_args(out: &Path, c: &str, s: &str) -> Vec<String> {
+    let out = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
     vec![
         "ablate".into(),
-        "--suite".into(),
-        abs(suite),
         "--out".into(),
-        abs(out),
+        out.display().to_string(),
         "--only".into(),
         format!("{c}/{s}"),
     ]
 }
 
+/// The suite a sweep folder was started with.
+fn read_sweep(dir: &Path) -> Result<Suite> {
+    let path = dir.join("suite.json");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "{} has no suite.json: not a sweep folder (start it with --suite, or --emit-jobs)",
+            dir.display()
+        )
+    })?;
+    serde_json::from_str(&text).with_context(|| format!("{}", path.display()))
+}
+
 pub fn run(a: Args) -> Result<()> {
     if let Some(dir) = &a.merge {
-        let suite: Suite = serde_json::from_str(
-            &std::fs::read_to_string(dir.join("suite.json")).with_context(|| {
-                format!(
-                    "{} has no suite.json: not a sweep folder of gsgtrack ablate",
-                    dir.display()
-                )
-            })?,
-        )
-        .with_context(|| format!("{}/suite.json", dir.display()))?;
-        return tabulate(dir, &suite, 0);
+        return tabulate(dir, &read_sweep(dir)?, 0);
     }
-    let (Some(suite_path), Some(out)) = (&a.suite, &a.out) else {
-        bail!("give --suite and --out (or --merge DIR)");
-    };
     if a.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
-    let suite = load_suite(suite_path, out)?;
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let Some(out) = &a.out else {
+        bail!("give --out");
+    };
     if let Some(only) = &a.only {
+        let suite = read_sweep(out)?;
         let (cn, sn) = only
             .split_once('/')
             .with_context(|| format!("--only takes CONFIG/SEQUENCE, got '{only}'"))?;
@@ -599,6 +601,11 @@ pub fn run(a: Args) -> Result<()> {
         );
         return Ok(());
     }
+    let Some(suite_path) = &a.suite else {
+        bail!("give --suite (or --merge DIR, or --only with --out)");
+    };
+    let suite = load_suite(suite_path, out)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     write_atomic(
         &out.join("suite.json"),
         &serde_json::to_string_pretty(&suite)?,
@@ -618,7 +625,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.emit_jobs {
         for (c, s) in &todo {
             let mut line = sh_quote(&exe.display().to_string());
-            for arg in job_args(suite_path, out, c, s) {
+            for arg in job_args(out, c, s) {
                 line.push(' ');
                 line.push_str(&sh_quote(&arg));
             }
@@ -648,7 +655,7 @@ pub fn run(a: Args) -> Result<()> {
         a.jobs
     );
     let per_job = (threads() / a.jobs).max(1);
-    let failures = run_children(&exe, suite_path, out, &todo, a.jobs, per_job, done, total)?;
+    let failures = run_children(&exe, out, &todo, a.jobs, per_job, done, total)?;
     tabulate(out, &suite, a.jobs)?;
     if !failures.is_empty() {
         bail!(
@@ -665,7 +672,6 @@ pub fn run(a: Args) -> Result<()> {
 #[allow(clippy::too_many_arguments)]
 fn run_children(
     exe: &Path,
-    suite: &Path,
     out: &Path,
     todo: &[(String, String)],
     jobs: usize,
@@ -686,7 +692,7 @@ fn run_children(
             let log = std::fs::File::create(dir.join("log.txt"))
                 .with_context(|| format!("cannot create {}/log.txt", dir.display()))?;
             let child = Command::new(exe)
-                .args(job_args(suite, out, c, s))
+                .args(job_args(out, c, s))
                 .env("RAYON_NUM_THREADS", threads_each.to_string())
                 .stdin(Stdio::null())
                 .stdout(log.try_clone()?)

@@ -43,9 +43,6 @@ pub struct RenderArgs {
     /// Timed repetitions (the median is reported), after one warm-up.
     #[arg(long, default_value_t = 5)]
     repeat: usize,
-    /// Worker threads (0: all cores).
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
 }
 
 pub fn run(cmd: BenchCommand) -> Result<()> {
@@ -111,27 +108,51 @@ pub fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn render(a: RenderArgs) -> Result<()> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(a.threads)
-        .build()?;
-    let threads = pool.current_num_threads();
-    pool.install(|| -> Result<()> {
-        println!("CPU rasterizer, {threads} threads, median of {} runs (forward = projection + binning + compositing).", a.repeat);
+    // The global pool (--threads).
+    let threads = rayon::current_num_threads();
+    {
+        println!(
+            "CPU rasterizer, {threads} threads, median of {} runs (forward = projection + binning + compositing).",
+            a.repeat
+        );
         println!();
-        println!("| Gaussians | resolution | forward ms | backward ms | total ms | visible | pixel-Gaussian evals/s |");
+        println!(
+            "| Gaussians | resolution | forward ms | backward ms | total ms | visible | pixel-Gaussian evals/s |"
+        );
         println!("|---|---|---|---|---|---|---|");
         for &n in &a.counts {
             let model = object_scene(n, 42);
             for size in &a.sizes {
                 let (w, h) = parse_size(size)?;
                 let f = 0.95 * w as f32 / (2.0 * 0.12 / 0.5);
-                let pose = SE3::from_parts(SE3::<f32>::exp(&Vector6::new(0.0, 0.0, 0.0, 0.3, 0.2, 0.0)).rotation().to_owned(), nalgebra::Vector3::new(0.0, 0.0, 0.5));
-                let cam = Camera::new(Intrinsics { fx: f, fy: f, cx: w as f32 / 2.0, cy: h as f32 / 2.0 }, w, h, pose)?;
+                let pose = SE3::from_parts(
+                    SE3::<f32>::exp(&Vector6::new(0.0, 0.0, 0.0, 0.3, 0.2, 0.0))
+                        .rotation()
+                        .to_owned(),
+                    nalgebra::Vector3::new(0.0, 0.0, 0.5),
+                );
+                let cam = Camera::new(
+                    Intrinsics {
+                        fx: f,
+                        fy: f,
+                        cx: w as f32 / 2.0,
+                        cy: h as f32 / 2.0,
+                    },
+                    w,
+                    h,
+                    pose,
+                )?;
                 let settings = RenderSettings::default();
                 let mut r = CpuRenderer::new();
-                let v: Vec<f32> = (0..w * h * 3).map(|i| ((i % 7) as f32 - 3.0) * 0.01).collect();
+                let v: Vec<f32> = (0..w * h * 3)
+                    .map(|i| ((i % 7) as f32 - 3.0) * 0.01)
+                    .collect();
                 let va: Vec<f32> = (0..w * h).map(|i| ((i % 5) as f32 - 2.0) * 0.01).collect();
-                let grads = OutputGrads { rgb: Some(&v), alpha: Some(&va), depth: Some(&va) };
+                let grads = OutputGrads {
+                    rgb: Some(&v),
+                    alpha: Some(&va),
+                    depth: Some(&va),
+                };
                 let mut tf = Vec::new();
                 let mut tb = Vec::new();
                 let mut out = r.render(&model, &cam, &settings)?;
@@ -155,5 +176,5 @@ fn render(a: RenderArgs) -> Result<()> {
             }
         }
         Ok(())
-    })
+    }
 }

@@ -20,6 +20,11 @@ use clap::{Parser, Subcommand};
 #[derive(Parser)]
 #[command(name = "gsgtrack", version, about, long_about = None)]
 struct Cli {
+    /// Worker threads (default: one per core). Results do not depend on
+    /// it: every parallel reduction has a fixed order, so poses and models
+    /// are byte-identical for any thread count.
+    #[arg(long, global = true, value_name = "N")]
+    threads: Option<usize>,
     #[command(subcommand)]
     command: Command,
 }
@@ -78,6 +83,20 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if n == 0 {
+            eprintln!("error: --threads must be at least 1");
+            return std::process::ExitCode::FAILURE;
+        }
+        // `ablate` divides this among its jobs.
+        if let Err(e) = rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+        {
+            eprintln!("error: cannot start {n} threads: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    }
     let result = match cli.command {
         Command::SolveG2o(args) => solve_g2o::run(args),
         Command::Run(args) => run::run(args),

@@ -99,6 +99,98 @@ fn pinhole(k: &Intrinsics) -> Pinhole {
     )
 }
 
+/// Checks every input file of the first `n` frames before anything is
+/// tracked or written, so that a bad sequence stops at once with the file
+/// named: PNG headers (readable, one size; depth 16-bit single-channel),
+/// every mask present and none covering the whole image, the first mask not
+/// empty, and the ground truth the simulated prior and the first-frame
+/// scale need (annotated poses parsed: finite and rigid).
+pub fn validate_sequence(
+    seq: &Sequence,
+    n: usize,
+    prior_spec: &str,
+    cfg: &TrackerConfig,
+) -> Result<()> {
+    use gsgtrack_eval::io::image::png_header;
+    let size = (seq.width, seq.height);
+    let sized = |p: &Path, what: &str| -> Result<(usize, u8)> {
+        let (w, h, c, d) = png_header(p)?;
+        if (w, h) != size {
+            bail!(
+                "{}: {what} is {w}x{h}, the sequence's frames are {}x{} (rgb/{}.png)",
+                p.display(),
+                size.0,
+                size.1,
+                seq.frames[0]
+            );
+        }
+        Ok((c, d))
+    };
+    let simulated = prior_spec == "simulated";
+    let first_depth = matches!(
+        cfg.scale,
+        gsgtrack_track::config::ScaleConfig::FirstFrameDepth
+    );
+    for (i, name) in seq.frames.iter().enumerate().take(n) {
+        let file = |sub: &str, ext: &str| seq.dir.join(sub).join(format!("{name}.{ext}"));
+        sized(&file("rgb", "png"), "the image")?;
+        let mask_path = file("masks", "png");
+        if !mask_path.is_file() {
+            bail!(
+                "{} is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)",
+                mask_path.display()
+            );
+        }
+        sized(&mask_path, "the mask")?;
+        let mask = seq.mask(i)?.unwrap_or_default();
+        let on = mask.iter().filter(|&&m| m).count();
+        if on == mask.len() {
+            bail!(
+                "{}: the mask covers the whole image; expected the object only, non-zero on the object (is it inverted?)",
+                mask_path.display()
+            );
+        }
+        if i == 0 && on == 0 {
+            bail!(
+                "{}: the first frame's mask is empty; the object must be visible in the first frame",
+                mask_path.display()
+            );
+        }
+        if simulated || (i == 0 && first_depth) {
+            let d = file("depth", "png");
+            if !d.is_file() {
+                bail!(
+                    "{} is missing ({})",
+                    d.display(),
+                    if simulated {
+                        "the simulated prior is made from the sequence's depth and poses; use --prior file:DIR for a sequence without them"
+                    } else {
+                        "scale.source = \"first_frame_depth\" needs the first frame's depth; or set scale.source = \"object_diameter\""
+                    }
+                );
+            }
+            let (c, bits) = sized(&d, "the depth map")?;
+            if c != 1 || bits != 16 {
+                bail!(
+                    "{}: depth must be a 16-bit single-channel PNG (millimetres), got {bits}-bit with {c} channel(s)",
+                    d.display()
+                );
+            }
+        }
+        if simulated {
+            let p = file("annotated_poses", "txt");
+            if !p.is_file() {
+                bail!(
+                    "{} is missing (the simulated prior needs the ground-truth poses; use --prior file:DIR for a sequence without them)",
+                    p.display()
+                );
+            }
+            gsgtrack_eval::io::text::read_pose(&p)?;
+        }
+    }
+    Ok(())
+}
+
 fn load_frame(seq: &Sequence, i: usize, want_depth: bool) -> Result<Frame> {
     let rgb = seq.rgb(i)?;
     let mask = seq.mask(i)?.with_context(|| format!("{}/masks/{}.png is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)", seq.dir.display(), seq.frames[i]))?;
@@ -114,13 +206,40 @@ fn load_frame(seq: &Sequence, i: usize, want_depth: bool) -> Result<Frame> {
     })
 }
 
-/// The checkpoint: the state plus what it was computed from.
+/// The checkpoint layout's version: bumped whenever `TrackerState` or this
+/// struct changes shape, so an old checkpoint is refused by name instead of
+/// misread.
+const CHECKPOINT_FORMAT: u32 = 1;
+
+/// The checkpoint: the whole tracker state (3DGS model, optimiser moments,
+/// structure graph, keyframes, random generator, per-frame results) plus
+/// what it was computed from.
 #[derive(serde::Serialize, serde::Deserialize)]
 struct Checkpoint {
+    /// [`CHECKPOINT_FORMAT`] of the build that wrote it (0: before versions).
+    #[serde(default)]
+    format: u32,
     config: TrackerConfig,
     sequence: String,
     prior: String,
     state: TrackerState,
+}
+
+/// Whether `out` holds a checkpoint that `--resume` can continue with this
+/// configuration, sequence and prior.
+pub fn resumable(cfg: &TrackerConfig, seq_dir: &Path, out: &Path, prior_spec: &str) -> bool {
+    let Ok(seq) = Sequence::open(seq_dir) else {
+        return false;
+    };
+    std::fs::read_to_string(out.join("checkpoint.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Checkpoint>(&t).ok())
+        .is_some_and(|c| {
+            c.format == CHECKPOINT_FORMAT
+                && c.config == *cfg
+                && c.sequence == seq.dir.display().to_string()
+                && c.prior == prior_spec
+        })
 }
 
 /// Runs the tracker over `seq` into `out`; `progress` shows a bar.
@@ -138,6 +257,8 @@ pub fn track_sequence(
     if n == 0 {
         bail!("{}: no frames to track", seq_dir.display());
     }
+    validate_sequence(&seq, n, prior_spec, cfg)?;
+    let prior = prior_for(prior_spec, &seq, cfg)?;
     std::fs::create_dir_all(out.join("poses"))
         .with_context(|| format!("cannot create {}", out.display()))?;
     let ckpt_path = out.join("checkpoint.json");
@@ -145,6 +266,17 @@ pub fn track_sequence(
     let mut tracker = if resume && ckpt_path.is_file() {
         let text = std::fs::read_to_string(&ckpt_path)
             .with_context(|| format!("cannot read {}", ckpt_path.display()))?;
+        // The version first, so a checkpoint of another layout is named as such.
+        let format = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| v.get("format").and_then(serde_json::Value::as_u64))
+            .unwrap_or(0);
+        if format != u64::from(CHECKPOINT_FORMAT) {
+            bail!(
+                "{} has checkpoint format {format}, this build reads format {CHECKPOINT_FORMAT}; remove it or drop --resume",
+                ckpt_path.display()
+            );
+        }
         let c: Checkpoint = serde_json::from_str(&text)
             .with_context(|| format!("{} is not a checkpoint", ckpt_path.display()))?;
         if c.config != *cfg || c.sequence != seq_name || c.prior != prior_spec {
@@ -153,12 +285,7 @@ pub fn track_sequence(
                 ckpt_path.display()
             );
         }
-        Tracker::from_state(
-            cfg.clone(),
-            prior_for(prior_spec, &seq, cfg)?,
-            CpuRenderer::new(),
-            c.state,
-        )?
+        Tracker::from_state(cfg.clone(), prior, CpuRenderer::new(), c.state)?
     } else {
         if resume {
             eprintln!(
@@ -166,11 +293,7 @@ pub fn track_sequence(
                 ckpt_path.display()
             );
         }
-        Tracker::new(
-            cfg.clone(),
-            prior_for(prior_spec, &seq, cfg)?,
-            CpuRenderer::new(),
-        )?
+        Tracker::new(cfg.clone(), prior, CpuRenderer::new())?
     };
     let start = tracker.frames_done();
     let bar = if progress {
@@ -211,6 +334,7 @@ pub fn track_sequence(
         ));
         if cfg.checkpoint_every > 0 && (i + 1) % cfg.checkpoint_every == 0 && i + 1 < n {
             let c = Checkpoint {
+                format: CHECKPOINT_FORMAT,
                 config: cfg.clone(),
                 sequence: seq_name.clone(),
                 prior: prior_spec.to_string(),
@@ -224,6 +348,7 @@ pub fn track_sequence(
     if n < seq.len() {
         // Stopped early (--frames): keep a checkpoint so --resume goes on.
         let c = Checkpoint {
+            format: CHECKPOINT_FORMAT,
             config: cfg.clone(),
             sequence: seq_name.clone(),
             prior: prior_spec.to_string(),
@@ -295,6 +420,7 @@ pub fn track_sequence(
         "lost": rec.results.iter().filter(|r| r.status == gsgtrack_track::FrameStatus::Lost).count(),
         "edges_pruned": rec.results.iter().flat_map(|r| &r.pruning).filter(|p| !p.keep).count(),
         "gaussians": rec.model.len(),
+        "peak_rss_mib": peak_rss_mib(),
         "object_diameter_m": rec.diameter,
         "per_frame": rec.results,
     });
@@ -304,6 +430,15 @@ pub fn track_sequence(
         fps,
         keyframes,
     })
+}
+
+/// The process's peak resident memory, MiB (Linux's VmHWM; `None`
+/// elsewhere).
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
 }
 
 pub fn run(a: Args) -> Result<()> {

@@ -55,9 +55,6 @@ pub struct Args {
     /// solve_seconds, ...) instead of text.
     #[arg(long)]
     json: bool,
-    /// Worker threads for linearisation and factorisation (0: all cores).
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
     /// Maximum iterations.
     #[arg(long, default_value_t = 100)]
     max_iterations: usize,
@@ -68,12 +65,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()
-        .context("cannot start the thread pool")?;
-    let threads = pool.current_num_threads();
-    pool.install(|| solve(&args, threads))
+    // Linearisation and factorisation use the global pool (--threads).
+    solve(&args, rayon::current_num_threads())
 }
 
 fn solve(args: &Args, threads: usize) -> Result<()> {

@@ -164,6 +164,14 @@ pub struct KeyframeConfig {
     /// of its surface almost the image motion of a shift), so a keyframe
     /// test on the estimated rotation alone can wait forever.
     pub max_interval: usize,
+    /// Keyframes kept, with their structure-graph nodes and edges (ours;
+    /// 0: all). Past it, the most redundant one is dropped: the keyframe,
+    /// other than the first and the newest, whose rotation is nearest to
+    /// another kept keyframe's. This bounds memory and the per-keyframe
+    /// cost over long sequences (a keyframe with its edges holds about
+    /// 1 MB at the 128 x 128 working size) while keeping the viewpoints
+    /// spread out for relocalisation and graph connections.
+    pub max_keyframes: usize,
 }
 
 impl Default for KeyframeConfig {
@@ -171,6 +179,7 @@ impl Default for KeyframeConfig {
         Self {
             rotation_threshold_deg: 10.0,
             max_interval: 3,
+            max_keyframes: 64,
         }
     }
 }

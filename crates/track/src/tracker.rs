@@ -557,6 +557,36 @@ impl<R: Renderer> Tracker<R> {
             depth,
             confidence,
         });
+        let max = self.cfg.keyframe.max_keyframes;
+        while max > 0 && self.keyframes.len() > max.max(3) {
+            self.evict_keyframe()?;
+        }
+        Ok(())
+    }
+
+    /// Drops the most redundant keyframe (see `KeyframeConfig::max_keyframes`)
+    /// with its node and edges.
+    fn evict_keyframe(&mut self) -> Result<(), TrackError> {
+        let n = self.keyframes.len();
+        let nearest = |i: usize| {
+            (0..n)
+                .filter(|&j| j != i)
+                .map(|j| {
+                    self.keyframes[i]
+                        .cam_from_obj
+                        .rotation_distance(&self.keyframes[j].cam_from_obj)
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        // Neither the first (it fixes the object frame) nor the newest; on a
+        // tie the oldest goes.
+        let Some(victim) = (1..n - 1).min_by(|&a, &b| nearest(a).total_cmp(&nearest(b))) else {
+            return Ok(());
+        };
+        let kf = self.keyframes.remove(victim);
+        if self.graph.node(kf.view.frame).is_some() {
+            self.graph.remove_node(kf.view.frame)?;
+        }
         Ok(())
     }
 

@@ -45,6 +45,29 @@ impl Image {
     }
 }
 
+/// A PNG's size, channels and bit depth from its header alone (after the
+/// same expansion as [`read_png`]), without decoding the pixels.
+pub fn png_header(path: &Path) -> Result<(usize, usize, usize, u8), EvalError> {
+    let file = File::open(path).map_err(|e| EvalError::io(path, e))?;
+    let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
+    decoder.set_transformations(png::Transformations::EXPAND);
+    let reader = decoder
+        .read_info()
+        .map_err(|e| EvalError::io(path, format!("not a readable PNG: {e}")))?;
+    let (color, depth) = reader.output_color_type();
+    let info = reader.info();
+    Ok((
+        info.width as usize,
+        info.height as usize,
+        color.samples(),
+        if depth == png::BitDepth::Sixteen {
+            16
+        } else {
+            8
+        },
+    ))
+}
+
 /// Reads a PNG (8- or 16-bit; palette and low bit depths are expanded).
 pub fn read_png(path: &Path) -> Result<Image, EvalError> {
     let file = File::open(path).map_err(|e| EvalError::io(path, e))?;
