@@ -151,7 +151,7 @@ fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     let at = run["resumed_at"].as_u64().unwrap() as usize;
     assert!(
-        at >= 2 && at <= kill_after && at % 2 == 0,
+        at >= 2 && at <= kill_after && at.is_multiple_of(2),
         "resumed at {at} after a kill at {kill_after}"
     );
     assert!(!out.join("checkpoint.json").exists());
