@@ -294,3 +294,54 @@ pub fn extra_oracle_files(kind: &str) -> Result<Vec<PathBuf>, String> {
     files.sort();
     Ok(files)
 }
+
+/// `seed` with byte-level edits applied in order, for robustness tests of
+/// parsers (the same edits libFuzzer's mutators make): each `(position,
+/// kind, byte)` overwrites (`kind % 4 == 0`), inserts (1) or deletes (2) the
+/// byte at `position % len`, or truncates there (3). Property tests feed
+/// the result to a parser, which must return `Ok` or an error, never panic.
+pub fn mutate(seed: &[u8], edits: &[(usize, u8, u8)]) -> Vec<u8> {
+    let mut v = seed.to_vec();
+    for &(pos, kind, byte) in edits {
+        if v.is_empty() {
+            v.push(byte);
+            continue;
+        }
+        let at = pos % v.len();
+        match kind % 4 {
+            0 => v[at] = byte,
+            1 => v.insert(at, byte),
+            2 => {
+                v.remove(at);
+            }
+            _ => v.truncate(at),
+        }
+    }
+    v
+}
+
+/// The files of the fuzzing seed corpus `fuzz/seeds/<target>/` (valid
+/// inputs of each parser, shared by the property tests and
+/// `scripts/fuzz.sh`), sorted; an error if the folder is missing or empty.
+pub fn fuzz_seeds(target: &str) -> Result<Vec<(String, Vec<u8>)>, String> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fuzz/seeds")
+        .join(target);
+    let rd = std::fs::read_dir(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut out = Vec::new();
+    for e in rd {
+        let p = e.map_err(|e| e.to_string())?.path();
+        let bytes = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        out.push((
+            p.file_name()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            bytes,
+        ));
+    }
+    out.sort();
+    if out.is_empty() {
+        return Err(format!("{}: no seed files", dir.display()));
+    }
+    Ok(out)
+}

@@ -70,15 +70,30 @@ pub fn png_header(path: &Path) -> Result<(usize, usize, usize, u8), EvalError> {
 
 /// Reads a PNG (8- or 16-bit; palette and low bit depths are expanded).
 pub fn read_png(path: &Path) -> Result<Image, EvalError> {
-    let file = File::open(path).map_err(|e| EvalError::io(path, e))?;
-    let mut decoder = png::Decoder::new(std::io::BufReader::new(file));
+    let bytes = std::fs::read(path).map_err(|e| EvalError::io(path, e))?;
+    decode_png(&bytes, path)
+}
+
+/// The most decoded bytes a PNG may claim (1 GiB: a 16-bit RGBA image of
+/// 11k x 11k); a header beyond it is refused before any allocation.
+pub const PNG_MAX_BYTES: usize = 1 << 30;
+
+/// [`read_png`] on the file's bytes (`path` names it in errors).
+pub fn decode_png(bytes: &[u8], path: &Path) -> Result<Image, EvalError> {
+    let mut decoder = png::Decoder::new_with_limits(
+        std::io::Cursor::new(bytes),
+        png::Limits {
+            bytes: PNG_MAX_BYTES,
+        },
+    );
     decoder.set_transformations(png::Transformations::EXPAND);
     let mut reader = decoder
         .read_info()
         .map_err(|e| EvalError::io(path, format!("not a readable PNG: {e}")))?;
     let size = reader
         .output_buffer_size()
-        .ok_or_else(|| EvalError::io(path, "PNG too large"))?;
+        .filter(|&n| n <= PNG_MAX_BYTES)
+        .ok_or_else(|| EvalError::io(path, "PNG too large (over 1 GiB decoded)"))?;
     let mut buf = vec![0u8; size];
     let info = reader
         .next_frame(&mut buf)

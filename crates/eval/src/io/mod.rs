@@ -6,7 +6,9 @@ pub mod image;
 pub mod sequence;
 pub mod text;
 
-pub use sequence::{BopFrame, Sequence, SequenceWriter, read_bop_scene, write_bop_scene};
+pub use sequence::{
+    BopFrame, Sequence, SequenceWriter, parse_bop_scene, read_bop_scene, write_bop_scene,
+};
 pub use text::{
     BopResult, read_bop_csv, read_cam_k, read_pose, read_tum, write_bop_csv, write_cam_k,
     write_pose, write_tum,

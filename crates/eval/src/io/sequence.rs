@@ -251,17 +251,31 @@ pub struct BopFrame {
 /// Reads `scene_camera.json` and `scene_gt.json` of a BOP scene for object
 /// `obj_id` (the first instance per image).
 pub fn read_bop_scene(dir: &Path, obj_id: u32) -> Result<Vec<BopFrame>, EvalError> {
-    let load = |name: &str| -> Result<serde_json::Value, EvalError> {
+    let read = |name: &str| {
         let p = dir.join(name);
-        let text = std::fs::read_to_string(&p).map_err(|e| EvalError::io(&p, e))?;
-        serde_json::from_str(&text).map_err(|e| EvalError::Parse {
-            path: p.display().to_string(),
+        std::fs::read_to_string(&p).map_err(|e| EvalError::io(&p, e))
+    };
+    let gt = read("scene_gt.json").ok();
+    parse_bop_scene(&read("scene_camera.json")?, gt.as_deref(), obj_id, dir)
+}
+
+/// [`read_bop_scene`] on the texts of `scene_camera.json` and (if any)
+/// `scene_gt.json`; `dir` names them in errors.
+pub fn parse_bop_scene(
+    camera_json: &str,
+    gt_json: Option<&str>,
+    obj_id: u32,
+    dir: &Path,
+) -> Result<Vec<BopFrame>, EvalError> {
+    let parse = |name: &str, text: &str| -> Result<serde_json::Value, EvalError> {
+        serde_json::from_str(text).map_err(|e| EvalError::Parse {
+            path: dir.join(name).display().to_string(),
             line: e.line(),
             message: e.to_string(),
         })
     };
-    let cams = load("scene_camera.json")?;
-    let gts = load("scene_gt.json").ok();
+    let cams = parse("scene_camera.json", camera_json)?;
+    let gts = gt_json.and_then(|t| parse("scene_gt.json", t).ok());
     let obj = cams.as_object().ok_or_else(|| {
         EvalError::io(
             &dir.join("scene_camera.json"),

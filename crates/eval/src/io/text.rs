@@ -55,10 +55,9 @@ fn number_lines(path: &Path, text: &str) -> Result<Vec<(usize, Vec<f64>)>, EvalE
     Ok(out)
 }
 
-/// A `rows x 4`/`3` matrix file (all numbers, row by row).
-fn matrix_rows(path: &Path, rows: usize, cols: usize) -> Result<Vec<f64>, EvalError> {
-    let text = read(path)?;
-    let lines = number_lines(path, &text)?;
+/// A `rows x 4`/`3` matrix file's text (all numbers, row by row).
+fn matrix_rows(path: &Path, text: &str, rows: usize, cols: usize) -> Result<Vec<f64>, EvalError> {
+    let lines = number_lines(path, text)?;
     let flat: Vec<f64> = lines.iter().flat_map(|(_, v)| v.iter().copied()).collect();
     if flat.len() != rows * cols {
         let line = lines.last().map_or(1, |l| l.0);
@@ -79,7 +78,12 @@ fn matrix_rows(path: &Path, rows: usize, cols: usize) -> Result<Vec<f64>, EvalEr
 /// and returns continuous-coordinate intrinsics (`c += 0.5`). Skew, a
 /// non-positive focal length or a last row other than `0 0 1` is an error.
 pub fn read_cam_k(path: &Path) -> Result<Intrinsics, EvalError> {
-    let k = matrix_rows(path, 3, 3)?;
+    parse_cam_k(&read(path)?, path)
+}
+
+/// [`read_cam_k`] on the file's text (`path` names it in errors).
+pub fn parse_cam_k(text: &str, path: &Path) -> Result<Intrinsics, EvalError> {
+    let k = matrix_rows(path, text, 3, 3)?;
     let line_of = |row: usize| row + 1;
     if !(k[0] > 0.0 && k[4] > 0.0) {
         return Err(parse_err(
@@ -128,7 +132,12 @@ pub fn write_cam_k(path: &Path, k: &Intrinsics) -> Result<(), EvalError> {
 /// Reads a 4x4 rigid transformation (e.g. `cam_from_obj`); NaN or a
 /// non-rigid matrix is an error naming the file.
 pub fn read_pose(path: &Path) -> Result<SE3<f64>, EvalError> {
-    let v = matrix_rows(path, 4, 4)?;
+    parse_pose(&read(path)?, path)
+}
+
+/// [`read_pose`] on the file's text (`path` names it in errors).
+pub fn parse_pose(text: &str, path: &Path) -> Result<SE3<f64>, EvalError> {
+    let v = matrix_rows(path, text, 4, 4)?;
     SE3::from_matrix4(&Matrix4::from_row_slice(&v)).map_err(|e| parse_err(path, 1, e.to_string()))
 }
 
@@ -149,8 +158,12 @@ pub fn pose_text(t: &SE3<f64>) -> String {
 
 /// Reads a TUM trajectory: `timestamp tx ty tz qx qy qz qw` per line.
 pub fn read_tum(path: &Path) -> Result<Vec<(f64, SE3<f64>)>, EvalError> {
-    let text = read(path)?;
-    number_lines(path, &text)?
+    parse_tum(&read(path)?, path)
+}
+
+/// [`read_tum`] on the file's text (`path` names it in errors).
+pub fn parse_tum(text: &str, path: &Path) -> Result<Vec<(f64, SE3<f64>)>, EvalError> {
+    number_lines(path, text)?
         .into_iter()
         .map(|(line, v)| {
             if v.len() != 8 {
@@ -225,7 +238,11 @@ pub fn write_bop_csv(path: &Path, rows: &[BopResult]) -> Result<(), EvalError> {
 
 /// Reads a BOP result CSV (header line optional).
 pub fn read_bop_csv(path: &Path) -> Result<Vec<BopResult>, EvalError> {
-    let text = read(path)?;
+    parse_bop_csv(&read(path)?, path)
+}
+
+/// [`read_bop_csv`] on the file's text (`path` names it in errors).
+pub fn parse_bop_csv(text: &str, path: &Path) -> Result<Vec<BopResult>, EvalError> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let ln = i + 1;

@@ -7,7 +7,7 @@ use std::path::Path;
 use serde_json::Value;
 
 use crate::EvalError;
-use crate::io::image::read_png;
+use crate::io::image::decode_png;
 
 /// An RGB texture in `[0, 1]`, row-major; `uv = (0, 0)` is the top-left
 /// corner (glTF's convention).
@@ -153,12 +153,26 @@ impl Mesh {
     /// Reads a glTF file (`.gltf` with its `.bin` and PNG beside it).
     pub fn read_gltf(path: &Path) -> Result<Self, EvalError> {
         let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
-        let doc: Value = serde_json::from_str(&text).map_err(|e| EvalError::Parse {
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Self::from_gltf(&text, path, &|uri: &str| {
+            let p = dir.join(uri);
+            std::fs::read(&p).map_err(|e| EvalError::io(&p, e))
+        })
+    }
+
+    /// [`Self::read_gltf`] on the glTF's JSON text, with `load` giving the
+    /// bytes of each URI it names (buffers, the texture PNG); `path` names
+    /// the file in errors.
+    pub fn from_gltf(
+        text: &str,
+        path: &Path,
+        load: &dyn Fn(&str) -> Result<Vec<u8>, EvalError>,
+    ) -> Result<Self, EvalError> {
+        let doc: Value = serde_json::from_str(text).map_err(|e| EvalError::Parse {
             path: path.display().to_string(),
             line: e.line(),
             message: e.to_string(),
         })?;
-        let dir = path.parent().unwrap_or(Path::new("."));
         let bad = |m: &str| EvalError::io(path, m.to_string());
         let buffers: Vec<Vec<u8>> = doc["buffers"]
             .as_array()
@@ -171,8 +185,7 @@ impl Mesh {
                 if uri.starts_with("data:") {
                     return Err(bad("data: URIs are not supported; use an external .bin"));
                 }
-                let p = dir.join(uri);
-                std::fs::read(&p).map_err(|e| EvalError::io(&p, e))
+                load(uri)
             })
             .collect::<Result<_, _>>()?;
         let accessor = |idx: &Value| -> Result<(Vec<f32>, usize), EvalError> {
@@ -201,19 +214,36 @@ impl Mesh {
                 .as_u64()
                 .ok_or_else(|| bad("sparse accessors are not supported"))?
                 as usize];
-            let buf = &buffers[bv["buffer"].as_u64().unwrap_or(0) as usize];
-            let start = bv["byteOffset"].as_u64().unwrap_or(0) as usize
-                + a["byteOffset"].as_u64().unwrap_or(0) as usize;
+            let buf = usize::try_from(bv["buffer"].as_u64().unwrap_or(0))
+                .ok()
+                .and_then(|b| buffers.get(b))
+                .ok_or_else(|| bad("bufferView names a buffer that does not exist"))?;
+            let past_end = || bad("accessor reads past the end of its buffer");
+            let start = (bv["byteOffset"].as_u64().unwrap_or(0))
+                .checked_add(a["byteOffset"].as_u64().unwrap_or(0))
+                .and_then(|s| usize::try_from(s).ok())
+                .ok_or_else(past_end)?;
             let stride = bv["byteStride"]
                 .as_u64()
-                .map_or(comps * size, |s| s as usize);
+                .map_or(Some(comps * size), |s| usize::try_from(s).ok())
+                .ok_or_else(past_end)?;
+            // The last element must lie inside the buffer (checked before any
+            // allocation, so a huge count cannot exhaust memory).
+            if count > 0 {
+                let end = (count - 1)
+                    .checked_mul(stride)
+                    .and_then(|o| o.checked_add(start))
+                    .and_then(|o| o.checked_add(comps * size))
+                    .ok_or_else(past_end)?;
+                if end > buf.len() {
+                    return Err(past_end());
+                }
+            }
             let mut out = Vec::with_capacity(count * comps);
             for e in 0..count {
                 for c in 0..comps {
                     let o = start + e * stride + c * size;
-                    let b = buf
-                        .get(o..o + size)
-                        .ok_or_else(|| bad("accessor reads past the end of its buffer"))?;
+                    let b = buf.get(o..o + size).ok_or_else(past_end)?;
                     out.push(match ctype {
                         5126 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
                         5125 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32,
@@ -275,7 +305,7 @@ impl Mesh {
                 let uri = doc["images"][src as usize]["uri"]
                     .as_str()
                     .ok_or_else(|| bad("texture image without uri"))?;
-                let img = read_png(&dir.join(uri))?;
+                let img = decode_png(&load(uri)?, &Path::new(path).with_file_name(uri))?;
                 Texture {
                     width: img.width,
                     height: img.height,

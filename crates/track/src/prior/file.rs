@@ -81,7 +81,11 @@ fn parse_npy(b: &[u8], what: &str) -> Result<NpyArray, String> {
         .map(|s| s.parse::<usize>())
         .collect::<Result<_, _>>()
         .map_err(|_| format!("{what}: bad shape ({shape_text})"))?;
-    let n: usize = shape.iter().product();
+    let n = shape
+        .iter()
+        .try_fold(1usize, |a, &d| a.checked_mul(d))
+        .filter(|n| n.checked_mul(8).is_some())
+        .ok_or_else(|| format!("{what}: shape ({shape_text}) is too large"))?;
     let body = &b[start + header_len..];
     let data: Vec<f64> = match descr {
         "<f4" => {
@@ -117,28 +121,37 @@ fn parse_npy(b: &[u8], what: &str) -> Result<NpyArray, String> {
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, TrackError> {
     let b =
         std::fs::read(path).map_err(|e| TrackError::Prior(format!("{}: {e}", path.display())))?;
-    let bad = |m: &str| TrackError::Prior(format!("{}: {m}", path.display()));
+    parse_npz(&b, &path.display().to_string())
+}
+
+/// The most bytes one inflated `.npz` member may hold (1 GiB; a 512 x 384
+/// pointmap pair in float64 is 19 MB).
+pub const NPZ_MEMBER_MAX_BYTES: usize = 1 << 30;
+
+/// [`read_npz`] on the archive's bytes (`origin` names it in errors).
+pub fn parse_npz(b: &[u8], origin: &str) -> Result<BTreeMap<String, NpyArray>, TrackError> {
+    let bad = |m: &str| TrackError::Prior(format!("{origin}: {m}"));
     // End of central directory: signature 0x06054b50 within the last 64 KiB.
     let eocd = (0..b.len().saturating_sub(21))
         .rev()
         .take(65_557)
-        .find(|&o| u32_at(&b, o) == Some(0x0605_4b50))
+        .find(|&o| u32_at(b, o) == Some(0x0605_4b50))
         .ok_or_else(|| bad("not a zip archive (.npz)"))?;
-    let entries = usize::from(u16_at(&b, eocd + 10).ok_or_else(|| bad("truncated"))?);
-    let mut at = u32_at(&b, eocd + 16).ok_or_else(|| bad("truncated"))? as usize;
+    let entries = usize::from(u16_at(b, eocd + 10).ok_or_else(|| bad("truncated"))?);
+    let mut at = u32_at(b, eocd + 16).ok_or_else(|| bad("truncated"))? as usize;
     let mut out = BTreeMap::new();
     for _ in 0..entries {
-        if u32_at(&b, at) != Some(0x0201_4b50) {
+        if u32_at(b, at) != Some(0x0201_4b50) {
             return Err(bad("corrupt central directory"));
         }
-        let method = u16_at(&b, at + 10).ok_or_else(|| bad("truncated"))?;
-        let csize = u32_at(&b, at + 20).ok_or_else(|| bad("truncated"))? as usize;
+        let method = u16_at(b, at + 10).ok_or_else(|| bad("truncated"))?;
+        let csize = u32_at(b, at + 20).ok_or_else(|| bad("truncated"))? as usize;
         let (nlen, xlen, clen) = (
-            usize::from(u16_at(&b, at + 28).ok_or_else(|| bad("truncated"))?),
-            usize::from(u16_at(&b, at + 30).ok_or_else(|| bad("truncated"))?),
-            usize::from(u16_at(&b, at + 32).ok_or_else(|| bad("truncated"))?),
+            usize::from(u16_at(b, at + 28).ok_or_else(|| bad("truncated"))?),
+            usize::from(u16_at(b, at + 30).ok_or_else(|| bad("truncated"))?),
+            usize::from(u16_at(b, at + 32).ok_or_else(|| bad("truncated"))?),
         );
-        let local = u32_at(&b, at + 42).ok_or_else(|| bad("truncated"))? as usize;
+        let local = u32_at(b, at + 42).ok_or_else(|| bad("truncated"))? as usize;
         let name = String::from_utf8_lossy(
             b.get(at + 46..at + 46 + nlen)
                 .ok_or_else(|| bad("truncated"))?,
@@ -148,12 +161,12 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, TrackError> {
         if csize == u32::MAX as usize || local == u32::MAX as usize {
             return Err(bad("ZIP64 archives are not supported"));
         }
-        if u32_at(&b, local) != Some(0x0403_4b50) {
+        if u32_at(b, local) != Some(0x0403_4b50) {
             return Err(bad("corrupt local header"));
         }
         let (ln, lx) = (
-            usize::from(u16_at(&b, local + 26).ok_or_else(|| bad("truncated"))?),
-            usize::from(u16_at(&b, local + 28).ok_or_else(|| bad("truncated"))?),
+            usize::from(u16_at(b, local + 26).ok_or_else(|| bad("truncated"))?),
+            usize::from(u16_at(b, local + 28).ok_or_else(|| bad("truncated"))?),
         );
         let data_at = local + 30 + ln + lx;
         let raw = b
@@ -161,7 +174,7 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, TrackError> {
             .ok_or_else(|| bad("truncated member"))?;
         let payload = match method {
             0 => raw.to_vec(),
-            8 => miniz_oxide::inflate::decompress_to_vec(raw)
+            8 => miniz_oxide::inflate::decompress_to_vec_with_limit(raw, NPZ_MEMBER_MAX_BYTES)
                 .map_err(|e| bad(&format!("member {name}: cannot inflate ({e:?})")))?,
             m => {
                 return Err(bad(&format!(
@@ -170,8 +183,8 @@ pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, TrackError> {
             }
         };
         let key = name.strip_suffix(".npy").unwrap_or(&name).to_string();
-        let arr = parse_npy(&payload, &format!("{} member {name}", path.display()))
-            .map_err(TrackError::Prior)?;
+        let arr =
+            parse_npy(&payload, &format!("{origin} member {name}")).map_err(TrackError::Prior)?;
         out.insert(key, arr);
     }
     Ok(out)

@@ -11,7 +11,7 @@ mod simulated;
 
 use serde::{Deserialize, Serialize};
 
-pub use file::{FilePrior, read_npz};
+pub use file::{FilePrior, NPZ_MEMBER_MAX_BYTES, parse_npz, read_npz};
 pub use simulated::{
     GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior, SimulatedProfile,
 };
