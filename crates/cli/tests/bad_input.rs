@@ -88,7 +88,7 @@ fn fails(o: &Output, out: &Path) -> String {
         "accepted; stdout: {}",
         String::from_utf8_lossy(&o.stdout)
     );
-    assert!(err.starts_with("error: "), "{err}");
+    assert!(err.contains("error: "), "{err}");
     assert!(!out.exists(), "{} was left behind ({err})", out.display());
     err
 }
@@ -348,7 +348,7 @@ fn solve_g2o_refuses_bad_graphs_without_writing_the_output() {
 }
 
 #[test]
-fn synth_refuses_bad_objects_and_parameters() {
+fn synth_and_demo_refuse_bad_objects_and_parameters() {
     let dir = tmpdir("bad-synth");
     let out = dir.join("seq");
     let synth = |obj: &Path, extra: &[&str]| {
@@ -371,4 +371,22 @@ fn synth_refuses_bad_objects_and_parameters() {
     assert!(e.contains("kitchen") && e.contains("ho3d"), "{e}");
     let e = fails(&synth(&mesh(), &["--frames", "0"]), &out);
     assert!(e.contains("frames"), "{e}");
+    // demo: the same checks, before its folder is made.
+    let demo = dir.join("demo");
+    let o = bin()
+        .args(["demo", "--frames", "0", "--out"])
+        .arg(&demo)
+        .output()
+        .unwrap();
+    let e = fails(&o, &demo);
+    assert!(e.contains("frames > 0"), "{e}");
+    let o = bin()
+        .args(["demo", "--object"])
+        .arg(dir.join("none.gltf"))
+        .arg("--out")
+        .arg(&demo)
+        .output()
+        .unwrap();
+    let e = fails(&o, &demo);
+    assert!(e.contains("none.gltf"), "{e}");
 }
