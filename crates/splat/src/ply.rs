@@ -234,6 +234,11 @@ pub fn read_vertex_table(bytes: &[u8], origin: &str) -> Result<VertexTable, Spla
     }
     let format = format.ok_or_else(|| err(origin, "no format line"))?;
     let n = count.ok_or_else(|| err(origin, "no vertex element"))?;
+    if props.is_empty() && n > 0 {
+        // Nothing to read per vertex: a count with no properties is a
+        // broken header (and, unchecked, a loop over the count).
+        return Err(err(origin, "the vertex element has no properties"));
+    }
     let stride: usize = props.iter().map(|(_, t)| t.size()).sum();
     let data = &bytes[body.min(bytes.len())..];
     let ncol = props.len();
