@@ -305,7 +305,7 @@ impl Mesh {
                 let uri = doc["images"][src as usize]["uri"]
                     .as_str()
                     .ok_or_else(|| bad("texture image without uri"))?;
-                let img = decode_png(&load(uri)?, &Path::new(path).with_file_name(uri))?;
+                let img = decode_png(&load(uri)?, &path.with_file_name(uri))?;
                 Texture {
                     width: img.width,
                     height: img.height,
