@@ -11,10 +11,10 @@ mod common;
 
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Output, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{bin, tmpdir};
+use common::{bin, ok, tmpdir};
 
 fn mesh() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -63,16 +63,6 @@ graph.enabled = false
     let p = dir.join("suite.toml");
     std::fs::write(&p, text).unwrap();
     p
-}
-
-fn ok(out: Output) -> Output {
-    assert!(
-        out.status.success(),
-        "stdout: {}\nstderr: {}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
 }
 
 fn json(path: &Path) -> serde_json::Value {

@@ -13,7 +13,7 @@ use std::process::Output;
 
 use gsgtrack_eval::io::image::write_gray8;
 
-use common::{bin, tmpdir};
+use common::{bin, ok, tmpdir};
 
 /// The small working size and short schedules of the tests (the paper's
 /// schedules at 128 x 128 are configs/gsgtrack.toml).
@@ -30,16 +30,6 @@ iterations = 50
 iterations = 40
 insert_gaussians = 300
 "#;
-
-fn ok(out: Output) -> Output {
-    assert!(
-        out.status.success(),
-        "stdout: {}\nstderr: {}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 /// A synthetic `ho3d` sequence at 320 x 240 (f = 307): at 160 x 120 the
 /// object spans some 30 x 50 noisy pixels and tracking its depth fails.
