@@ -225,21 +225,44 @@ struct Checkpoint {
     state: TrackerState,
 }
 
+impl Checkpoint {
+    /// Reads `path`, checking the format version first (from a header-only
+    /// pass that skips the state), so a checkpoint of another layout is
+    /// named as such rather than reported as unreadable.
+    fn read(path: &Path) -> Result<Self> {
+        /// Just the version (every other field is skipped unparsed).
+        #[derive(serde::Deserialize)]
+        struct Header {
+            #[serde(default)]
+            format: u32,
+        }
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let format = serde_json::from_str::<Header>(&text).map_or(0, |h| h.format);
+        if format != CHECKPOINT_FORMAT {
+            bail!(
+                "{} has checkpoint format {format}, this build reads format {CHECKPOINT_FORMAT}; remove it or drop --resume",
+                path.display()
+            );
+        }
+        serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a checkpoint", path.display()))
+    }
+
+    /// Whether it was written for this configuration, sequence folder and
+    /// prior.
+    fn matches(&self, cfg: &TrackerConfig, seq_dir: &Path, prior_spec: &str) -> bool {
+        self.config == *cfg
+            && self.sequence == seq_dir.display().to_string()
+            && self.prior == prior_spec
+    }
+}
+
 /// Whether `out` holds a checkpoint that `--resume` can continue with this
 /// configuration, sequence and prior.
 pub fn resumable(cfg: &TrackerConfig, seq_dir: &Path, out: &Path, prior_spec: &str) -> bool {
-    let Ok(seq) = Sequence::open(seq_dir) else {
-        return false;
-    };
-    std::fs::read_to_string(out.join("checkpoint.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<Checkpoint>(&t).ok())
-        .is_some_and(|c| {
-            c.format == CHECKPOINT_FORMAT
-                && c.config == *cfg
-                && c.sequence == seq.dir.display().to_string()
-                && c.prior == prior_spec
-        })
+    Checkpoint::read(&out.join("checkpoint.json"))
+        .is_ok_and(|c| c.matches(cfg, seq_dir, prior_spec))
 }
 
 /// Runs the tracker over `seq` into `out`; `progress` shows a bar.
@@ -264,22 +287,8 @@ pub fn track_sequence(
     let ckpt_path = out.join("checkpoint.json");
     let seq_name = seq.dir.display().to_string();
     let mut tracker = if resume && ckpt_path.is_file() {
-        let text = std::fs::read_to_string(&ckpt_path)
-            .with_context(|| format!("cannot read {}", ckpt_path.display()))?;
-        // The version first, so a checkpoint of another layout is named as such.
-        let format = serde_json::from_str::<serde_json::Value>(&text)
-            .ok()
-            .and_then(|v| v.get("format").and_then(serde_json::Value::as_u64))
-            .unwrap_or(0);
-        if format != u64::from(CHECKPOINT_FORMAT) {
-            bail!(
-                "{} has checkpoint format {format}, this build reads format {CHECKPOINT_FORMAT}; remove it or drop --resume",
-                ckpt_path.display()
-            );
-        }
-        let c: Checkpoint = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not a checkpoint", ckpt_path.display()))?;
-        if c.config != *cfg || c.sequence != seq_name || c.prior != prior_spec {
+        let c = Checkpoint::read(&ckpt_path)?;
+        if !c.matches(cfg, &seq.dir, prior_spec) {
             bail!(
                 "{} was written for another configuration, sequence or prior; remove it or drop --resume",
                 ckpt_path.display()
@@ -294,6 +303,16 @@ pub fn track_sequence(
             );
         }
         Tracker::new(cfg.clone(), prior, CpuRenderer::new())?
+    };
+    let save_checkpoint = |tracker: &Tracker<CpuRenderer>| -> Result<()> {
+        let c = Checkpoint {
+            format: CHECKPOINT_FORMAT,
+            config: cfg.clone(),
+            sequence: seq_name.clone(),
+            prior: prior_spec.to_string(),
+            state: tracker.state(),
+        };
+        Ok(write_atomic(&ckpt_path, &serde_json::to_string(&c)?)?)
     };
     let start = tracker.frames_done();
     let bar = if progress {
@@ -333,28 +352,14 @@ pub fn track_sequence(
             if r.keyframe { ", keyframe" } else { "" }
         ));
         if cfg.checkpoint_every > 0 && (i + 1) % cfg.checkpoint_every == 0 && i + 1 < n {
-            let c = Checkpoint {
-                format: CHECKPOINT_FORMAT,
-                config: cfg.clone(),
-                sequence: seq_name.clone(),
-                prior: prior_spec.to_string(),
-                state: tracker.state(),
-            };
-            write_atomic(&ckpt_path, &serde_json::to_string(&c)?)?;
+            save_checkpoint(&tracker)?;
         }
     }
     bar.finish_and_clear();
     let elapsed = t0.elapsed().as_secs_f64();
     if n < seq.len() {
         // Stopped early (--frames): keep a checkpoint so --resume goes on.
-        let c = Checkpoint {
-            format: CHECKPOINT_FORMAT,
-            config: cfg.clone(),
-            sequence: seq_name.clone(),
-            prior: prior_spec.to_string(),
-            state: tracker.state(),
-        };
-        write_atomic(&ckpt_path, &serde_json::to_string(&c)?)?;
+        save_checkpoint(&tracker)?;
     } else if ckpt_path.is_file() {
         std::fs::remove_file(&ckpt_path)
             .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;

@@ -14,14 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{bin, ok, tmpdir};
-
-fn mesh() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets/ycb/006_mustard_bottle_textured.gltf")
-        .canonicalize()
-        .unwrap()
-}
+use common::{bin, mustard, ok, tmpdir};
 
 /// The tests' small schedule (as crates/cli/tests/track.rs), with a
 /// checkpoint every 2 frames so an interrupted pair resumes.
@@ -34,7 +27,7 @@ mapping = { iterations = 40, insert_gaussians = 300 }
 "#;
 
 fn suite(dir: &Path) -> PathBuf {
-    let m = mesh();
+    let m = mustard();
     let text = format!(
         r#"
 title = "test suite"
@@ -180,7 +173,7 @@ fn sweep_resumes_after_a_kill_and_its_table_equals_eval() {
             .arg("--gt")
             .arg(out.join("sequences").join(q))
             .arg("--model")
-            .arg(mesh())
+            .arg(mustard())
             .arg("--out")
             .arg(dir.join(format!("eval-{c}-{q}")))
             .output()
@@ -218,28 +211,24 @@ fn sweep_resumes_after_a_kill_and_its_table_equals_eval() {
 
     // --emit-jobs: nothing left; with one result removed, exactly that pair,
     // whose command recreates it (the same numbers) and merges back.
-    let emitted = ok(bin()
-        .args(["ablate", "--emit-jobs", "--suite"])
-        .arg(&s)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap());
-    assert_eq!(String::from_utf8_lossy(&emitted.stdout).trim(), "");
+    let emit = || -> Vec<String> {
+        let o = ok(bin()
+            .args(["ablate", "--emit-jobs", "--suite"])
+            .arg(&s)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap());
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .map(str::to_string)
+            .collect()
+    };
+    assert!(emit().is_empty(), "jobs emitted for a finished sweep");
     let gone = out.join("runs/no_graph/s1/result.json");
     let summary = json(&gone)["summary"].clone();
     std::fs::remove_file(&gone).unwrap();
-    let emitted = ok(bin()
-        .args(["ablate", "--emit-jobs", "--suite"])
-        .arg(&s)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap());
-    let lines: Vec<String> = String::from_utf8_lossy(&emitted.stdout)
-        .lines()
-        .map(str::to_string)
-        .collect();
+    let lines = emit();
     assert_eq!(lines.len(), 1, "{lines:?}");
     assert!(lines[0].ends_with("--only no_graph/s1"), "{}", lines[0]);
     let partial = ok(bin()

@@ -14,46 +14,20 @@ use std::sync::OnceLock;
 
 use gsgtrack_eval::io::image::{write_gray8, write_gray16, write_rgb8};
 
-use common::{bin, tmpdir};
-
-fn mesh() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/ycb/006_mustard_bottle_textured.gltf")
-}
+use common::{bin, copy_sequence, mustard, synth_ho3d, tmpdir};
 
 /// One 3-frame sequence (320 x 240) shared by the cases, each of which
 /// breaks a copy of it.
 fn base() -> &'static Path {
     static SEQ: OnceLock<PathBuf> = OnceLock::new();
-    SEQ.get_or_init(|| {
-        let dir = tmpdir("bad-input-base");
-        let seq = dir.join("seq");
-        let out = bin()
-            .args([
-                "synth", "--frames", "3", "--width", "320", "--height", "240", "--object",
-            ])
-            .arg(mesh())
-            .arg("--out")
-            .arg(&seq)
-            .output()
-            .unwrap();
-        assert!(out.status.success());
-        seq
-    })
+    SEQ.get_or_init(|| synth_ho3d(&tmpdir("bad-input-base"), 3, 0, (320, 240)))
 }
 
 /// A copy of the base sequence, to break.
 fn copy(tag: &str) -> (PathBuf, PathBuf) {
     let dir = tmpdir(tag);
     let d = dir.join("seq");
-    let src = base();
-    for sub in ["rgb", "masks", "depth", "annotated_poses"] {
-        std::fs::create_dir_all(d.join(sub)).unwrap();
-        for e in std::fs::read_dir(src.join(sub)).unwrap() {
-            let p = e.unwrap().path();
-            std::fs::copy(&p, d.join(sub).join(p.file_name().unwrap())).unwrap();
-        }
-    }
-    std::fs::copy(src.join("cam_K.txt"), d.join("cam_K.txt")).unwrap();
+    copy_sequence(base(), &d);
     (dir, d)
 }
 
@@ -279,7 +253,7 @@ fn eval_refuses_bad_predictions_before_writing_the_report() {
             .arg("--gt")
             .arg(seq)
             .arg("--model")
-            .arg(mesh())
+            .arg(mustard())
             .arg("--out")
             .arg(&report)
             .output()
@@ -367,9 +341,9 @@ fn synth_and_demo_refuse_bad_objects_and_parameters() {
     std::fs::write(&junk, "{ not json").unwrap();
     let e = fails(&synth(&junk, &[]), &out);
     assert!(e.contains("junk.gltf"), "{e}");
-    let e = fails(&synth(&mesh(), &["--preset", "kitchen"]), &out);
+    let e = fails(&synth(&mustard(), &["--preset", "kitchen"]), &out);
     assert!(e.contains("kitchen") && e.contains("ho3d"), "{e}");
-    let e = fails(&synth(&mesh(), &["--frames", "0"]), &out);
+    let e = fails(&synth(&mustard(), &["--frames", "0"]), &out);
     assert!(e.contains("frames"), "{e}");
     // demo: the same checks, before its folder is made.
     let demo = dir.join("demo");

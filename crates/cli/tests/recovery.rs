@@ -12,28 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-use common::{bin, ok, tmpdir};
-
-fn synth(dir: &Path, frames: usize, size: (usize, usize)) -> PathBuf {
-    let seq = dir.join("seq");
-    let mesh = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets/ycb/006_mustard_bottle_textured.gltf");
-    ok(bin()
-        .args(["synth", "--preset", "ho3d", "--frames", &frames.to_string()])
-        .args([
-            "--width",
-            &size.0.to_string(),
-            "--height",
-            &size.1.to_string(),
-        ])
-        .arg("--object")
-        .arg(mesh)
-        .arg("--out")
-        .arg(&seq)
-        .output()
-        .unwrap());
-    seq
-}
+use common::{bin, ok, synth_ho3d, tmpdir};
 
 /// A short schedule at a 64 x 64 working size, a checkpoint every 2 frames.
 const SMALL: &str = r#"
@@ -87,7 +66,7 @@ fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
     let dir = tmpdir("kill");
     let frames = 12;
-    let seq = synth(&dir, frames, (320, 240));
+    let seq = synth_ho3d(&dir, frames, 0, (320, 240));
     let cfg = dir.join("small.toml");
     std::fs::write(&cfg, SMALL).unwrap();
     let full = dir.join("full");
@@ -156,7 +135,7 @@ fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
 #[test]
 fn one_thread_and_two_give_the_same_bytes() {
     let dir = tmpdir("threads");
-    let seq = synth(&dir, 6, (320, 240));
+    let seq = synth_ho3d(&dir, 6, 0, (320, 240));
     let cfg = dir.join("small.toml");
     std::fs::write(
         &cfg,
@@ -218,7 +197,7 @@ const PEAK_MIB: f64 = 32.0;
 #[test]
 fn memory_stays_bounded_over_a_thousand_frames() {
     let dir = tmpdir("memory");
-    let seq = synth(&dir, 1000, (96, 72));
+    let seq = synth_ho3d(&dir, 1000, 0, (96, 72));
     let mut peaks = Vec::new();
     for (tag, text) in [
         ("capped", TINY.to_string()),

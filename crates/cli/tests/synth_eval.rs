@@ -6,13 +6,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-
-use common::{bin, tmpdir};
-
-fn mesh() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/ycb/006_mustard_bottle_textured.gltf")
-}
+use common::{bin, mustard, tmpdir};
 
 #[test]
 fn ground_truth_as_prediction_scores_perfectly() {
@@ -23,7 +17,7 @@ fn ground_truth_as_prediction_scores_perfectly() {
             "synth", "--preset", "onepose", "--frames", "4", "--width", "160", "--height", "120",
             "--object",
         ])
-        .arg(mesh())
+        .arg(mustard())
         .arg("--out")
         .arg(&gt)
         .output()

@@ -13,7 +13,7 @@ use std::process::Output;
 
 use gsgtrack_eval::io::image::write_gray8;
 
-use common::{bin, ok, tmpdir};
+use common::{bin, copy_sequence, ok, synth_ho3d, tmpdir};
 
 /// The small working size and short schedules of the tests (the paper's
 /// schedules at 128 x 128 are configs/gsgtrack.toml).
@@ -34,30 +34,7 @@ insert_gaussians = 300
 /// A synthetic `ho3d` sequence at 320 x 240 (f = 307): at 160 x 120 the
 /// object spans some 30 x 50 noisy pixels and tracking its depth fails.
 fn synth(dir: &Path, frames: usize, seed: u64) -> PathBuf {
-    let seq = dir.join("seq");
-    let mesh = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets/ycb/006_mustard_bottle_textured.gltf");
-    ok(bin()
-        .args([
-            "synth",
-            "--preset",
-            "ho3d",
-            "--width",
-            "320",
-            "--height",
-            "240",
-            "--frames",
-            &frames.to_string(),
-            "--seed",
-            &seed.to_string(),
-            "--object",
-        ])
-        .arg(mesh)
-        .arg("--out")
-        .arg(&seq)
-        .output()
-        .unwrap());
-    seq
+    synth_ho3d(dir, frames, seed, (320, 240))
 }
 
 fn config(dir: &Path) -> PathBuf {
@@ -305,14 +282,7 @@ fn bad_inputs_give_clear_errors() {
     let names = frame_names(&seq);
     let copy = |tag: &str| -> PathBuf {
         let d = dir.join(tag);
-        for sub in ["rgb", "masks", "depth", "annotated_poses"] {
-            std::fs::create_dir_all(d.join(sub)).unwrap();
-            for e in std::fs::read_dir(seq.join(sub)).unwrap() {
-                let p = e.unwrap().path();
-                std::fs::copy(&p, d.join(sub).join(p.file_name().unwrap())).unwrap();
-            }
-        }
-        std::fs::copy(seq.join("cam_K.txt"), d.join("cam_K.txt")).unwrap();
+        copy_sequence(&seq, &d);
         d
     };
 
