@@ -2,6 +2,8 @@
 # Makes what the tests need available and exports where it is:
 #   GSGTRACK_PYTHON  a Python with the pinned gtsam and numpy (scripts/requirements.txt),
 #                    in .venv/ unless GSGTRACK_PYTHON is already set.
+# and installs a Vulkan driver for the wgpu backend's tests when there is none:
+#   Mesa's lavapipe (software Vulkan) from mesa-vulkan-drivers + libvulkan1.
 # Outside CI a failed install only warns (the cross-check tests then say they
 # are skipped); with CI=true it is an error.
 
@@ -27,4 +29,21 @@ _gsg_setup_python() {
     export GSGTRACK_PYTHON="$venv/bin/python"
 }
 
+_gsg_setup_vulkan() {
+    if ldconfig -p 2>/dev/null | grep -q 'libvulkan\.so\.1' \
+        && ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1; then
+        return 0
+    fi
+    echo "setup: installing a Vulkan driver (mesa-vulkan-drivers libvulkan1) for the wgpu tests" >&2
+    local sudo=""
+    if [ "$(id -u)" != 0 ]; then
+        sudo="sudo -n"
+    fi
+    { $sudo apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1 >/dev/null \
+        || { $sudo apt-get update >/dev/null \
+            && $sudo apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1 >/dev/null; }; } \
+        || _gsg_fail "apt-get install mesa-vulkan-drivers libvulkan1 failed"
+}
+
 _gsg_setup_python
+_gsg_setup_vulkan

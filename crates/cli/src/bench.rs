@@ -1,5 +1,5 @@
-//! `gsgtrack bench render`: forward and backward timings of the CPU
-//! rasterizer on synthetic object-like scenes.
+//! `gsgtrack bench render`: forward and backward timings of the CPU and
+//! wgpu rasterizers on synthetic object-like scenes.
 
 use std::time::Instant;
 
@@ -14,8 +14,8 @@ use nalgebra::Vector6;
 /// Benchmarks.
 #[derive(clap::Subcommand, Debug)]
 pub enum BenchCommand {
-    /// Time forward and backward of the CPU rasterizer for several model
-    /// sizes and resolutions on an object-like scene (a textured shell of
+    /// Time forward and backward of the CPU and wgpu rasterizers for
+    /// several model sizes and resolutions on an object-like scene (a textured shell of
     /// Gaussians 0.1 m in radius, 0.5 m from the camera, filling the crop).
     Render(RenderArgs),
     /// Time the structure graph's geometric optimisation (1, 3, 5 edges at
@@ -43,6 +43,11 @@ pub struct RenderArgs {
     /// Timed repetitions (the median is reported), after one warm-up.
     #[arg(long, default_value_t = 5)]
     repeat: usize,
+    /// Backends to time: `cpu`, `wgpu` (skipped with a message when wgpu
+    /// finds no adapter). The last column is the CPU's time over this
+    /// row's, measured in the same run.
+    #[arg(long, value_delimiter = ',', default_value = "cpu,wgpu")]
+    backends: Vec<String>,
 }
 
 pub fn run(cmd: BenchCommand) -> Result<()> {
@@ -107,74 +112,131 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// One backend's forward and backward times (median ms) on one case.
+struct Timing {
+    forward: f64,
+    backward: f64,
+    visible: usize,
+}
+
+fn time_backend(
+    r: &mut dyn Renderer,
+    model: &GaussianModel,
+    cam: &Camera,
+    repeat: usize,
+) -> Result<Timing> {
+    let settings = RenderSettings::default();
+    let (w, h) = (cam.width, cam.height);
+    let v: Vec<f32> = (0..w * h * 3)
+        .map(|i| ((i % 7) as f32 - 3.0) * 0.01)
+        .collect();
+    let va: Vec<f32> = (0..w * h).map(|i| ((i % 5) as f32 - 2.0) * 0.01).collect();
+    let grads = OutputGrads {
+        rgb: Some(&v),
+        alpha: Some(&va),
+        depth: Some(&va),
+    };
+    let mut tf = Vec::new();
+    let mut tb = Vec::new();
+    let mut out = r.render(model, cam, &settings)?;
+    r.backward(model, cam, &settings, &grads)?;
+    for _ in 0..repeat.max(1) {
+        let t0 = Instant::now();
+        out = r.render(model, cam, &settings)?;
+        tf.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = Instant::now();
+        r.backward(model, cam, &settings, &grads)?;
+        tb.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(Timing {
+        forward: median(tf),
+        backward: median(tb),
+        visible: out.visible,
+    })
+}
+
+fn bench_camera(w: usize, h: usize) -> Result<Camera> {
+    let f = 0.95 * w as f32 / (2.0 * 0.12 / 0.5);
+    let pose = SE3::from_parts(
+        SE3::<f32>::exp(&Vector6::new(0.0, 0.0, 0.0, 0.3, 0.2, 0.0))
+            .rotation()
+            .to_owned(),
+        nalgebra::Vector3::new(0.0, 0.0, 0.5),
+    );
+    Ok(Camera::new(
+        Intrinsics {
+            fx: f,
+            fy: f,
+            cx: w as f32 / 2.0,
+            cy: h as f32 / 2.0,
+        },
+        w,
+        h,
+        pose,
+    )?)
+}
+
 fn render(a: RenderArgs) -> Result<()> {
-    // The global pool (--threads).
-    let threads = rayon::current_num_threads();
-    {
-        println!(
-            "CPU rasterizer, {threads} threads, median of {} runs (forward = projection + binning + compositing).",
-            a.repeat
-        );
-        println!();
-        println!(
-            "| Gaussians | resolution | forward ms | backward ms | total ms | visible | pixel-Gaussian evals/s |"
-        );
-        println!("|---|---|---|---|---|---|---|");
-        for &n in &a.counts {
-            let model = object_scene(n, 42);
-            for size in &a.sizes {
-                let (w, h) = parse_size(size)?;
-                let f = 0.95 * w as f32 / (2.0 * 0.12 / 0.5);
-                let pose = SE3::from_parts(
-                    SE3::<f32>::exp(&Vector6::new(0.0, 0.0, 0.0, 0.3, 0.2, 0.0))
-                        .rotation()
-                        .to_owned(),
-                    nalgebra::Vector3::new(0.0, 0.0, 0.5),
-                );
-                let cam = Camera::new(
-                    Intrinsics {
-                        fx: f,
-                        fy: f,
-                        cx: w as f32 / 2.0,
-                        cy: h as f32 / 2.0,
-                    },
-                    w,
-                    h,
-                    pose,
-                )?;
-                let settings = RenderSettings::default();
-                let mut r = CpuRenderer::new();
-                let v: Vec<f32> = (0..w * h * 3)
-                    .map(|i| ((i % 7) as f32 - 3.0) * 0.01)
-                    .collect();
-                let va: Vec<f32> = (0..w * h).map(|i| ((i % 5) as f32 - 2.0) * 0.01).collect();
-                let grads = OutputGrads {
-                    rgb: Some(&v),
-                    alpha: Some(&va),
-                    depth: Some(&va),
-                };
-                let mut tf = Vec::new();
-                let mut tb = Vec::new();
-                let mut out = r.render(&model, &cam, &settings)?;
-                r.backward(&model, &cam, &settings, &grads)?;
-                for _ in 0..a.repeat.max(1) {
-                    let t0 = Instant::now();
-                    out = r.render(&model, &cam, &settings)?;
-                    tf.push(t0.elapsed().as_secs_f64() * 1e3);
-                    let t0 = Instant::now();
-                    r.backward(&model, &cam, &settings, &grads)?;
-                    tb.push(t0.elapsed().as_secs_f64() * 1e3);
-                }
-                let (f_ms, b_ms) = (median(tf), median(tb));
-                let evals = r.last_pixel_evaluations() as f64;
+    // The CPU backend uses the global pool (--threads).
+    if let Some(b) = a.backends.iter().find(|b| *b != "cpu" && *b != "wgpu") {
+        anyhow::bail!("--backends: unknown backend '{b}' (expected cpu, wgpu)");
+    }
+    let mut cpu = CpuRenderer::new();
+    let mut gpu: Option<Box<dyn Renderer>> = None;
+    if a.backends.iter().any(|b| b == "wgpu") {
+        match gsgtrack_splat::backend::open(gsgtrack_splat::Backend::Wgpu) {
+            Ok(o) => gpu = Some(o.renderer),
+            Err(e) => eprintln!("bench: no wgpu rows: {e}"),
+        }
+    }
+    println!(
+        "Median of {} runs after a warm-up (forward = projection + binning + compositing; \
+         backward = raster + projection gradients), every backend on the same scene in this run.",
+        a.repeat
+    );
+    let with_cpu = a.backends.iter().any(|b| b == "cpu");
+    if with_cpu {
+        println!("- cpu: {}", cpu.name());
+    }
+    if let Some(g) = &gpu {
+        println!("- wgpu: {}", g.name());
+    }
+    println!();
+    println!(
+        "| backend | Gaussians | resolution | forward ms | backward ms | total ms | visible | CPU / this |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for &n in &a.counts {
+        let model = object_scene(n, 42);
+        for size in &a.sizes {
+            let (w, h) = parse_size(size)?;
+            let cam = bench_camera(w, h)?;
+            let base = if with_cpu {
+                let t = time_backend(&mut cpu, &model, &cam, a.repeat)?;
+                let total = t.forward + t.backward;
                 println!(
-                    "| {n} | {w}x{h} | {f_ms:.1} | {b_ms:.1} | {:.1} | {} | {:.2e} |",
-                    f_ms + b_ms,
-                    out.visible,
-                    evals / ((f_ms + b_ms) * 1e-3)
+                    "| cpu | {n} | {w}x{h} | {:.1} | {:.1} | {total:.1} | {} | 1.00 |",
+                    t.forward, t.backward, t.visible
+                );
+                let evals = cpu.last_pixel_evaluations() as f64;
+                eprintln!(
+                    "bench: cpu {n} {w}x{h}: {:.2e} pixel-Gaussian evaluations/s",
+                    evals / (total * 1e-3)
+                );
+                Some(total)
+            } else {
+                None
+            };
+            if let Some(g) = gpu.as_mut() {
+                let t = time_backend(g.as_mut(), &model, &cam, a.repeat)?;
+                let total = t.forward + t.backward;
+                let ratio = base.map_or("-".to_string(), |b| format!("{:.2}", b / total));
+                println!(
+                    "| wgpu | {n} | {w}x{h} | {:.1} | {:.1} | {total:.1} | {} | {ratio} |",
+                    t.forward, t.backward, t.visible
                 );
             }
         }
-        Ok(())
     }
+    Ok(())
 }

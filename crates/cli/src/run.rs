@@ -11,7 +11,7 @@ use gsgtrack_eval::io::{BopResult, Sequence, write_bop_csv, write_pose, write_tu
 use gsgtrack_eval::metrics::voxel_downsample;
 use gsgtrack_graph::structure::Pinhole;
 use gsgtrack_lie::LieGroup;
-use gsgtrack_splat::{Camera, CpuRenderer, Intrinsics};
+use gsgtrack_splat::{Backend, Camera, Intrinsics, Renderer};
 use gsgtrack_track::prior::{FilePrior, GroundTruthFrame, PairPrior, SimulatedPrior};
 use gsgtrack_track::{Frame, Tracker, TrackerConfig, TrackerState};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -43,6 +43,17 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Rasterizer, overriding the configuration's `renderer`: `cpu`,
+    /// `wgpu` (fails when wgpu finds no adapter) or `auto` (a hardware GPU
+    /// when there is one, else the CPU). The choice is printed.
+    #[arg(long, value_name = "cpu|wgpu|auto", value_parser = parse_backend)]
+    pub renderer: Option<Backend>,
+}
+
+/// `--renderer`'s values.
+pub fn parse_backend(s: &str) -> Result<Backend, String> {
+    s.parse()
+        .map_err(|e: gsgtrack_splat::SplatError| e.to_string())
 }
 
 /// What a run produced, for the callers that evaluate it.
@@ -251,8 +262,13 @@ impl Checkpoint {
 
     /// Whether it was written for this configuration, sequence folder and
     /// prior.
+    /// The renderer is not compared: a run may resume on another backend.
     fn matches(&self, cfg: &TrackerConfig, seq_dir: &Path, prior_spec: &str) -> bool {
-        self.config == *cfg
+        let same_renderer = TrackerConfig {
+            renderer: self.config.renderer,
+            ..cfg.clone()
+        };
+        self.config == same_renderer
             && self.sequence == seq_dir.display().to_string()
             && self.prior == prior_spec
     }
@@ -286,6 +302,9 @@ pub fn track_sequence(
         .with_context(|| format!("cannot create {}", out.display()))?;
     let ckpt_path = out.join("checkpoint.json");
     let seq_name = seq.dir.display().to_string();
+    let opened = gsgtrack_splat::backend::open(cfg.renderer)?;
+    eprintln!("renderer: {}", opened.message);
+    let renderer_name = opened.renderer.name();
     let mut tracker = if resume && ckpt_path.is_file() {
         let c = Checkpoint::read(&ckpt_path)?;
         if !c.matches(cfg, &seq.dir, prior_spec) {
@@ -294,7 +313,7 @@ pub fn track_sequence(
                 ckpt_path.display()
             );
         }
-        Tracker::from_state(cfg.clone(), prior, CpuRenderer::new(), c.state)?
+        Tracker::from_state(cfg.clone(), prior, opened.renderer, c.state)?
     } else {
         if resume {
             eprintln!(
@@ -302,9 +321,9 @@ pub fn track_sequence(
                 ckpt_path.display()
             );
         }
-        Tracker::new(cfg.clone(), prior, CpuRenderer::new())?
+        Tracker::new(cfg.clone(), prior, opened.renderer)?
     };
-    let save_checkpoint = |tracker: &Tracker<CpuRenderer>| -> Result<()> {
+    let save_checkpoint = |tracker: &Tracker<Box<dyn Renderer + Send>>| -> Result<()> {
         let c = Checkpoint {
             format: CHECKPOINT_FORMAT,
             config: cfg.clone(),
@@ -415,6 +434,7 @@ pub fn track_sequence(
     let run = serde_json::json!({
         "sequence": seq_name,
         "prior": prior_spec,
+        "renderer": renderer_name,
         "config": cfg,
         "frames": n,
         "resumed_at": start,
@@ -447,7 +467,10 @@ pub fn peak_rss_mib() -> Option<f64> {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let cfg = TrackerConfig::load(&a.config)?;
+    let mut cfg = TrackerConfig::load(&a.config)?;
+    if let Some(r) = a.renderer {
+        cfg.renderer = r;
+    }
     let s = track_sequence(&cfg, &a.seq, &a.out, &a.prior, a.resume, a.frames, !a.quiet)?;
     println!(
         "tracked {} frames ({} keyframes) at {:.2} fps into {}",

@@ -21,6 +21,8 @@ use common::{bin, mustard, ok, tmpdir};
 const SMALL: &str = r#"
 [config.set]
 checkpoint_every = 2
+# The CPU backend: byte-identical reruns (GPU atomics are not).
+renderer = "cpu"
 crop.size = [64, 64]
 init = { gaussians = 1200, iterations = 150 }
 mapping = { iterations = 40, insert_gaussians = 300 }

@@ -17,6 +17,8 @@ use common::{bin, ok, synth_ho3d, tmpdir};
 /// A short schedule at a 64 x 64 working size, a checkpoint every 2 frames.
 const SMALL: &str = r#"
 checkpoint_every = 2
+# The CPU backend: byte-identical reruns (GPU atomics are not).
+renderer = "cpu"
 [crop]
 size = [64, 64]
 [init]
@@ -172,6 +174,7 @@ fn one_thread_and_two_give_the_same_bytes() {
 /// keyframe, so the keyframe store is what grows.
 const TINY: &str = r#"
 checkpoint_every = 0
+renderer = "cpu"
 [crop]
 size = [32, 32]
 [init]

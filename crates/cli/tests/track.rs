@@ -19,6 +19,8 @@ use common::{bin, copy_sequence, ok, synth_ho3d, tmpdir};
 /// schedules at 128 x 128 are configs/gsgtrack.toml).
 const TEST_CONFIG: &str = r#"
 checkpoint_every = 5
+# The CPU backend: byte-identical reruns (GPU atomics are not).
+renderer = "cpu"
 [crop]
 size = [64, 64]
 [init]
@@ -379,6 +381,7 @@ fn pair_pnp_chains_consecutive_frames_from_the_prior() {
     // TEST_CONFIG's schedule with the baseline's switches.
     let chain = r#"
 checkpoint_every = 5
+renderer = "cpu"
 [crop]
 size = [64, 64]
 [init]
@@ -441,4 +444,55 @@ flip_rate = 0.0
         errs[1] > errs[0],
         "noise did not make the chain drift: {errs:?}"
     );
+}
+
+/// `--renderer wgpu` tracks as `--renderer cpu` does (the backends agree
+/// to float rounding, so the poses agree closely but not to the bit), says
+/// which adapter it uses, and `--renderer` refuses unknown names. Skipped
+/// without a wgpu adapter, except under `CI=true`.
+#[test]
+fn the_wgpu_backend_tracks_like_the_cpu_backend() {
+    let dir = tmpdir("wgpu");
+    let frames = 8;
+    let seq = synth(&dir, frames, 3);
+    let cfg = config(&dir);
+    let bad = run(&cfg, &seq, &dir.join("bad"), &["--renderer", "vulkan"]);
+    let err = stderr_of(&bad);
+    assert!(
+        err.contains("unknown renderer 'vulkan': expected cpu, wgpu or auto"),
+        "{err}"
+    );
+    assert!(!dir.join("bad").exists());
+    let gpu = run(&cfg, &seq, &dir.join("gpu"), &["--renderer", "wgpu"]);
+    if !gpu.status.success() {
+        let err = String::from_utf8_lossy(&gpu.stderr);
+        assert!(err.contains("no GPU adapter found"), "{err}");
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "CI=true but wgpu found no adapter: {err}"
+        );
+        eprintln!("skipped: {err}");
+        return;
+    }
+    assert!(String::from_utf8_lossy(&gpu.stderr).contains("renderer: wgpu ("));
+    ok(run(&cfg, &seq, &dir.join("cpu"), &["--renderer", "cpu"]));
+    let name = |d: &str| read_json(&dir.join(d).join("run.json"))["renderer"].clone();
+    assert!(name("gpu").as_str().unwrap().starts_with("wgpu ("));
+    assert!(name("cpu").as_str().unwrap().starts_with("cpu ("));
+    let a = eval(&dir.join("cpu"), &seq, &dir.join("report-cpu"));
+    let b = eval(&dir.join("gpu"), &seq, &dir.join("report-gpu"));
+    let (ra, rb) = (
+        a["mean_rotation_error_deg"].as_f64().unwrap(),
+        b["mean_rotation_error_deg"].as_f64().unwrap(),
+    );
+    eprintln!(
+        "cpu: ADD-S {} ADD {} rotation {ra:.3} deg; wgpu: ADD-S {} ADD {} rotation {rb:.3} deg",
+        a["adds_auc"], a["add_auc"], b["adds_auc"], b["add_auc"]
+    );
+    assert!((ra - rb).abs() < 0.5, "rotation error {ra} vs {rb} degrees");
+    let (sa, sb) = (
+        a["adds_auc"].as_f64().unwrap(),
+        b["adds_auc"].as_f64().unwrap(),
+    );
+    assert!((sa - sb).abs() < 3.0, "ADD-S AUC {sa} vs {sb}");
 }

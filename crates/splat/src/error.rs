@@ -15,6 +15,9 @@ pub enum SplatError {
     /// `backward` without a matching `render`.
     #[error("backward called without a matching render: {0}")]
     NoForward(String),
+    /// The GPU backend could not start or run.
+    #[error("wgpu: {0}")]
+    Gpu(String),
     /// A PLY file could not be read or written.
     #[error("{path}: {message}")]
     Ply {

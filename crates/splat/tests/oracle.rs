@@ -8,98 +8,15 @@
 mod common;
 
 use gsgtrack_lie::testing::extra_oracle_files;
-use gsgtrack_splat::{CpuRenderer, OutputGrads, Renderer};
+use gsgtrack_splat::CpuRenderer;
 
 fn check(text: &str, origin: &str) -> Result<String, String> {
-    let s = common::load(text);
-    let mut r = CpuRenderer::new();
-    let out = r
-        .render(&s.model, &s.camera, &s.settings)
-        .map_err(|e| e.to_string())?;
-    let mut report = String::new();
-    let mut fail = Vec::new();
-    for (name, got) in [
-        ("rgb", &out.rgb),
-        ("alpha", &out.alpha),
-        ("depth", &out.depth),
-    ] {
-        let want = common::flat(&s.doc["render"][name]);
-        let e = common::max_abs(got, &want);
-        report += &format!("{name} max|d| {e:.2e}  ");
-        if e > 1e-4 {
-            fail.push(format!("{origin}: {name} differs by {e:.3e} > 1e-4"));
-        }
-    }
-    let w = &s.doc["loss_weights"];
-    let (wr, wa, wd) = (
-        common::flat32(&w["rgb"]),
-        common::flat32(&w["alpha"]),
-        common::flat32(&w["depth"]),
-    );
-    let g = r
-        .backward(
-            &s.model,
-            &s.camera,
-            &s.settings,
-            &OutputGrads {
-                rgb: Some(&wr),
-                alpha: Some(&wa),
-                depth: Some(&wd),
-            },
-        )
-        .map_err(|e| e.to_string())?;
-    let refg = &s.doc["grads"];
-    let groups: [(&str, Vec<f32>); 6] = [
-        ("means", g.means.iter().flatten().copied().collect()),
-        (
-            "quats_wxyz",
-            g.rotations.iter().flatten().copied().collect(),
-        ),
-        ("scales", g.scales.iter().flatten().copied().collect()),
-        ("opacities", g.opacities.clone()),
-        ("colors", g.colors.iter().flatten().copied().collect()),
-        (
-            "pose_xi_rho_phi",
-            g.pose.iter().map(|v| *v as f32).collect(),
-        ),
-    ];
-    for (name, got) in groups {
-        let want = common::flat(&refg[name]);
-        let e = common::rel_l2(&got, &want);
-        report += &format!("{name} {e:.2e}  ");
-        if e > 1e-3 {
-            fail.push(format!(
-                "{origin}: gradient {name} relative error {e:.3e} > 1e-3"
-            ));
-        }
-    }
-    if fail.is_empty() {
-        Ok(report)
-    } else {
-        Err(fail.join("\n") + "\n" + &report)
-    }
+    common::check_oracle(&mut CpuRenderer::new(), text, origin)
 }
 
 #[test]
 fn fixtures_match_gsplat() {
-    let cases = [
-        (
-            "splat_case1.json",
-            include_str!("fixtures/splat_case1.json"),
-        ),
-        (
-            "splat_case2.json",
-            include_str!("fixtures/splat_case2.json"),
-        ),
-        (
-            "splat_case3.json",
-            include_str!("fixtures/splat_case3.json"),
-        ),
-        (
-            "splat_case4.json",
-            include_str!("fixtures/splat_case4.json"),
-        ),
-    ];
+    let cases = common::FIXTURES;
     let mut failures = Vec::new();
     for (name, text) in cases {
         match check(text, name) {

@@ -403,6 +403,10 @@ pub struct TrackerConfig {
     pub reloc: RelocConfig,
     /// Write a checkpoint every this many frames (0: never).
     pub checkpoint_every: usize,
+    /// Rasterizer: `cpu`, `wgpu` or `auto` (a hardware GPU when wgpu finds
+    /// one, else the CPU). Read by the CLI, which builds the tracker; a
+    /// library user passes its own renderer to `Tracker::new`.
+    pub renderer: gsgtrack_splat::Backend,
 }
 
 impl Default for TrackerConfig {
@@ -419,6 +423,7 @@ impl Default for TrackerConfig {
             prior: PriorConfig::default(),
             reloc: RelocConfig::default(),
             checkpoint_every: 10,
+            renderer: gsgtrack_splat::Backend::Auto,
         }
     }
 }

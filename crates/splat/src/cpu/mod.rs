@@ -35,6 +35,12 @@ struct State {
     fwd: Forward,
 }
 
+/// The camera in the kernels' form (shared with the wgpu backend).
+#[cfg(feature = "wgpu")]
+pub(crate) fn cam_params(camera: &Camera, eps2d: f32) -> CamParams {
+    CamParams::new(camera, eps2d)
+}
+
 impl CpuRenderer {
     /// A renderer using rayon's current thread pool.
     pub fn new() -> Self {
@@ -48,7 +54,8 @@ impl CpuRenderer {
     }
 }
 
-fn check_grads(name: &str, v: Option<&[f32]>, len: usize) -> Result<(), SplatError> {
+/// Refuses an image gradient of the wrong length.
+pub(crate) fn check_grads(name: &str, v: Option<&[f32]>, len: usize) -> Result<(), SplatError> {
     match v {
         Some(v) if v.len() != len => Err(SplatError::Size(format!(
             "{name} gradient has {} values, the image {len}",

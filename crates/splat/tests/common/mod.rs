@@ -3,7 +3,7 @@
 #![allow(dead_code)]
 
 use gsgtrack_lie::SE3;
-use gsgtrack_splat::{Camera, GaussianModel, Intrinsics, RenderSettings};
+use gsgtrack_splat::{Camera, GaussianModel, Intrinsics, OutputGrads, RenderSettings, Renderer};
 use nalgebra::Matrix4;
 use serde_json::Value;
 
@@ -95,4 +95,91 @@ pub fn max_abs(a: &[f32], b: &[f64]) -> f64 {
         .zip(b)
         .map(|(x, y)| (*x as f64 - y).abs())
         .fold(0.0, f64::max)
+}
+
+/// The gsplat oracle fixtures shipped with the crate.
+pub const FIXTURES: [(&str, &str); 4] = [
+    (
+        "splat_case1.json",
+        include_str!("../fixtures/splat_case1.json"),
+    ),
+    (
+        "splat_case2.json",
+        include_str!("../fixtures/splat_case2.json"),
+    ),
+    (
+        "splat_case3.json",
+        include_str!("../fixtures/splat_case3.json"),
+    ),
+    (
+        "splat_case4.json",
+        include_str!("../fixtures/splat_case4.json"),
+    ),
+];
+
+/// Renders an oracle scene with `r` and compares images (1e-4 absolute)
+/// and gradients (1e-3 relative L2) with gsplat's; the report on success.
+pub fn check_oracle(r: &mut dyn Renderer, text: &str, origin: &str) -> Result<String, String> {
+    let s = load(text);
+    let out = r
+        .render(&s.model, &s.camera, &s.settings)
+        .map_err(|e| e.to_string())?;
+    let mut report = String::new();
+    let mut fail = Vec::new();
+    for (name, got) in [
+        ("rgb", &out.rgb),
+        ("alpha", &out.alpha),
+        ("depth", &out.depth),
+    ] {
+        let want = flat(&s.doc["render"][name]);
+        let e = max_abs(got, &want);
+        report += &format!("{name} max|d| {e:.2e}  ");
+        if e > 1e-4 {
+            fail.push(format!("{origin}: {name} differs by {e:.3e} > 1e-4"));
+        }
+    }
+    let w = &s.doc["loss_weights"];
+    let (wr, wa, wd) = (flat32(&w["rgb"]), flat32(&w["alpha"]), flat32(&w["depth"]));
+    let g = r
+        .backward(
+            &s.model,
+            &s.camera,
+            &s.settings,
+            &OutputGrads {
+                rgb: Some(&wr),
+                alpha: Some(&wa),
+                depth: Some(&wd),
+            },
+        )
+        .map_err(|e| e.to_string())?;
+    let refg = &s.doc["grads"];
+    let groups: [(&str, Vec<f32>); 6] = [
+        ("means", g.means.iter().flatten().copied().collect()),
+        (
+            "quats_wxyz",
+            g.rotations.iter().flatten().copied().collect(),
+        ),
+        ("scales", g.scales.iter().flatten().copied().collect()),
+        ("opacities", g.opacities.clone()),
+        ("colors", g.colors.iter().flatten().copied().collect()),
+        (
+            "pose_xi_rho_phi",
+            g.pose.iter().map(|v| *v as f32).collect(),
+        ),
+    ];
+    for (name, got) in groups {
+        let want = flat(&refg[name]);
+        let e = rel_l2(&got, &want);
+        report += &format!("{name} {e:.2e}  ");
+        if e > 1e-3 {
+            fail.push(format!(
+                "{origin}: gradient {name} relative error {e:.3e} > 1e-3"
+            ));
+        }
+    }
+    if fail.is_empty() {
+        Ok(report)
+    } else {
+        Err(fail.join("\n") + "\n" + &report)
+    }
 }

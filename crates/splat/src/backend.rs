@@ -1,0 +1,112 @@
+//! Choosing a rasterizer at run time: `renderer = "cpu" | "wgpu" | "auto"`.
+
+use crate::renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};
+use crate::{Camera, CpuRenderer, GaussianModel, SplatError};
+
+/// Which rasterizer to use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// [`CpuRenderer`], rayon over tiles.
+    Cpu,
+    /// `WgpuRenderer` on the preferred adapter; an error when there is none
+    /// or the build lacks the `wgpu` feature.
+    Wgpu,
+    /// The GPU when wgpu finds a hardware adapter, otherwise the CPU
+    /// (a software adapter such as lavapipe is slower than the CPU backend
+    /// on the same cores).
+    #[default]
+    Auto,
+}
+
+impl std::str::FromStr for Backend {
+    type Err = SplatError;
+
+    fn from_str(s: &str) -> Result<Self, SplatError> {
+        match s {
+            "cpu" => Ok(Self::Cpu),
+            "wgpu" => Ok(Self::Wgpu),
+            "auto" => Ok(Self::Auto),
+            other => Err(SplatError::Gpu(format!(
+                "unknown renderer '{other}': expected cpu, wgpu or auto"
+            ))),
+        }
+    }
+}
+
+/// A renderer chosen by [`open`], with a line saying what was chosen and
+/// why.
+pub struct Opened {
+    /// The renderer.
+    pub renderer: Box<dyn Renderer + Send>,
+    /// E.g. `wgpu (NVIDIA H100 (DiscreteGpu, Vulkan))`, or why the CPU
+    /// was used.
+    pub message: String,
+}
+
+/// Opens the renderer `backend` asks for.
+pub fn open(backend: Backend) -> Result<Opened, SplatError> {
+    let cpu = |why: String| {
+        let renderer = CpuRenderer::new();
+        let message = format!("{}{why}", renderer.name());
+        Opened {
+            renderer: Box::new(renderer),
+            message,
+        }
+    };
+    match backend {
+        Backend::Cpu => Ok(cpu(String::new())),
+        #[cfg(feature = "wgpu")]
+        Backend::Wgpu => {
+            let r = crate::WgpuRenderer::new()?;
+            let message = r.name();
+            Ok(Opened {
+                renderer: Box::new(r),
+                message,
+            })
+        }
+        #[cfg(not(feature = "wgpu"))]
+        Backend::Wgpu => Err(SplatError::Gpu(
+            "this build has no wgpu backend (built without the `wgpu` feature of gsgtrack-splat)"
+                .into(),
+        )),
+        #[cfg(feature = "wgpu")]
+        Backend::Auto => match crate::WgpuRenderer::hardware()? {
+            Ok(r) => {
+                let message = format!("{} (auto)", r.name());
+                Ok(Opened {
+                    renderer: Box::new(r),
+                    message,
+                })
+            }
+            Err(why) => Ok(cpu(format!(" (auto: {why})"))),
+        },
+        #[cfg(not(feature = "wgpu"))]
+        Backend::Auto => Ok(cpu(" (auto: built without the wgpu feature)".into())),
+    }
+}
+
+impl<R: Renderer + ?Sized> Renderer for Box<R> {
+    fn name(&self) -> String {
+        (**self).name()
+    }
+
+    fn render(
+        &mut self,
+        model: &GaussianModel,
+        camera: &Camera,
+        settings: &RenderSettings,
+    ) -> Result<RenderOutput, SplatError> {
+        (**self).render(model, camera, settings)
+    }
+
+    fn backward(
+        &mut self,
+        model: &GaussianModel,
+        camera: &Camera,
+        settings: &RenderSettings,
+        grads: &OutputGrads<'_>,
+    ) -> Result<Gradients, SplatError> {
+        (**self).backward(model, camera, settings, grads)
+    }
+}

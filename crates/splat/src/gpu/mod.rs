@@ -1,0 +1,787 @@
+//! The wgpu backend: the CPU rasterizer's rules as WGSL compute kernels.
+//!
+//! One render is two submissions:
+//!
+//! 1. `project` (one thread per Gaussian: the splat record, a depth key,
+//!    its tile count), a stable radix sort of the depth keys (ties stay in
+//!    index order, as on the CPU), `gather` (records in depth order, their
+//!    tile counts, the visible count) and an exclusive scan of the counts.
+//!    The total number of (tile, splat) pairs and the visible count come
+//!    back (8 bytes): they size the pair buffers.
+//! 2. `emit` (the pairs, in depth order), a stable radix sort of the pairs
+//!    by tile (so each tile's list stays in depth order), `ranges` (each
+//!    tile's slice) and `forward` (one workgroup per 16x16 tile, one
+//!    thread per pixel, front to back).
+//!
+//! `backward` walks each pixel's list back to front (`backward`, raster
+//! gradients added per splat with a compare-exchange loop, WGSL having no
+//! float atomics), then `project_backward` turns them into parameter and
+//! pose gradients (one thread per visible Gaussian).
+//!
+//! Every intermediate buffer stays on the device between `render` and
+//! `backward` and is reused (grown, never shrunk) across calls; what comes
+//! back is the images, the radii and the gradients, which the optimiser on
+//! the host needs. The sort is a 4-bit LSD radix sort in which each thread
+//! counts and scatters a chunk of 32 consecutive keys (stable by
+//! construction, no workgroup shuffles), with a three-level 256-wide scan.
+
+use std::borrow::Cow;
+
+use wgpu::util::DeviceExt;
+
+use crate::renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};
+use crate::{Camera, GaussianModel, SplatError};
+
+/// Words of the uniform block (`struct U` in `common.wgsl`).
+const UWORDS: usize = 44;
+/// Words of a projected splat (`struct Splat`).
+const SPLAT_WORDS: u64 = 16;
+/// Raster gradients per visible splat.
+const RGRAD: u64 = 10;
+/// Words of a per-Gaussian gradient record before its SH coefficients.
+const GRAD_HEAD: usize = 21;
+/// Keys per radix-sort chunk (`CHUNK` in the sort kernels).
+const CHUNK: u32 = 32;
+/// Tile edge (`TILE`).
+const TILE: usize = 16;
+
+macro_rules! shader {
+    ($($file:literal),+) => {
+        concat!(include_str!("shaders/common.wgsl"), $(include_str!(concat!("shaders/", $file))),+)
+    };
+}
+
+/// The compute pipelines.
+struct Pipelines {
+    project: wgpu::ComputePipeline,
+    sort_count: wgpu::ComputePipeline,
+    sort_scatter: wgpu::ComputePipeline,
+    scan_block: wgpu::ComputePipeline,
+    scan_add: wgpu::ComputePipeline,
+    gather: wgpu::ComputePipeline,
+    emit: wgpu::ComputePipeline,
+    ranges: wgpu::ComputePipeline,
+    forward: wgpu::ComputePipeline,
+    forward_rows: wgpu::ComputePipeline,
+    backward: wgpu::ComputePipeline,
+    backward_rows: wgpu::ComputePipeline,
+    project_backward: wgpu::ComputePipeline,
+}
+
+impl Pipelines {
+    fn new(device: &wgpu::Device) -> Self {
+        let make = |label: &str, src: &'static str| {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(label),
+                source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(src)),
+            });
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: None,
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        Self {
+            project: make("project", shader!("sh.wgsl", "geom.wgsl", "project.wgsl")),
+            sort_count: make("sort_count", shader!("sort_count.wgsl")),
+            sort_scatter: make("sort_scatter", shader!("sort_scatter.wgsl")),
+            scan_block: make("scan_block", shader!("scan_block.wgsl")),
+            scan_add: make("scan_add", shader!("scan_add.wgsl")),
+            gather: make("gather", shader!("gather.wgsl")),
+            emit: make("emit", shader!("emit.wgsl")),
+            ranges: make("ranges", shader!("ranges.wgsl")),
+            forward: make("forward", shader!("forward.wgsl")),
+            forward_rows: make("forward_rows", shader!("forward_rows.wgsl")),
+            backward: make("backward", shader!("backward_common.wgsl", "backward.wgsl")),
+            backward_rows: make(
+                "backward_rows",
+                shader!("backward_common.wgsl", "backward_rows.wgsl"),
+            ),
+            project_backward: make(
+                "project_backward",
+                shader!("sh.wgsl", "geom.wgsl", "project_backward.wgsl"),
+            ),
+        }
+    }
+}
+
+/// A device buffer that grows to the largest size asked of it.
+#[derive(Default)]
+struct Slot {
+    buf: Option<wgpu::Buffer>,
+}
+
+impl Slot {
+    /// The buffer, at least `words` 32-bit words long (and never empty).
+    fn get(&mut self, device: &wgpu::Device, label: &'static str, words: u64) -> wgpu::Buffer {
+        let bytes = (words.max(4) * 4).next_multiple_of(16);
+        match &self.buf {
+            Some(b) if b.size() >= bytes => b.clone(),
+            _ => {
+                // Grow by half again, so a slowly growing model does not
+                // reallocate every call.
+                let size = (bytes + bytes / 2).next_multiple_of(256);
+                let b = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size,
+                    usage: wgpu::BufferUsages::STORAGE
+                        | wgpu::BufferUsages::COPY_DST
+                        | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                });
+                self.buf = Some(b.clone());
+                b
+            }
+        }
+    }
+}
+
+/// The device buffers, named after the kernels' bindings.
+#[derive(Default)]
+struct Buffers {
+    params: Slot,
+    sh: Slot,
+    splats: Slot,
+    keys: [Slot; 2],
+    vals: [Slot; 2],
+    counts: Slot,
+    radii: Slot,
+    sorted: Slot,
+    tcount: Slot,
+    info: Slot,
+    hist: Slot,
+    scan: [Slot; 4],
+    pair_keys: [Slot; 2],
+    pair_vals: [Slot; 2],
+    ranges: Slot,
+    image: Slot,
+    t_final: Slot,
+    last: Slot,
+    vgrad: Slot,
+    rgrad: Slot,
+    grads: Slot,
+}
+
+/// How the compositing kernels map threads to pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Schedule {
+    /// One thread per pixel row of a 16x16 tile. Forward skips a Gaussian
+    /// whose pixel box misses the row with one comparison; backward sums
+    /// the row's contributions and adds them with one atomic per value
+    /// (compare-exchange loops). No barriers: the default on software
+    /// adapters (lavapipe), where barriers are expensive and atomics do
+    /// not contend.
+    Rows,
+    /// One thread per pixel, a workgroup per tile (gsplat's layout).
+    /// Backward walks the tile's list in step and sums each Gaussian's
+    /// contributions in workgroup memory before one atomic per value. The
+    /// default on GPUs, where 256 threads adding to one address would
+    /// serialise.
+    Tiles,
+}
+
+/// What `backward` needs from the last `render`.
+struct State {
+    n: usize,
+    camera: Camera,
+    settings: RenderSettings,
+    visible: u32,
+    uniform: [u32; UWORDS],
+    /// The buffers of the last render's sorted depth order and tile lists.
+    ids: wgpu::Buffer,
+    pair_vals: wgpu::Buffer,
+}
+
+/// The GPU rasterizer, on any adapter wgpu finds (Vulkan, Metal, DX12;
+/// Mesa's lavapipe on a machine without a GPU).
+///
+/// Same rules and outputs as [`CpuRenderer`](crate::CpuRenderer): images
+/// agree to float rounding (the GPU compiler may fuse multiply-adds, which
+/// can flip a threshold decision on a rare pixel), gradients to 1e-3
+/// relative. Gradient accumulation uses atomics, so the last bits of a
+/// gradient can differ between runs.
+pub struct WgpuRenderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    info: wgpu::AdapterInfo,
+    limits: wgpu::Limits,
+    pipes: Pipelines,
+    bufs: Buffers,
+    state: Option<State>,
+    schedule: Schedule,
+}
+
+impl WgpuRenderer {
+    /// Opens the preferred adapter (a discrete GPU first, a software one
+    /// last); the error says why none could be used.
+    pub fn new() -> Result<Self, SplatError> {
+        Self::on(probe()?)
+    }
+
+    /// Opens a device on `adapter` and compiles the kernels.
+    fn on(adapter: wgpu::Adapter) -> Result<Self, SplatError> {
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("gsgtrack"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| SplatError::Gpu(format!("{}: cannot open the device: {e}", info.name)))?;
+        let pipes = Pipelines::new(&device);
+        let schedule = if info.device_type == wgpu::DeviceType::Cpu {
+            Schedule::Rows
+        } else {
+            Schedule::Tiles
+        };
+        Ok(Self {
+            device,
+            queue,
+            info,
+            limits,
+            pipes,
+            bufs: Buffers::default(),
+            state: None,
+            schedule,
+        })
+    }
+
+    /// Opens the preferred adapter if it is a hardware one; otherwise says
+    /// which adapter there is (a software one) or why there is none. Cheaper
+    /// than [`new`](Self::new) when the answer is no: no device is opened
+    /// and no kernel compiled.
+    pub fn hardware() -> Result<Result<Self, String>, SplatError> {
+        let adapter = match probe() {
+            Ok(a) => a,
+            Err(e) => return Ok(Err(e.to_string())),
+        };
+        let info = adapter.get_info();
+        if info.device_type == wgpu::DeviceType::Cpu {
+            return Ok(Err(format!(
+                "the only adapter, {}, is a software one",
+                describe(&info)
+            )));
+        }
+        Self::on(adapter).map(Ok)
+    }
+
+    /// The adapter in use: name, type and backend.
+    pub fn adapter(&self) -> String {
+        describe(&self.info)
+    }
+
+    /// The compositing kernels' schedule (chosen from the adapter type).
+    pub fn schedule(&self) -> Schedule {
+        self.schedule
+    }
+
+    /// Overrides the schedule. Both give the same images and the same
+    /// gradients up to the order of float additions.
+    pub fn set_schedule(&mut self, s: Schedule) {
+        self.schedule = s;
+    }
+
+    /// Refuses buffers the device cannot bind.
+    fn check_size(&self, what: &str, words: u64) -> Result<(), SplatError> {
+        let max = self
+            .limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size);
+        if words * 4 > max {
+            return Err(SplatError::Gpu(format!(
+                "{}: {what} needs {} MiB, more than the {} MiB a buffer may have",
+                self.info.name,
+                (words * 4) >> 20,
+                max >> 20
+            )));
+        }
+        Ok(())
+    }
+
+    /// Records one compute dispatch: `uniform` at binding 0, `bufs` at
+    /// bindings 1.. in order.
+    fn dispatch(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        pipe: &wgpu::ComputePipeline,
+        uniform: &[u32; UWORDS],
+        bufs: &[&wgpu::Buffer],
+        groups: (u32, u32),
+    ) {
+        if groups.0 == 0 || groups.1 == 0 {
+            return;
+        }
+        let ubuf = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("uniform"),
+                contents: bytemuck::cast_slice(uniform),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+        let mut entries = vec![wgpu::BindGroupEntry {
+            binding: 0,
+            resource: ubuf.as_entire_binding(),
+        }];
+        for (i, b) in bufs.iter().enumerate() {
+            entries.push(wgpu::BindGroupEntry {
+                binding: i as u32 + 1,
+                resource: b.as_entire_binding(),
+            });
+        }
+        let bg = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipe.get_bind_group_layout(0),
+            entries: &entries,
+        });
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor::default());
+        pass.set_pipeline(pipe);
+        pass.set_bind_group(0, &bg, &[]);
+        pass.dispatch_workgroups(groups.0, groups.1, 1);
+    }
+
+    /// Workgroups of 256 covering `n` threads, folded into two dimensions.
+    fn groups_1d(&self, n: u32) -> (u32, u32) {
+        let g = n.div_ceil(256);
+        let max = self.limits.max_compute_workgroups_per_dimension.max(1);
+        if g <= max {
+            (g, 1)
+        } else {
+            (max, g.div_ceil(max))
+        }
+    }
+
+    /// Exclusive prefix sum of the first `n` words of `data`, in place.
+    fn scan(&mut self, enc: &mut wgpu::CommandEncoder, data: &wgpu::Buffer, n: u32, level: usize) {
+        let groups = n.div_ceil(256);
+        let sums = self.bufs.scan[level.min(3)].get(&self.device, "scan", u64::from(groups) + 1);
+        let mut u = [0u32; UWORDS];
+        u[32] = n;
+        self.dispatch(
+            enc,
+            &self.pipes.scan_block,
+            &u,
+            &[data, &sums],
+            self.groups_1d(n),
+        );
+        if groups > 1 {
+            // Three levels cover 256^3 values; deeper levels share the last
+            // slot, which is safe because each level is finished (added
+            // back) before its parent's add runs.
+            self.scan(enc, &sums, groups, level + 1);
+            self.dispatch(
+                enc,
+                &self.pipes.scan_add,
+                &u,
+                &[data, &sums],
+                self.groups_1d(n),
+            );
+        }
+    }
+
+    /// Stable radix sort of `n` (key, value) pairs on the low `bits` bits;
+    /// returns which of the two buffer pairs holds the result.
+    fn sort(
+        &mut self,
+        enc: &mut wgpu::CommandEncoder,
+        keys: &[wgpu::Buffer; 2],
+        vals: &[wgpu::Buffer; 2],
+        n: u32,
+        bits: u32,
+    ) -> usize {
+        let blocks = n.div_ceil(CHUNK);
+        let hist = self
+            .bufs
+            .hist
+            .get(&self.device, "hist", 16 * u64::from(blocks) + 1);
+        let mut cur = 0;
+        for pass in 0..bits.div_ceil(4) {
+            let mut u = [0u32; UWORDS];
+            u[32] = n;
+            u[40] = 4 * pass;
+            u[41] = blocks;
+            let g = self.groups_1d(blocks);
+            self.dispatch(enc, &self.pipes.sort_count, &u, &[&keys[cur], &hist], g);
+            self.scan(enc, &hist, 16 * blocks, 0);
+            self.dispatch(
+                enc,
+                &self.pipes.sort_scatter,
+                &u,
+                &[
+                    &keys[cur],
+                    &vals[cur],
+                    &hist,
+                    &keys[1 - cur],
+                    &vals[1 - cur],
+                ],
+                g,
+            );
+            cur = 1 - cur;
+        }
+        cur
+    }
+
+    /// Submits `enc` after copying `words` words from each `(buffer,
+    /// offset in words)` into one staging buffer, and returns them.
+    fn read(
+        &self,
+        mut enc: wgpu::CommandEncoder,
+        parts: &[(&wgpu::Buffer, u64, u64)],
+    ) -> Result<Vec<Vec<u32>>, SplatError> {
+        let total: u64 = parts.iter().map(|p| p.2).sum::<u64>().max(1);
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("staging"),
+            size: total * 4,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut at = 0;
+        for &(b, off, words) in parts {
+            if words > 0 {
+                enc.copy_buffer_to_buffer(b, off * 4, &staging, at * 4, words * 4);
+            }
+            at += words;
+        }
+        self.queue.submit([enc.finish()]);
+        let (tx, rx) = std::sync::mpsc::channel();
+        staging.map_async(wgpu::MapMode::Read, .., move |r| {
+            let _ = tx.send(r);
+        });
+        let gpu_err = |e: String| SplatError::Gpu(format!("{}: {e}", self.info.name));
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| gpu_err(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| gpu_err(e.to_string()))?
+            .map_err(|e| gpu_err(e.to_string()))?;
+        let data = staging
+            .get_mapped_range(..)
+            .map_err(|e| gpu_err(e.to_string()))?;
+        let words: &[u32] = bytemuck::cast_slice(&data);
+        let mut out = Vec::with_capacity(parts.len());
+        let mut at = 0usize;
+        for &(_, _, n) in parts {
+            out.push(words[at..at + n as usize].to_vec());
+            at += n as usize;
+        }
+        Ok(out)
+    }
+
+    fn encoder(&self) -> wgpu::CommandEncoder {
+        self.device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None })
+    }
+}
+
+/// The preferred adapter.
+fn probe() -> Result<wgpu::Adapter, SplatError> {
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        ..Default::default()
+    }))
+    .map_err(|e| {
+        SplatError::Gpu(format!(
+            "no GPU adapter found ({e}); on Debian or Ubuntu `apt-get install \
+             mesa-vulkan-drivers libvulkan1` gives a software one (lavapipe)"
+        ))
+    })
+}
+
+/// Name, type and backend of an adapter.
+fn describe(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.device_type, info.backend)
+}
+
+/// The uniform block for a camera, settings and model.
+fn uniform(camera: &Camera, settings: &RenderSettings, model: &GaussianModel) -> [u32; UWORDS] {
+    let cam = crate::cpu::cam_params(camera, settings.eps2d);
+    let mut f = [0f32; UWORDS];
+    for i in 0..3 {
+        for j in 0..3 {
+            f[4 * i + j] = cam.r[i][j];
+        }
+        f[4 * i + 3] = cam.t[i];
+    }
+    f[12..20].copy_from_slice(&[
+        cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height, cam.eps2d, cam.near,
+    ]);
+    f[20..23].copy_from_slice(&cam.center);
+    f[24..28].copy_from_slice(&[cam.lim_x.0, cam.lim_x.1, cam.lim_y.0, cam.lim_y.1]);
+    f[28..31].copy_from_slice(&settings.background);
+    let mut u = f.map(f32::to_bits);
+    let k = model.sh_rest_len() as u32;
+    u[32] = model.len() as u32;
+    u[33] = model.sh_degree as u32;
+    u[34] = k;
+    u[35] = camera.width.div_ceil(TILE) as u32;
+    u[36] = camera.height.div_ceil(TILE) as u32;
+    u[37] = camera.width as u32;
+    u[38] = camera.height as u32;
+    u[43] = GRAD_HEAD as u32 + k;
+    u
+}
+
+impl Renderer for WgpuRenderer {
+    fn name(&self) -> String {
+        format!("wgpu ({})", self.adapter())
+    }
+
+    fn render(
+        &mut self,
+        model: &GaussianModel,
+        camera: &Camera,
+        settings: &RenderSettings,
+    ) -> Result<RenderOutput, SplatError> {
+        model.validate()?;
+        camera.validate()?;
+        if model.len() >= (u32::MAX / 32) as usize || camera.pixels() >= (u32::MAX / 8) as usize {
+            return Err(SplatError::Size(format!(
+                "{} Gaussians at {}x{} is beyond the GPU backend's 32-bit indices",
+                model.len(),
+                camera.width,
+                camera.height
+            )));
+        }
+        let n = model.len() as u32;
+        let n64 = u64::from(n);
+        let k = model.sh_rest_len();
+        let np = camera.pixels() as u64;
+        self.check_size("the model", n64 * (GRAD_HEAD + k) as u64)?;
+        self.check_size("the image", 5 * np)?;
+        let mut u = uniform(camera, settings, model);
+        let (tiles_x, tiles_y) = (u[35], u[36]);
+        let tiles = tiles_x * tiles_y;
+
+        let mut params = Vec::with_capacity(14 * model.len());
+        for i in 0..model.len() {
+            params.extend_from_slice(&model.means[i]);
+            params.extend_from_slice(&model.rotations[i]);
+            params.extend_from_slice(&model.scale(i));
+            params.push(model.opacity(i));
+            params.extend_from_slice(&model.colors[i]);
+        }
+        let d = &self.device;
+        let b = &mut self.bufs;
+        let params_buf = b.params.get(d, "params", 14 * n64);
+        let sh_buf = b.sh.get(d, "sh", (n64 * k as u64).max(1));
+        let splats = b.splats.get(d, "splats", SPLAT_WORDS * n64);
+        let keys = [b.keys[0].get(d, "keys", n64), b.keys[1].get(d, "keys", n64)];
+        let vals = [b.vals[0].get(d, "vals", n64), b.vals[1].get(d, "vals", n64)];
+        let counts = b.counts.get(d, "counts", n64);
+        let radii = b.radii.get(d, "radii", n64);
+        let sorted = b.sorted.get(d, "sorted", SPLAT_WORDS * n64);
+        let tcount = b.tcount.get(d, "tcount", n64 + 1);
+        let info = b.info.get(d, "info", 4);
+        self.queue
+            .write_buffer(&params_buf, 0, bytemuck::cast_slice(&params));
+        if k > 0 {
+            self.queue
+                .write_buffer(&sh_buf, 0, bytemuck::cast_slice(&model.sh_rest));
+        }
+
+        let mut enc = self.encoder();
+        let g = self.groups_1d(n);
+        self.dispatch(
+            &mut enc,
+            &self.pipes.project,
+            &u,
+            &[
+                &params_buf,
+                &sh_buf,
+                &splats,
+                &keys[0],
+                &vals[0],
+                &counts,
+                &radii,
+            ],
+            g,
+        );
+        let which = self.sort(&mut enc, &keys, &vals, n, 32);
+        let (keys_s, ids) = (keys[which].clone(), vals[which].clone());
+        enc.clear_buffer(&info, 0, None);
+        self.dispatch(
+            &mut enc,
+            &self.pipes.gather,
+            &u,
+            &[&keys_s, &ids, &splats, &counts, &sorted, &tcount, &info],
+            self.groups_1d(n + 1),
+        );
+        self.scan(&mut enc, &tcount, n + 1, 0);
+        let back = self.read(enc, &[(&tcount, n64, 1), (&info, 0, 1)])?;
+        let (pairs, visible) = (back[0][0], back[1][0]);
+        self.check_size("the tile lists", u64::from(pairs))?;
+
+        let d = &self.device;
+        let b = &mut self.bufs;
+        let pk = [
+            b.pair_keys[0].get(d, "pair_keys", u64::from(pairs)),
+            b.pair_keys[1].get(d, "pair_keys", u64::from(pairs)),
+        ];
+        let pv = [
+            b.pair_vals[0].get(d, "pair_vals", u64::from(pairs)),
+            b.pair_vals[1].get(d, "pair_vals", u64::from(pairs)),
+        ];
+        let ranges = b.ranges.get(d, "ranges", 2 * u64::from(tiles));
+        let image = b.image.get(d, "image", 5 * np);
+        let t_final = b.t_final.get(d, "t_final", np);
+        let last = b.last.get(d, "last", np);
+        let mut enc = self.encoder();
+        u[32] = visible;
+        self.dispatch(
+            &mut enc,
+            &self.pipes.emit,
+            &u,
+            &[&sorted, &tcount, &pk[0], &pv[0]],
+            self.groups_1d(visible),
+        );
+        let bits = (32 - tiles.saturating_sub(1).leading_zeros()).max(1);
+        let which = self.sort(&mut enc, &pk, &pv, pairs, bits);
+        let (pk_s, pv_s) = (pk[which].clone(), pv[which].clone());
+        enc.clear_buffer(&ranges, 0, None);
+        u[32] = pairs;
+        self.dispatch(
+            &mut enc,
+            &self.pipes.ranges,
+            &u,
+            &[&pk_s, &ranges],
+            self.groups_1d(pairs),
+        );
+        let pipe = match self.schedule {
+            Schedule::Rows => &self.pipes.forward_rows,
+            Schedule::Tiles => &self.pipes.forward,
+        };
+        self.dispatch(
+            &mut enc,
+            pipe,
+            &u,
+            &[&sorted, &pv_s, &ranges, &image, &t_final, &last],
+            (tiles_x, tiles_y),
+        );
+        let back = self.read(enc, &[(&image, 0, 5 * np), (&radii, 0, n64)])?;
+        let img: &[f32] = bytemuck::cast_slice(&back[0]);
+        let np = np as usize;
+        let out = RenderOutput {
+            width: camera.width,
+            height: camera.height,
+            rgb: img[..3 * np].to_vec(),
+            alpha: img[3 * np..4 * np].to_vec(),
+            depth: img[4 * np..5 * np].to_vec(),
+            visible: visible as usize,
+            radii: bytemuck::cast_slice(&back[1]).to_vec(),
+        };
+        u[32] = n;
+        self.state = Some(State {
+            n: model.len(),
+            camera: *camera,
+            settings: *settings,
+            visible,
+            uniform: u,
+            ids,
+            pair_vals: pv_s,
+        });
+        Ok(out)
+    }
+
+    fn backward(
+        &mut self,
+        model: &GaussianModel,
+        camera: &Camera,
+        settings: &RenderSettings,
+        grads: &OutputGrads<'_>,
+    ) -> Result<Gradients, SplatError> {
+        let st = self
+            .state
+            .as_ref()
+            .ok_or_else(|| SplatError::NoForward("no render has been done".into()))?;
+        if st.n != model.len() || st.camera != *camera || st.settings != *settings {
+            return Err(SplatError::NoForward(
+                "the last render was of another model size, camera or settings".into(),
+            ));
+        }
+        let np = camera.pixels();
+        crate::cpu::check_grads("rgb", grads.rgb, 3 * np)?;
+        crate::cpu::check_grads("alpha", grads.alpha, np)?;
+        crate::cpu::check_grads("depth", grads.depth, np)?;
+        let mut vgrad = vec![0f32; 5 * np];
+        if let Some(v) = grads.rgb {
+            vgrad[..3 * np].copy_from_slice(v);
+        }
+        if let Some(v) = grads.alpha {
+            vgrad[3 * np..4 * np].copy_from_slice(v);
+        }
+        if let Some(v) = grads.depth {
+            vgrad[4 * np..].copy_from_slice(v);
+        }
+        let (n, k) = (model.len(), model.sh_rest_len());
+        let stride = GRAD_HEAD + k;
+        let mut u = st.uniform;
+        let visible = st.visible;
+        let (ids, pair_vals) = (st.ids.clone(), st.pair_vals.clone());
+        let d = &self.device;
+        let b = &mut self.bufs;
+        let vbuf = b.vgrad.get(d, "vgrad", 5 * np as u64);
+        let rgrad = b.rgrad.get(d, "rgrad", RGRAD * u64::from(visible));
+        let gbuf = b.grads.get(d, "grads", (n * stride) as u64);
+        let (sorted, ranges, t_final, last) = (
+            b.sorted.get(d, "sorted", 0),
+            b.ranges.get(d, "ranges", 0),
+            b.t_final.get(d, "t_final", 0),
+            b.last.get(d, "last", 0),
+        );
+        let (params, sh) = (b.params.get(d, "params", 0), b.sh.get(d, "sh", 0));
+        self.queue
+            .write_buffer(&vbuf, 0, bytemuck::cast_slice(&vgrad));
+        let mut enc = self.encoder();
+        enc.clear_buffer(&rgrad, 0, None);
+        enc.clear_buffer(&gbuf, 0, None);
+        let pipe = match self.schedule {
+            Schedule::Rows => &self.pipes.backward_rows,
+            Schedule::Tiles => &self.pipes.backward,
+        };
+        self.dispatch(
+            &mut enc,
+            pipe,
+            &u,
+            &[&sorted, &pair_vals, &ranges, &t_final, &last, &vbuf, &rgrad],
+            (u[35], u[36]),
+        );
+        u[32] = visible;
+        self.dispatch(
+            &mut enc,
+            &self.pipes.project_backward,
+            &u,
+            &[&params, &sh, &ids, &rgrad, &gbuf],
+            self.groups_1d(visible),
+        );
+        let back = self.read(enc, &[(&gbuf, 0, (n * stride) as u64)])?;
+        let g: &[f32] = bytemuck::cast_slice(&back[0]);
+        let mut out = Gradients {
+            means: Vec::with_capacity(n),
+            rotations: Vec::with_capacity(n),
+            scales: Vec::with_capacity(n),
+            opacities: Vec::with_capacity(n),
+            colors: Vec::with_capacity(n),
+            sh_rest: Vec::with_capacity(n * k),
+            pose: [0.0; 6],
+            mean2d_norm: Vec::with_capacity(n),
+        };
+        for r in g.chunks_exact(stride) {
+            out.means.push([r[0], r[1], r[2]]);
+            out.rotations.push([r[3], r[4], r[5], r[6]]);
+            out.scales.push([r[7], r[8], r[9]]);
+            out.opacities.push(r[10]);
+            out.colors.push([r[11], r[12], r[13]]);
+            out.mean2d_norm.push(r[14]);
+            for (p, v) in out.pose.iter_mut().zip(&r[15..21]) {
+                *p += f64::from(*v);
+            }
+            out.sh_rest.extend_from_slice(&r[GRAD_HEAD..]);
+        }
+        Ok(out)
+    }
+}
