@@ -182,13 +182,11 @@ fn render(a: RenderArgs) -> Result<()> {
         anyhow::bail!("--backends: unknown backend '{b}' (expected cpu, wgpu)");
     }
     let mut cpu = CpuRenderer::new();
-    let mut gpu: Option<Box<dyn Renderer>> = None;
-    if a.backends.iter().any(|b| b == "wgpu") {
-        match gsgtrack_splat::backend::open(gsgtrack_splat::Backend::Wgpu) {
-            Ok(o) => gpu = Some(o.renderer),
-            Err(e) => eprintln!("bench: no wgpu rows: {e}"),
-        }
-    }
+    let mut gpus = if a.backends.iter().any(|b| b == "wgpu") {
+        wgpu_rows()
+    } else {
+        Vec::new()
+    };
     println!(
         "Median of {} runs after a warm-up (forward = projection + binning + compositing; \
          backward = raster + projection gradients), every backend on the same scene in this run.",
@@ -198,8 +196,11 @@ fn render(a: RenderArgs) -> Result<()> {
     if with_cpu {
         println!("- cpu: {}", cpu.name());
     }
-    if let Some(g) = &gpu {
-        println!("- wgpu: {}", g.name());
+    if let Some((_, g)) = gpus.first() {
+        println!(
+            "- wgpu: {}; `wgpu rows` / `wgpu tiles` are its two schedules, the adapter's default first",
+            g.name()
+        );
     }
     println!();
     println!(
@@ -227,16 +228,54 @@ fn render(a: RenderArgs) -> Result<()> {
             } else {
                 None
             };
-            if let Some(g) = gpu.as_mut() {
+            for (label, g) in gpus.iter_mut() {
                 let t = time_backend(g.as_mut(), &model, &cam, a.repeat)?;
                 let total = t.forward + t.backward;
                 let ratio = base.map_or("-".to_string(), |b| format!("{:.2}", b / total));
                 println!(
-                    "| wgpu | {n} | {w}x{h} | {:.1} | {:.1} | {total:.1} | {} | {ratio} |",
+                    "| {label} | {n} | {w}x{h} | {:.1} | {:.1} | {total:.1} | {} | {ratio} |",
                     t.forward, t.backward, t.visible
                 );
             }
         }
     }
     Ok(())
+}
+
+/// The wgpu renderers to time, one per schedule (the adapter's default
+/// first), or none with a message.
+#[cfg(feature = "wgpu")]
+fn wgpu_rows() -> Vec<(String, Box<dyn Renderer>)> {
+    use gsgtrack_splat::{Schedule, WgpuRenderer};
+    let first = match WgpuRenderer::new() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("bench: no wgpu rows: {e}");
+            return Vec::new();
+        }
+    };
+    let label = |s: Schedule| match s {
+        Schedule::Rows => "wgpu rows".to_string(),
+        Schedule::Tiles => "wgpu tiles".to_string(),
+    };
+    let default = first.schedule();
+    let mut out: Vec<(String, Box<dyn Renderer>)> = vec![(label(default), Box::new(first))];
+    let other = match default {
+        Schedule::Rows => Schedule::Tiles,
+        Schedule::Tiles => Schedule::Rows,
+    };
+    match WgpuRenderer::new() {
+        Ok(mut r) => {
+            r.set_schedule(other);
+            out.push((label(other), Box::new(r)));
+        }
+        Err(e) => eprintln!("bench: no second wgpu renderer: {e}"),
+    }
+    out
+}
+
+#[cfg(not(feature = "wgpu"))]
+fn wgpu_rows() -> Vec<(String, Box<dyn Renderer>)> {
+    eprintln!("bench: no wgpu rows: built without the `wgpu` feature");
+    Vec::new()
 }

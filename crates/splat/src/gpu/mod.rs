@@ -34,6 +34,20 @@ use crate::{Camera, GaussianModel, SplatError};
 
 /// Words of the uniform block (`struct U` in `common.wgsl`).
 const UWORDS: usize = 44;
+/// Word offsets of the uniform block's integer fields (`struct U`): the
+/// element count of a 1-D kernel, the SH degree and coefficients per
+/// Gaussian, the tile grid, the image size, a radix pass's shift and chunk
+/// count, and the gradient record's stride.
+const U_N: usize = 32;
+const U_SH_DEGREE: usize = 33;
+const U_K: usize = 34;
+const U_TILES_X: usize = 35;
+const U_TILES_Y: usize = 36;
+const U_W_PX: usize = 37;
+const U_H_PX: usize = 38;
+const U_SHIFT: usize = 40;
+const U_BLOCKS: usize = 41;
+const U_STRIDE: usize = 43;
 /// Words of a projected splat (`struct Splat`).
 const SPLAT_WORDS: u64 = 16;
 /// Raster gradients per visible splat.
@@ -357,9 +371,9 @@ impl WgpuRenderer {
     /// Exclusive prefix sum of the first `n` words of `data`, in place.
     fn scan(&mut self, enc: &mut wgpu::CommandEncoder, data: &wgpu::Buffer, n: u32, level: usize) {
         let groups = n.div_ceil(256);
-        let sums = self.bufs.scan[level.min(3)].get(&self.device, "scan", u64::from(groups) + 1);
+        let sums = self.bufs.scan[level].get(&self.device, "scan", u64::from(groups) + 1);
         let mut u = [0u32; UWORDS];
-        u[32] = n;
+        u[U_N] = n;
         self.dispatch(
             enc,
             &self.pipes.scan_block,
@@ -368,17 +382,10 @@ impl WgpuRenderer {
             self.groups_1d(n),
         );
         if groups > 1 {
-            // Three levels cover 256^3 values; deeper levels share the last
-            // slot, which is safe because each level is finished (added
-            // back) before its parent's add runs.
+            // Four levels cover 256^4 = 2^32 values, more than any u32
+            // count can hold.
             self.scan(enc, &sums, groups, level + 1);
-            self.dispatch(
-                enc,
-                &self.pipes.scan_add,
-                &u,
-                &[data, &sums],
-                self.groups_1d(n),
-            );
+            self.dispatch(enc, &self.pipes.scan_add, &u, &[data, &sums], self.groups_1d(n));
         }
     }
 
@@ -400,9 +407,9 @@ impl WgpuRenderer {
         let mut cur = 0;
         for pass in 0..bits.div_ceil(4) {
             let mut u = [0u32; UWORDS];
-            u[32] = n;
-            u[40] = 4 * pass;
-            u[41] = blocks;
+            u[U_N] = n;
+            u[U_SHIFT] = 4 * pass;
+            u[U_BLOCKS] = blocks;
             let g = self.groups_1d(blocks);
             self.dispatch(enc, &self.pipes.sort_count, &u, &[&keys[cur], &hist], g);
             self.scan(enc, &hist, 16 * blocks, 0);
@@ -515,14 +522,14 @@ fn uniform(camera: &Camera, settings: &RenderSettings, model: &GaussianModel) ->
     f[28..31].copy_from_slice(&settings.background);
     let mut u = f.map(f32::to_bits);
     let k = model.sh_rest_len() as u32;
-    u[32] = model.len() as u32;
-    u[33] = model.sh_degree as u32;
-    u[34] = k;
-    u[35] = camera.width.div_ceil(TILE) as u32;
-    u[36] = camera.height.div_ceil(TILE) as u32;
-    u[37] = camera.width as u32;
-    u[38] = camera.height as u32;
-    u[43] = GRAD_HEAD as u32 + k;
+    u[U_N] = model.len() as u32;
+    u[U_SH_DEGREE] = model.sh_degree as u32;
+    u[U_K] = k;
+    u[U_TILES_X] = camera.width.div_ceil(TILE) as u32;
+    u[U_TILES_Y] = camera.height.div_ceil(TILE) as u32;
+    u[U_W_PX] = camera.width as u32;
+    u[U_H_PX] = camera.height as u32;
+    u[U_STRIDE] = GRAD_HEAD as u32 + k;
     u
 }
 
@@ -554,7 +561,7 @@ impl Renderer for WgpuRenderer {
         self.check_size("the model", n64 * (GRAD_HEAD + k) as u64)?;
         self.check_size("the image", 5 * np)?;
         let mut u = uniform(camera, settings, model);
-        let (tiles_x, tiles_y) = (u[35], u[36]);
+        let (tiles_x, tiles_y) = (u[U_TILES_X], u[U_TILES_Y]);
         let tiles = tiles_x * tiles_y;
 
         let mut params = Vec::with_capacity(14 * model.len());
@@ -631,7 +638,7 @@ impl Renderer for WgpuRenderer {
         let t_final = b.t_final.get(d, "t_final", np);
         let last = b.last.get(d, "last", np);
         let mut enc = self.encoder();
-        u[32] = visible;
+        u[U_N] = visible;
         self.dispatch(
             &mut enc,
             &self.pipes.emit,
@@ -643,7 +650,7 @@ impl Renderer for WgpuRenderer {
         let which = self.sort(&mut enc, &pk, &pv, pairs, bits);
         let (pk_s, pv_s) = (pk[which].clone(), pv[which].clone());
         enc.clear_buffer(&ranges, 0, None);
-        u[32] = pairs;
+        u[U_N] = pairs;
         self.dispatch(
             &mut enc,
             &self.pipes.ranges,
@@ -674,7 +681,7 @@ impl Renderer for WgpuRenderer {
             visible: visible as usize,
             radii: bytemuck::cast_slice(&back[1]).to_vec(),
         };
-        u[32] = n;
+        u[U_N] = n;
         self.state = Some(State {
             n: model.len(),
             camera: *camera,
@@ -748,9 +755,9 @@ impl Renderer for WgpuRenderer {
             pipe,
             &u,
             &[&sorted, &pair_vals, &ranges, &t_final, &last, &vbuf, &rgrad],
-            (u[35], u[36]),
+            (u[U_TILES_X], u[U_TILES_Y]),
         );
-        u[32] = visible;
+        u[U_N] = visible;
         self.dispatch(
             &mut enc,
             &self.pipes.project_backward,
