@@ -385,7 +385,13 @@ impl WgpuRenderer {
             // Four levels cover 256^4 = 2^32 values, more than any u32
             // count can hold.
             self.scan(enc, &sums, groups, level + 1);
-            self.dispatch(enc, &self.pipes.scan_add, &u, &[data, &sums], self.groups_1d(n));
+            self.dispatch(
+                enc,
+                &self.pipes.scan_add,
+                &u,
+                &[data, &sums],
+                self.groups_1d(n),
+            );
         }
     }
 
