@@ -35,6 +35,9 @@ pub struct TrackArgs {
     /// Work folder (sequences and tracker outputs are kept there).
     #[arg(long, default_value = "gsgtrack-bench-track")]
     out: PathBuf,
+    /// Rasterizer: `cpu`, `wgpu` or `auto` (see `gsgtrack run --help`).
+    #[arg(long, value_name = "cpu|wgpu|auto", value_parser = crate::run::parse_backend)]
+    renderer: Option<gsgtrack_splat::Backend>,
 }
 
 /// One object's figures.
@@ -53,10 +56,13 @@ struct Row {
 }
 
 pub fn track(a: TrackArgs) -> Result<()> {
-    let cfg = match &a.config {
+    let mut cfg = match &a.config {
         Some(p) => TrackerConfig::load(p)?,
         None => TrackerConfig::default(),
     };
+    if let Some(r) = a.renderer {
+        cfg.renderer = r;
+    }
     let mut rows = Vec::new();
     for obj in &a.objects {
         let path = if PathBuf::from(obj).is_file() {

@@ -53,7 +53,6 @@ pub struct Args {
 /// `--renderer`'s values.
 pub fn parse_backend(s: &str) -> Result<Backend, String> {
     s.parse()
-        .map_err(|e: gsgtrack_splat::SplatError| e.to_string())
 }
 
 /// What a run produced, for the callers that evaluate it.

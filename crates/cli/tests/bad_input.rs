@@ -194,6 +194,11 @@ fn run_refuses_bad_configurations_naming_the_key() {
     assert!(e.contains("laser"), "{e}");
     let e = run_fails(&dir, seq, "[tracking\nenabled = true\n");
     assert!(e.contains("cfg.toml") && e.contains("line 1"), "{e}");
+    let e = run_fails(&dir, seq, "renderer = \"gpu\"\n");
+    assert!(
+        e.contains("cfg.toml") && e.contains("gpu") && e.contains("`cpu`, `wgpu`, `auto`"),
+        "{e}"
+    );
 }
 
 /// Grey and 16-bit colour frames are not mistakes the tracker must refuse:

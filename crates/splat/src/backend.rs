@@ -20,16 +20,17 @@ pub enum Backend {
 }
 
 impl std::str::FromStr for Backend {
-    type Err = SplatError;
+    /// What was expected.
+    type Err = String;
 
-    fn from_str(s: &str) -> Result<Self, SplatError> {
+    fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "cpu" => Ok(Self::Cpu),
             "wgpu" => Ok(Self::Wgpu),
             "auto" => Ok(Self::Auto),
-            other => Err(SplatError::Gpu(format!(
+            other => Err(format!(
                 "unknown renderer '{other}': expected cpu, wgpu or auto"
-            ))),
+            )),
         }
     }
 }
@@ -108,5 +109,45 @@ impl<R: Renderer + ?Sized> Renderer for Box<R> {
         grads: &OutputGrads<'_>,
     ) -> Result<Gradients, SplatError> {
         (**self).backward(model, camera, settings, grads)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_and_the_cpu_opens_anywhere() {
+        assert_eq!("cpu".parse::<Backend>().ok(), Some(Backend::Cpu));
+        assert_eq!("wgpu".parse::<Backend>().ok(), Some(Backend::Wgpu));
+        assert_eq!("auto".parse::<Backend>().ok(), Some(Backend::Auto));
+        let e = "vulkan".parse::<Backend>().err();
+        assert_eq!(
+            e.as_deref(),
+            Some("unknown renderer 'vulkan': expected cpu, wgpu or auto")
+        );
+        let cpu = open(Backend::Cpu).map(|o| o.message);
+        assert!(
+            cpu.as_ref().is_ok_and(|m| m.starts_with("cpu (")),
+            "{cpu:?}"
+        );
+        // `auto` never fails: a GPU, or the CPU with the reason.
+        let auto = open(Backend::Auto).map(|o| o.message);
+        assert!(
+            auto.as_ref()
+                .is_ok_and(|m| m.starts_with("wgpu (") || m.contains("(auto: ")),
+            "{auto:?}"
+        );
+    }
+
+    #[cfg(not(feature = "wgpu"))]
+    #[test]
+    fn wgpu_without_the_feature_says_so() {
+        let e = open(Backend::Wgpu).err().map(|e| e.to_string());
+        assert!(
+            e.as_deref()
+                .is_some_and(|m| m.contains("without the `wgpu` feature")),
+            "{e:?}"
+        );
     }
 }

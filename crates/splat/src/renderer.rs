@@ -131,3 +131,40 @@ pub trait Renderer {
         grads: &OutputGrads<'_>,
     ) -> Result<Gradients, SplatError>;
 }
+
+/// The checks every backend's `backward` makes: that there was a render
+/// (`state`), that it was of this model size, camera and settings (`key`
+/// reads them from the state), and that each image gradient has the
+/// image's size. Returns the state.
+pub(crate) fn check_backward<'a, S>(
+    state: Option<&'a S>,
+    key: impl Fn(&S) -> (usize, &Camera, &RenderSettings),
+    model: &GaussianModel,
+    camera: &Camera,
+    settings: &RenderSettings,
+    grads: &OutputGrads<'_>,
+) -> Result<&'a S, SplatError> {
+    let st = state.ok_or_else(|| SplatError::NoForward("no render has been done".into()))?;
+    let (n, cam, set) = key(st);
+    if n != model.len() || cam != camera || set != settings {
+        return Err(SplatError::NoForward(
+            "the last render was of another model size, camera or settings".into(),
+        ));
+    }
+    let np = camera.pixels();
+    for (name, v, len) in [
+        ("rgb", grads.rgb, 3 * np),
+        ("alpha", grads.alpha, np),
+        ("depth", grads.depth, np),
+    ] {
+        if let Some(v) = v
+            && v.len() != len
+        {
+            return Err(SplatError::Size(format!(
+                "{name} gradient has {} values, the image {len}",
+                v.len()
+            )));
+        }
+    }
+    Ok(st)
+}

@@ -54,17 +54,6 @@ impl CpuRenderer {
     }
 }
 
-/// Refuses an image gradient of the wrong length.
-pub(crate) fn check_grads(name: &str, v: Option<&[f32]>, len: usize) -> Result<(), SplatError> {
-    match v {
-        Some(v) if v.len() != len => Err(SplatError::Size(format!(
-            "{name} gradient has {} values, the image {len}",
-            v.len()
-        ))),
-        _ => Ok(()),
-    }
-}
-
 impl Renderer for CpuRenderer {
     fn name(&self) -> String {
         format!("cpu ({} threads)", rayon::current_num_threads())
@@ -127,19 +116,14 @@ impl Renderer for CpuRenderer {
         settings: &RenderSettings,
         grads: &OutputGrads<'_>,
     ) -> Result<Gradients, SplatError> {
-        let st = self
-            .state
-            .as_ref()
-            .ok_or_else(|| SplatError::NoForward("no render has been done".into()))?;
-        if st.n != model.len() || st.camera != *camera || st.settings != *settings {
-            return Err(SplatError::NoForward(
-                "the last render was of another model size, camera or settings".into(),
-            ));
-        }
-        let np = camera.pixels();
-        check_grads("rgb", grads.rgb, 3 * np)?;
-        check_grads("alpha", grads.alpha, np)?;
-        check_grads("depth", grads.depth, np)?;
+        let st = crate::renderer::check_backward(
+            self.state.as_ref(),
+            |st| (st.n, &st.camera, &st.settings),
+            model,
+            camera,
+            settings,
+            grads,
+        )?;
         let raster = raster::backward(
             &st.splats,
             &st.bins,

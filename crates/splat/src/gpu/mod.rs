@@ -107,8 +107,11 @@ impl Pipelines {
             gather: make("gather", shader!("gather.wgsl")),
             emit: make("emit", shader!("emit.wgsl")),
             ranges: make("ranges", shader!("ranges.wgsl")),
-            forward: make("forward", shader!("forward.wgsl")),
-            forward_rows: make("forward_rows", shader!("forward_rows.wgsl")),
+            forward: make("forward", shader!("forward_common.wgsl", "forward.wgsl")),
+            forward_rows: make(
+                "forward_rows",
+                shader!("forward_common.wgsl", "forward_rows.wgsl"),
+            ),
             backward: make("backward", shader!("backward_common.wgsl", "backward.wgsl")),
             backward_rows: make(
                 "backward_rows",
@@ -707,19 +710,15 @@ impl Renderer for WgpuRenderer {
         settings: &RenderSettings,
         grads: &OutputGrads<'_>,
     ) -> Result<Gradients, SplatError> {
-        let st = self
-            .state
-            .as_ref()
-            .ok_or_else(|| SplatError::NoForward("no render has been done".into()))?;
-        if st.n != model.len() || st.camera != *camera || st.settings != *settings {
-            return Err(SplatError::NoForward(
-                "the last render was of another model size, camera or settings".into(),
-            ));
-        }
+        let st = crate::renderer::check_backward(
+            self.state.as_ref(),
+            |st| (st.n, &st.camera, &st.settings),
+            model,
+            camera,
+            settings,
+            grads,
+        )?;
         let np = camera.pixels();
-        crate::cpu::check_grads("rgb", grads.rgb, 3 * np)?;
-        crate::cpu::check_grads("alpha", grads.alpha, np)?;
-        crate::cpu::check_grads("depth", grads.depth, np)?;
         let mut vgrad = vec![0f32; 5 * np];
         if let Some(v) = grads.rgb {
             vgrad[..3 * np].copy_from_slice(v);

@@ -1,20 +1,11 @@
 // Front-to-back compositing, one workgroup per 16x16 tile and one thread
-// per pixel (the CPU's raster::forward, same rules and order). Images are
-// packed as rgb (3 per pixel), then alpha, then depth.
+// per pixel (the CPU's raster::forward, same rules and order).
 //
 // Each thread reads the tile's splats straight from the storage buffer
 // (every thread of the tile reads the same record, a broadcast). Loading
 // batches into workgroup memory first, as gsplat's CUDA kernel does, was
-// measured 1.3 to 2.4 times slower on lavapipe, where every barrier
+// measured 1.2 to 2 times slower on lavapipe (the tile schedule), where every barrier
 // switches between the invocations of a workgroup; on a GPU it is untried.
-
-@group(0) @binding(0) var<uniform> u: U;
-@group(0) @binding(1) var<storage, read> sorted: array<Splat>;
-@group(0) @binding(2) var<storage, read> pair_vals: array<u32>;
-@group(0) @binding(3) var<storage, read> ranges: array<u32>;
-@group(0) @binding(4) var<storage, read_write> image: array<f32>;
-@group(0) @binding(5) var<storage, read_write> t_final: array<f32>;
-@group(0) @binding(6) var<storage, read_write> last: array<u32>;
 
 @compute @workgroup_size(16, 16)
 fn main(@builtin(workgroup_id) wid: vec3<u32>,
@@ -48,14 +39,5 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>,
         t = next_t;
         lastk = e - start + 1u;
     }
-    let p = y * u.w_px + x;
-    let np = u.w_px * u.h_px;
-    t_final[p] = t;
-    last[p] = lastk;
-    let rgb = c + t * u.bg.xyz;
-    image[3u * p] = rgb.x;
-    image[3u * p + 1u] = rgb.y;
-    image[3u * p + 2u] = rgb.z;
-    image[3u * np + p] = 1.0 - t;
-    image[4u * np + p] = d;
+    write_pixel(y * u.w_px + x, t, c, d, lastk);
 }

@@ -4,14 +4,6 @@
 // of sixteen pixel evaluations. Same rules, order and outputs as
 // forward.wgsl.
 
-@group(0) @binding(0) var<uniform> u: U;
-@group(0) @binding(1) var<storage, read> sorted: array<Splat>;
-@group(0) @binding(2) var<storage, read> pair_vals: array<u32>;
-@group(0) @binding(3) var<storage, read> ranges: array<u32>;
-@group(0) @binding(4) var<storage, read_write> image: array<f32>;
-@group(0) @binding(5) var<storage, read_write> t_final: array<f32>;
-@group(0) @binding(6) var<storage, read_write> last: array<u32>;
-
 @compute @workgroup_size(16)
 fn main(@builtin(workgroup_id) wid: vec3<u32>,
         @builtin(local_invocation_id) lid: vec3<u32>) {
@@ -60,16 +52,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>,
             lastk[i] = e - start + 1u;
         }
     }
-    let np = u.w_px * u.h_px;
     for (var i = 0u; i < n_x; i++) {
-        let p = y * u.w_px + x_base + i;
-        t_final[p] = t[i];
-        last[p] = lastk[i];
-        let rgb = c[i] + t[i] * u.bg.xyz;
-        image[3u * p] = rgb.x;
-        image[3u * p + 1u] = rgb.y;
-        image[3u * p + 2u] = rgb.z;
-        image[3u * np + p] = 1.0 - t[i];
-        image[4u * np + p] = d[i];
+        write_pixel(y * u.w_px + x_base + i, t[i], c[i], d[i], lastk[i]);
     }
 }
