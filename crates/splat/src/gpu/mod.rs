@@ -10,20 +10,22 @@
 //!    back (8 bytes): they size the pair buffers.
 //! 2. `emit` (the pairs, in depth order), a stable radix sort of the pairs
 //!    by tile (so each tile's list stays in depth order), `ranges` (each
-//!    tile's slice) and `forward` (one workgroup per 16x16 tile, one
-//!    thread per pixel, front to back).
+//!    tile's slice) and the compositing, front to back.
 //!
-//! `backward` walks each pixel's list back to front (`backward`, raster
-//! gradients added per splat with a compare-exchange loop, WGSL having no
-//! float atomics), then `project_backward` turns them into parameter and
-//! pose gradients (one thread per visible Gaussian).
+//! `backward` walks the tile lists back to front, adding the raster
+//! gradients per splat with a compare-exchange loop (WGSL has no float
+//! atomics), then `project_backward` turns them into parameter and pose
+//! gradients (one thread per visible Gaussian). The compositing kernels
+//! come in two [`Schedule`]s: one thread per pixel with a workgroup
+//! reduction before the atomics (GPUs), and one thread per pixel row
+//! without barriers (software adapters).
 //!
 //! Every intermediate buffer stays on the device between `render` and
 //! `backward` and is reused (grown, never shrunk) across calls; what comes
 //! back is the images, the radii and the gradients, which the optimiser on
 //! the host needs. The sort is a 4-bit LSD radix sort in which each thread
 //! counts and scatters a chunk of 32 consecutive keys (stable by
-//! construction, no workgroup shuffles), with a three-level 256-wide scan.
+//! construction, no workgroup shuffles), with a multi-level 256-wide scan.
 
 use std::borrow::Cow;
 
