@@ -39,9 +39,9 @@ _gsg_setup_vulkan() {
     if [ "$(id -u)" != 0 ]; then
         sudo="sudo -n"
     fi
-    { $sudo apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1 >/dev/null \
-        || { $sudo apt-get update >/dev/null \
-            && $sudo apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1 >/dev/null; }; } \
+    local install="$sudo apt-get install -y --no-install-recommends mesa-vulkan-drivers libvulkan1"
+    # A fresh machine may have no package lists yet: update once and retry.
+    { $install >/dev/null || { $sudo apt-get update >/dev/null && $install >/dev/null; }; } \
         || _gsg_fail "apt-get install mesa-vulkan-drivers libvulkan1 failed"
 }
 

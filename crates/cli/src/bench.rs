@@ -15,8 +15,9 @@ use nalgebra::Vector6;
 #[derive(clap::Subcommand, Debug)]
 pub enum BenchCommand {
     /// Time forward and backward of the CPU and wgpu rasterizers for
-    /// several model sizes and resolutions on an object-like scene (a textured shell of
-    /// Gaussians 0.1 m in radius, 0.5 m from the camera, filling the crop).
+    /// several model sizes and resolutions on an object-like scene (a
+    /// textured shell of Gaussians 0.1 m in radius, 0.5 m from the camera,
+    /// filling the crop).
     Render(RenderArgs),
     /// Time the structure graph's geometric optimisation (1, 3, 5 edges at
     /// two depth resolutions), Schur complement against a plain sparse
@@ -182,10 +183,10 @@ fn render(a: RenderArgs) -> Result<()> {
         anyhow::bail!("--backends: unknown backend '{b}' (expected cpu, wgpu)");
     }
     let mut cpu = CpuRenderer::new();
-    let mut gpus = if a.backends.iter().any(|b| b == "wgpu") {
-        wgpu_rows()
+    let mut gpu = if a.backends.iter().any(|b| b == "wgpu") {
+        GpuRows::open()
     } else {
-        Vec::new()
+        None
     };
     println!(
         "Median of {} runs after a warm-up (forward = projection + binning + compositing; \
@@ -196,7 +197,7 @@ fn render(a: RenderArgs) -> Result<()> {
     if with_cpu {
         println!("- cpu: {}", cpu.name());
     }
-    if let Some((_, g)) = gpus.first() {
+    if let Some(g) = &gpu {
         println!(
             "- wgpu: {}; `wgpu rows` / `wgpu tiles` are its two schedules, the adapter's default first",
             g.name()
@@ -228,54 +229,92 @@ fn render(a: RenderArgs) -> Result<()> {
             } else {
                 None
             };
-            for (label, g) in gpus.iter_mut() {
-                let t = time_backend(g.as_mut(), &model, &cam, a.repeat)?;
-                let total = t.forward + t.backward;
-                let ratio = base.map_or("-".to_string(), |b| format!("{:.2}", b / total));
-                println!(
-                    "| {label} | {n} | {w}x{h} | {:.1} | {:.1} | {total:.1} | {} | {ratio} |",
-                    t.forward, t.backward, t.visible
-                );
+            if let Some(g) = gpu.as_mut() {
+                for (label, t) in g.time(&model, &cam, a.repeat)? {
+                    let total = t.forward + t.backward;
+                    let ratio = base.map_or("-".to_string(), |b| format!("{:.2}", b / total));
+                    println!(
+                        "| {label} | {n} | {w}x{h} | {:.1} | {:.1} | {total:.1} | {} | {ratio} |",
+                        t.forward, t.backward, t.visible
+                    );
+                }
             }
         }
     }
     Ok(())
 }
 
-/// The wgpu renderers to time, one per schedule (the adapter's default
-/// first), or none with a message.
+/// The wgpu renderer whose two schedules are timed, on one device.
 #[cfg(feature = "wgpu")]
-fn wgpu_rows() -> Vec<(String, Box<dyn Renderer>)> {
-    use gsgtrack_splat::{Schedule, WgpuRenderer};
-    let first = match WgpuRenderer::new() {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("bench: no wgpu rows: {e}");
-            return Vec::new();
+struct GpuRows(gsgtrack_splat::WgpuRenderer);
+
+#[cfg(feature = "wgpu")]
+impl GpuRows {
+    /// The preferred adapter, or `None` with a message.
+    fn open() -> Option<Self> {
+        match gsgtrack_splat::WgpuRenderer::new() {
+            Ok(r) => Some(Self(r)),
+            Err(e) => {
+                eprintln!("bench: no wgpu rows: {e}");
+                None
+            }
         }
-    };
-    let label = |s: Schedule| match s {
-        Schedule::Rows => "wgpu rows".to_string(),
-        Schedule::Tiles => "wgpu tiles".to_string(),
-    };
-    let default = first.schedule();
-    let mut out: Vec<(String, Box<dyn Renderer>)> = vec![(label(default), Box::new(first))];
-    let other = match default {
-        Schedule::Rows => Schedule::Tiles,
-        Schedule::Tiles => Schedule::Rows,
-    };
-    match WgpuRenderer::new() {
-        Ok(mut r) => {
-            r.set_schedule(other);
-            out.push((label(other), Box::new(r)));
-        }
-        Err(e) => eprintln!("bench: no second wgpu renderer: {e}"),
     }
-    out
+
+    fn name(&self) -> String {
+        self.0.name()
+    }
+
+    /// Both schedules' timings, the adapter's default first; the default
+    /// is restored afterwards.
+    fn time(
+        &mut self,
+        model: &GaussianModel,
+        cam: &Camera,
+        repeat: usize,
+    ) -> Result<Vec<(&'static str, Timing)>> {
+        use gsgtrack_splat::Schedule;
+        let default = self.0.schedule();
+        let order = match default {
+            Schedule::Rows => [Schedule::Rows, Schedule::Tiles],
+            Schedule::Tiles => [Schedule::Tiles, Schedule::Rows],
+        };
+        let mut out = Vec::new();
+        for s in order {
+            self.0.set_schedule(s);
+            let label = match s {
+                Schedule::Rows => "wgpu rows",
+                Schedule::Tiles => "wgpu tiles",
+            };
+            let t = time_backend(&mut self.0, model, cam, repeat);
+            self.0.set_schedule(default);
+            out.push((label, t?));
+        }
+        Ok(out)
+    }
 }
 
+/// Built without the `wgpu` feature: never constructed.
 #[cfg(not(feature = "wgpu"))]
-fn wgpu_rows() -> Vec<(String, Box<dyn Renderer>)> {
-    eprintln!("bench: no wgpu rows: built without the `wgpu` feature");
-    Vec::new()
+enum GpuRows {}
+
+#[cfg(not(feature = "wgpu"))]
+impl GpuRows {
+    fn open() -> Option<Self> {
+        eprintln!("bench: no wgpu rows: built without the `wgpu` feature");
+        None
+    }
+
+    fn name(&self) -> String {
+        match *self {}
+    }
+
+    fn time(
+        &mut self,
+        _: &GaussianModel,
+        _: &Camera,
+        _: usize,
+    ) -> Result<Vec<(&'static str, Timing)>> {
+        match *self {}
+    }
 }

@@ -35,9 +35,8 @@ pub struct TrackArgs {
     /// Work folder (sequences and tracker outputs are kept there).
     #[arg(long, default_value = "gsgtrack-bench-track")]
     out: PathBuf,
-    /// Rasterizer: `cpu`, `wgpu` or `auto` (see `gsgtrack run --help`).
-    #[arg(long, value_name = "cpu|wgpu|auto", value_parser = crate::run::parse_backend)]
-    renderer: Option<gsgtrack_splat::Backend>,
+    #[command(flatten)]
+    renderer: crate::run::RendererArg,
 }
 
 /// One object's figures.
@@ -60,9 +59,7 @@ pub fn track(a: TrackArgs) -> Result<()> {
         Some(p) => TrackerConfig::load(p)?,
         None => TrackerConfig::default(),
     };
-    if let Some(r) = a.renderer {
-        cfg.renderer = r;
-    }
+    a.renderer.apply(&mut cfg);
     let mut rows = Vec::new();
     for obj in &a.objects {
         let path = if PathBuf::from(obj).is_file() {

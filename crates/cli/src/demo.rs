@@ -28,9 +28,8 @@ pub struct Args {
     /// Seed of the synthetic sequence.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Rasterizer: `cpu`, `wgpu` or `auto` (see `gsgtrack run --help`).
-    #[arg(long, value_name = "cpu|wgpu|auto", value_parser = crate::run::parse_backend)]
-    renderer: Option<gsgtrack_splat::Backend>,
+    #[command(flatten)]
+    renderer: crate::run::RendererArg,
 }
 
 /// The shipped asset `name`, looked up in the working directory's
@@ -76,9 +75,7 @@ pub fn run(a: Args) -> Result<()> {
     let mesh = synthesise(&object, a.frames, a.seed, &seq_dir)
         .with_context(|| format!("cannot synthesise from {}", object.display()))?;
     let mut cfg = TrackerConfig::from_toml(DEMO_CONFIG, "configs/demo.toml")?;
-    if let Some(r) = a.renderer {
-        cfg.renderer = r;
-    }
+    a.renderer.apply(&mut cfg);
     let track_dir = a.out.join("track");
     let s = crate::run::track_sequence(&cfg, &seq_dir, &track_dir, "simulated", false, None, true)?;
     let gt = Sequence::open(&seq_dir)?;

@@ -43,15 +43,32 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub renderer: RendererArg,
+}
+
+/// `--renderer`, shared by the commands that track (`run`, `demo`,
+/// `bench track`).
+#[derive(clap::Args, Debug)]
+pub struct RendererArg {
     /// Rasterizer, overriding the configuration's `renderer`: `cpu`,
     /// `wgpu` (fails when wgpu finds no adapter) or `auto` (a hardware GPU
     /// when there is one, else the CPU). The choice is printed.
-    #[arg(long, value_name = "cpu|wgpu|auto", value_parser = parse_backend)]
-    pub renderer: Option<Backend>,
+    #[arg(long = "renderer", value_name = "cpu|wgpu|auto", value_parser = parse_backend)]
+    pub backend: Option<Backend>,
+}
+
+impl RendererArg {
+    /// Writes the flag, when given, into `cfg`.
+    pub fn apply(&self, cfg: &mut TrackerConfig) {
+        if let Some(b) = self.backend {
+            cfg.renderer = b;
+        }
+    }
 }
 
 /// `--renderer`'s values.
-pub fn parse_backend(s: &str) -> Result<Backend, String> {
+fn parse_backend(s: &str) -> Result<Backend, String> {
     s.parse()
 }
 
@@ -260,8 +277,8 @@ impl Checkpoint {
     }
 
     /// Whether it was written for this configuration, sequence folder and
-    /// prior.
-    /// The renderer is not compared: a run may resume on another backend.
+    /// prior. The renderer is not compared: a run may resume on another
+    /// backend.
     fn matches(&self, cfg: &TrackerConfig, seq_dir: &Path, prior_spec: &str) -> bool {
         let same_renderer = TrackerConfig {
             renderer: self.config.renderer,
@@ -467,9 +484,7 @@ pub fn peak_rss_mib() -> Option<f64> {
 
 pub fn run(a: Args) -> Result<()> {
     let mut cfg = TrackerConfig::load(&a.config)?;
-    if let Some(r) = a.renderer {
-        cfg.renderer = r;
-    }
+    a.renderer.apply(&mut cfg);
     let s = track_sequence(&cfg, &a.seq, &a.out, &a.prior, a.resume, a.frames, !a.quiet)?;
     println!(
         "tracked {} frames ({} keyframes) at {:.2} fps into {}",

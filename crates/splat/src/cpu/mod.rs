@@ -6,7 +6,9 @@ mod raster;
 
 use rayon::prelude::*;
 
-use project::{CamParams, RasterGrad, Splat, project, project_backward};
+// `CamParams` is the wgpu backend's camera too.
+pub(crate) use project::CamParams;
+use project::{RasterGrad, Splat, project, project_backward};
 use raster::{Binning, Forward, bin};
 
 use crate::renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};
@@ -33,12 +35,6 @@ struct State {
     ids: Vec<u32>,
     bins: Binning,
     fwd: Forward,
-}
-
-/// The camera in the kernels' form (shared with the wgpu backend).
-#[cfg(feature = "wgpu")]
-pub(crate) fn cam_params(camera: &Camera, eps2d: f32) -> CamParams {
-    CamParams::new(camera, eps2d)
 }
 
 impl CpuRenderer {

@@ -209,9 +209,17 @@ struct State {
     settings: RenderSettings,
     visible: u32,
     uniform: [u32; UWORDS],
-    /// The buffers of the last render's sorted depth order and tile lists.
+    /// The last render's buffers that `backward` reads: the model, the
+    /// depth order, the splats in it, the tile lists and ranges, and each
+    /// pixel's final transmittance and last Gaussian.
+    params: wgpu::Buffer,
+    sh: wgpu::Buffer,
     ids: wgpu::Buffer,
+    sorted: wgpu::Buffer,
     pair_vals: wgpu::Buffer,
+    ranges: wgpu::Buffer,
+    t_final: wgpu::Buffer,
+    last: wgpu::Buffer,
 }
 
 /// The GPU rasterizer, on any adapter wgpu finds (Vulkan, Metal, DX12;
@@ -517,7 +525,7 @@ fn describe(info: &wgpu::AdapterInfo) -> String {
 
 /// The uniform block for a camera, settings and model.
 fn uniform(camera: &Camera, settings: &RenderSettings, model: &GaussianModel) -> [u32; UWORDS] {
-    let cam = crate::cpu::cam_params(camera, settings.eps2d);
+    let cam = crate::cpu::CamParams::new(camera, settings.eps2d);
     let mut f = [0f32; UWORDS];
     for i in 0..3 {
         for j in 0..3 {
@@ -699,8 +707,14 @@ impl Renderer for WgpuRenderer {
             settings: *settings,
             visible,
             uniform: u,
+            params: params_buf,
+            sh: sh_buf,
             ids,
+            sorted,
             pair_vals: pv_s,
+            ranges,
+            t_final,
+            last,
         });
         Ok(out)
     }
@@ -735,19 +749,11 @@ impl Renderer for WgpuRenderer {
         let stride = GRAD_HEAD + k;
         let mut u = st.uniform;
         let visible = st.visible;
-        let (ids, pair_vals) = (st.ids.clone(), st.pair_vals.clone());
         let d = &self.device;
         let b = &mut self.bufs;
         let vbuf = b.vgrad.get(d, "vgrad", 5 * np as u64);
         let rgrad = b.rgrad.get(d, "rgrad", RGRAD * u64::from(visible));
         let gbuf = b.grads.get(d, "grads", (n * stride) as u64);
-        let (sorted, ranges, t_final, last) = (
-            b.sorted.get(d, "sorted", 0),
-            b.ranges.get(d, "ranges", 0),
-            b.t_final.get(d, "t_final", 0),
-            b.last.get(d, "last", 0),
-        );
-        let (params, sh) = (b.params.get(d, "params", 0), b.sh.get(d, "sh", 0));
         self.queue
             .write_buffer(&vbuf, 0, bytemuck::cast_slice(&vgrad));
         let mut enc = self.encoder();
@@ -761,7 +767,15 @@ impl Renderer for WgpuRenderer {
             &mut enc,
             pipe,
             &u,
-            &[&sorted, &pair_vals, &ranges, &t_final, &last, &vbuf, &rgrad],
+            &[
+                &st.sorted,
+                &st.pair_vals,
+                &st.ranges,
+                &st.t_final,
+                &st.last,
+                &vbuf,
+                &rgrad,
+            ],
             (u[U_TILES_X], u[U_TILES_Y]),
         );
         u[U_N] = visible;
@@ -769,7 +783,7 @@ impl Renderer for WgpuRenderer {
             &mut enc,
             &self.pipes.project_backward,
             &u,
-            &[&params, &sh, &ids, &rgrad, &gbuf],
+            &[&st.params, &st.sh, &st.ids, &rgrad, &gbuf],
             self.groups_1d(visible),
         );
         let back = self.read(enc, &[(&gbuf, 0, (n * stride) as u64)])?;

@@ -52,8 +52,9 @@ fn cov_cam(rcw: mat3x3<f32>, rq: mat3x3<f32>, s: vec3<f32>) -> mat3x3<f32> {
 }
 
 // Colour seen from the camera: clamped value, which channels were
-// positive, and the view direction (unit) and distance.
-struct Color { c: vec3<f32>, positive: vec3<bool>, dir: vec3<f32>, len: f32 }
+// positive, the view direction (unit) and distance, and the SH basis there
+// (for the backward pass).
+struct Color { c: vec3<f32>, positive: vec3<bool>, dir: vec3<f32>, len: f32, basis: ShBasis }
 
 fn color_of(i: u32) -> Color {
     var out: Color;
@@ -62,10 +63,10 @@ fn color_of(i: u32) -> Color {
         let d = p_mean(i) - u.center.xyz;
         out.len = max(sqrt(d.x * d.x + d.y * d.y + d.z * d.z), 1e-12);
         out.dir = d / out.len;
-        let b = sh_basis(u.sh_degree, out.dir);
+        out.basis = sh_basis(u.sh_degree, out.dir);
         let o = i * u.k;
         for (var j = 0u; j < u.k / 3u; j++) {
-            c += b.v[j + 1u] * vec3(sh[o + 3u * j], sh[o + 3u * j + 1u], sh[o + 3u * j + 2u]);
+            c += out.basis.v[j + 1u] * vec3(sh[o + 3u * j], sh[o + 3u * j + 1u], sh[o + 3u * j + 2u]);
         }
     }
     out.positive = c > vec3(0.0);

@@ -113,16 +113,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>,
     let v_color = select(vec3(0.0), g_color, col.positive);
     let out = i * u.stride;
     if u.sh_degree > 0u {
-        let basis = sh_basis(u.sh_degree, col.dir);
         var v_dir = vec3(0.0);
         let so = i * u.k;
         for (var bi = 0u; bi < u.k / 3u; bi++) {
             let coeffs = vec3(sh[so + 3u * bi], sh[so + 3u * bi + 1u], sh[so + 3u * bi + 2u]);
-            let gsh = basis.v[bi + 1u] * v_color;
+            let gsh = col.basis.v[bi + 1u] * v_color;
             grads[out + 21u + 3u * bi] = gsh.x;
             grads[out + 22u + 3u * bi] = gsh.y;
             grads[out + 23u + 3u * bi] = gsh.z;
-            v_dir += basis.g[bi + 1u] * dot(coeffs, v_color);
+            v_dir += col.basis.g[bi + 1u] * dot(coeffs, v_color);
         }
         let dd = dot(col.dir, v_dir);
         v_mean += (v_dir - col.dir * dd) / col.len;
