@@ -32,7 +32,7 @@ def run_json(cmd):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--gsgtrack", required=True)
-    ap.add_argument("--dir", default=str(ROOT.parent / "shared" / "data" / "g2o"))
+    ap.add_argument("--dir", default=str(ROOT / "crates" / "graph" / "tests" / "fixtures"))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--only", default="")
     args = ap.parse_args()

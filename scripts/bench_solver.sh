@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Solver benchmark (not a test): GTSAM through Python vs `gsgtrack solve-g2o`
-# on every g2o set in ../shared/data/g2o (or --dir DIR), in one run.
+# on every g2o set in crates/graph/tests/fixtures (or --dir DIR), in one run.
 # Sets up the Python venv like the tests, builds the release binary, then
 # prints a Markdown table. Arguments go to scripts/bench_solver.py
 # (--repeat N, --dir DIR, --only tinyGrid3D,sphere2500).

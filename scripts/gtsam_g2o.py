@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Solve a g2o pose graph with GTSAM, the reference for gsgtrack-graph.
 
-Set-up as ../shared/data/g2o/README.md: gtsam.readG2o, one PriorFactor on the
+Set-up as GTSAM's g2o examples: gtsam.readG2o, one PriorFactor on the
 smallest key at its initial value (variances [1e-6]*3 + [1e-4]*3 for Pose3,
 rotation first as GTSAM orders it; [1e-6, 1e-6, 1e-8] for Pose2), then
 LevenbergMarquardtOptimizer or GaussNewtonOptimizer with default parameters.

@@ -72,6 +72,10 @@ pub struct Args {
     /// Run the pair even if it has a result (with --only).
     #[arg(long, requires = "only")]
     force: bool,
+    /// Overrides applied to every configuration of the suite, after its
+    /// own `set` table (recorded in OUT/suite.json).
+    #[command(flatten)]
+    set: crate::run::SetArg,
 }
 
 /// The suite file.
@@ -232,7 +236,12 @@ fn deep_merge(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
-fn resolve_config(spec: &ConfigSpec, suite_dir: &Path, origin: &str) -> Result<ResolvedConfig> {
+fn resolve_config(
+    spec: &ConfigSpec,
+    suite_dir: &Path,
+    origin: &str,
+    set: &crate::run::SetArg,
+) -> Result<ResolvedConfig> {
     check_name("config", &spec.name)?;
     let where_ = format!("{origin}: config '{}'", spec.name);
     let mut table: toml::Table = match &spec.base {
@@ -248,7 +257,7 @@ fn resolve_config(spec: &ConfigSpec, suite_dir: &Path, origin: &str) -> Result<R
         deep_merge(&mut table, set);
     }
     let text = toml::to_string(&table)?;
-    let cfg = TrackerConfig::from_toml(&text, &format!("{where_}: set"))?;
+    let cfg = set.apply(TrackerConfig::from_toml(&text, &format!("{where_}: set"))?)?;
     Ok(ResolvedConfig {
         name: spec.name.clone(),
         label: spec.label.clone().unwrap_or_else(|| spec.name.clone()),
@@ -333,7 +342,7 @@ fn resolve_sequence(
     }
 }
 
-fn load_suite(path: &Path, out: &Path) -> Result<Suite> {
+fn load_suite(path: &Path, out: &Path, set: &crate::run::SetArg) -> Result<Suite> {
     let origin = path.display().to_string();
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {origin}"))?;
     let file: SuiteFile = toml::from_str(&text).with_context(|| origin.clone())?;
@@ -344,7 +353,7 @@ fn load_suite(path: &Path, out: &Path) -> Result<Suite> {
     let configs = file
         .config
         .iter()
-        .map(|c| resolve_config(c, dir, &origin))
+        .map(|c| resolve_config(c, dir, &origin, set))
         .collect::<Result<Vec<_>>>()?;
     let sequences = file
         .sequence
@@ -604,7 +613,7 @@ pub fn run(a: Args) -> Result<()> {
     let Some(suite_path) = &a.suite else {
         bail!("give --suite (or --merge DIR, or --only with --out)");
     };
-    let suite = load_suite(suite_path, out)?;
+    let suite = load_suite(suite_path, out, &a.set)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     write_atomic(
         &out.join("suite.json"),

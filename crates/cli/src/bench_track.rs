@@ -10,7 +10,6 @@ use gsgtrack_eval::io::Sequence;
 use gsgtrack_eval::report::{EvalOptions, Prediction, evaluate, model_from_mesh};
 use gsgtrack_eval::synth::mesh::Mesh;
 use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
-use gsgtrack_track::TrackerConfig;
 
 /// Options of `bench track`.
 #[derive(clap::Args, Debug)]
@@ -36,6 +35,8 @@ pub struct TrackArgs {
     #[arg(long, default_value = "gsgtrack-bench-track")]
     out: PathBuf,
     #[command(flatten)]
+    set: crate::run::SetArg,
+    #[command(flatten)]
     renderer: crate::run::RendererArg,
 }
 
@@ -55,10 +56,7 @@ struct Row {
 }
 
 pub fn track(a: TrackArgs) -> Result<()> {
-    let mut cfg = match &a.config {
-        Some(p) => TrackerConfig::load(p)?,
-        None => TrackerConfig::default(),
-    };
+    let mut cfg = crate::run::load_config(a.config.as_deref(), &a.set)?;
     a.renderer.apply(&mut cfg);
     let mut rows = Vec::new();
     for obj in &a.objects {

@@ -29,6 +29,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     #[command(flatten)]
+    set: crate::run::SetArg,
+    #[command(flatten)]
     renderer: crate::run::RendererArg,
 }
 
@@ -62,6 +64,10 @@ pub fn synthesise(mesh_path: &Path, frames: usize, seed: u64, dir: &Path) -> Res
 
 pub fn run(a: Args) -> Result<()> {
     let t0 = Instant::now();
+    let mut cfg = a
+        .set
+        .apply(TrackerConfig::from_toml(DEMO_CONFIG, "configs/demo.toml")?)?;
+    a.renderer.apply(&mut cfg);
     let object = a
         .object
         .clone()
@@ -74,8 +80,6 @@ pub fn run(a: Args) -> Result<()> {
     );
     let mesh = synthesise(&object, a.frames, a.seed, &seq_dir)
         .with_context(|| format!("cannot synthesise from {}", object.display()))?;
-    let mut cfg = TrackerConfig::from_toml(DEMO_CONFIG, "configs/demo.toml")?;
-    a.renderer.apply(&mut cfg);
     let track_dir = a.out.join("track");
     let s = crate::run::track_sequence(&cfg, &seq_dir, &track_dir, "simulated", false, None, true)?;
     let gt = Sequence::open(&seq_dir)?;

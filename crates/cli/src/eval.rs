@@ -14,7 +14,7 @@ use gsgtrack_eval::synth::read_model_points;
 /// Arguments of the subcommand (its help text is on `Command` in main.rs).
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Prediction folder (what `gsgtrack track` writes).
+    /// Prediction folder (what `gsgtrack run` writes).
     #[arg(long)]
     pred: PathBuf,
     /// Ground-truth sequence folder (rgb/, masks/, cam_K.txt,

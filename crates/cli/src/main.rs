@@ -18,7 +18,7 @@ use clap::{Parser, Subcommand};
 /// reconstructing it as 3D Gaussians (after GSGTrack, CVPR 2025), and the
 /// tools of the framework under it.
 #[derive(Parser)]
-#[command(name = "gsgtrack", version, about, long_about = None)]
+#[command(name = "gsgtrack", version)]
 struct Cli {
     /// Worker threads (default: one per core). Results do not depend on
     /// it: every parallel reduction has a fixed order, so poses and models

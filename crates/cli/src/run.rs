@@ -20,9 +20,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 /// and run.json.
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Tracker configuration (TOML), e.g. configs/gsgtrack.toml.
+    /// Tracker configuration (TOML), e.g. configs/gsgtrack.toml (default:
+    /// the built-in defaults, which equal configs/gsgtrack.toml).
     #[arg(long)]
-    pub config: PathBuf,
+    pub config: Option<PathBuf>,
     /// Sequence folder: rgb/, masks/, cam_K.txt (and depth/, annotated_poses/
     /// for the simulated prior and the first-frame scale).
     #[arg(long)]
@@ -44,7 +45,37 @@ pub struct Args {
     #[arg(long)]
     pub quiet: bool,
     #[command(flatten)]
+    pub set: SetArg,
+    #[command(flatten)]
     pub renderer: RendererArg,
+}
+
+/// `--set KEY=VALUE`, shared by the commands that take a configuration
+/// (`run`, `demo`, `bench track`, `ablate`).
+#[derive(clap::Args, Debug, Default)]
+pub struct SetArg {
+    /// Override one configuration value, after --config: a dotted TOML key
+    /// and a TOML value, e.g. --set tracking.iterations=30 --set
+    /// graph.enabled=false --set crop.size=[96,96]. Repeatable, applied in
+    /// order; unknown keys and ill-typed values are refused by name.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+impl SetArg {
+    /// `cfg` with the overrides applied (and validated).
+    pub fn apply(&self, cfg: TrackerConfig) -> Result<TrackerConfig> {
+        Ok(cfg.with_overrides(&self.set)?)
+    }
+}
+
+/// The configuration of `--config` (or the defaults) with `--set` applied.
+pub fn load_config(path: Option<&Path>, set: &SetArg) -> Result<TrackerConfig> {
+    let cfg = match path {
+        Some(p) => TrackerConfig::load(p)?,
+        None => TrackerConfig::default(),
+    };
+    set.apply(cfg)
 }
 
 /// `--renderer`, shared by the commands that track (`run`, `demo`,
@@ -483,7 +514,7 @@ pub fn peak_rss_mib() -> Option<f64> {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let mut cfg = TrackerConfig::load(&a.config)?;
+    let mut cfg = load_config(a.config.as_deref(), &a.set)?;
     a.renderer.apply(&mut cfg);
     let s = track_sequence(&cfg, &a.seq, &a.out, &a.prior, a.resume, a.frames, !a.quiet)?;
     println!(

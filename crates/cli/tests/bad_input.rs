@@ -198,6 +198,30 @@ fn run_refuses_bad_configurations_naming_the_key() {
     assert!(
         e.contains("cfg.toml") && e.contains("gpu") && e.contains("`cpu`, `wgpu`, `auto`"),
         "{e}"
+    ); // --set: unknown keys and bad values are refused by name, without
+    // --config too.
+    let set_fails = |set: &str| {
+        let out = dir.join("out");
+        let o = bin()
+            .args(["run", "--quiet", "--set", set, "--seq"])
+            .arg(seq)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        fails(&o, &out)
+    };
+    let e = set_fails("tracking.max_iter=3");
+    assert!(
+        e.contains("--set tracking.max_iter=3") && e.contains("iterations"),
+        "{e}"
+    );
+    let e = set_fails("mapping.lr_means=-1");
+    assert!(e.contains("mapping.lr_means must be positive"), "{e}");
+    let e = set_fails("renderer=gpu");
+    assert!(
+        e.contains("--set renderer=gpu") && e.contains("`cpu`, `wgpu`, `auto`"),
+        "{e}"
     );
 }
 

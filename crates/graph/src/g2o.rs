@@ -389,8 +389,8 @@ impl G2oGraph {
         Ok((graph, values))
     }
 
-    /// Adds the prior that GTSAM's g2o examples and
-    /// `../shared/data/g2o/README.md` use: on the smallest vertex id, at its
+    /// Adds the prior that GTSAM's g2o examples and this project's solver
+    /// benchmark (`scripts/gtsam_g2o.py`) use: on the smallest vertex id, at its
     /// initial value, with variances `1e-6` (rotation) and `1e-4`
     /// (translation) in 3D, `[1e-6, 1e-6, 1e-8]` for `(x, y, theta)` in 2D.
     /// Returns the key it anchors.

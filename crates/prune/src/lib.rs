@@ -1,5 +1,5 @@
 //! Pluggable pruners that judge the edges of the structure graph
-//! (DESIGN.md step 7): pose consistency by PnP-RANSAC, geometry
+//! (step 7 of `docs/ARCHITECTURE.md`): pose consistency by PnP-RANSAC, geometry
 //! similarity by Chamfer distance, and pair-prior confidence.
 //!
 //! A [`Pruner`] returns a [`Verdict`] (keep or drop, a score, the threshold

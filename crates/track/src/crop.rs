@@ -1,5 +1,5 @@
 //! Cropping a frame around its mask and scaling it to the working size
-//! (DESIGN.md step 1).
+//! (step 1).
 //!
 //! The rule (also what `scripts/dust3r_pairs.py` implements, so that
 //! offline pair predictions match the tracker's crops): take the mask's
@@ -125,5 +125,26 @@ impl Crop {
                 }
             })
             .collect()
+    }
+}
+
+/// Cropping (step 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CropConfig {
+    /// Working size `[width, height]` every crop is scaled to (ours: the
+    /// paper crops to DUSt3R's 512 x 384; a CPU needs fewer pixels).
+    pub size: [usize; 2],
+    /// Margin around the mask's bounding box, as a fraction of its larger
+    /// side (ours).
+    pub margin: f64,
+}
+
+impl Default for CropConfig {
+    fn default() -> Self {
+        Self {
+            size: [128, 128],
+            margin: 0.15,
+        }
     }
 }

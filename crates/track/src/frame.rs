@@ -1,6 +1,8 @@
 //! Input frames and their working-size crops.
 
 use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_lie::SE3;
+use gsgtrack_splat::{Camera, Intrinsics};
 use serde::{Deserialize, Serialize};
 
 use crate::TrackError;
@@ -121,6 +123,23 @@ impl View {
             .iter()
             .map(|&m| if m { 1.0 } else { 0.0 })
             .collect()
+    }
+
+    /// The renderer's camera for this crop at `cam_from_obj`.
+    pub fn camera(&self, cam_from_obj: &SE3<f64>) -> Result<Camera, TrackError> {
+        let k = &self.intrinsics;
+        let intr = Intrinsics {
+            fx: k.fx as f32,
+            fy: k.fy as f32,
+            cx: k.cx as f32,
+            cy: k.cy as f32,
+        };
+        Ok(Camera::new(
+            intr,
+            self.width(),
+            self.height(),
+            cam_from_obj.cast(),
+        )?)
     }
 
     /// Grey level (mean of the channels) of each pixel.

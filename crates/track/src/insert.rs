@@ -1,4 +1,4 @@
-//! Entropy-guided Gaussian insertion (DESIGN.md step 3).
+//! Entropy-guided Gaussian insertion (step 3, and new surface in step 9).
 //!
 //! A `K x K x K` voxel grid over the points and the image split into
 //! `K x K` blocks: block `ij` receives a share of the budget proportional
@@ -10,8 +10,11 @@
 //! normal, so the model has some thickness.
 
 use gsgtrack_lie::rng::Rng;
+use gsgtrack_lie::{Action, LieGroup, SE3};
 use gsgtrack_splat::GaussianModel;
 use nalgebra::Vector3;
+
+use crate::frame::View;
 
 /// Initial radius of an inserted Gaussian in units of the spacing between
 /// samples: above 1 so that neighbours overlap and a slightly different
@@ -191,6 +194,37 @@ pub fn normals(points: &[Option<Vector3<f64>>], width: usize, height: usize) -> 
                 -p.normalize()
             };
             if n.dot(&p) > 0.0 { -n } else { n }
+        })
+        .collect()
+}
+
+/// Insertion candidates from per-pixel camera-frame `points` of `view`
+/// seen at `cam_from_obj`: every pixel with a point (and, if given, where
+/// `uncovered` is true), moved to the object frame, with its normal, colour,
+/// confidence (at least 1) and footprint.
+pub fn candidates(
+    view: &View,
+    cam_from_obj: &SE3<f64>,
+    points: &[Option<Vector3<f64>>],
+    confidence: &[f32],
+    uncovered: Option<&[bool]>,
+) -> Vec<Candidate> {
+    let (w, h) = (view.width(), view.height());
+    let nrm = normals(points, w, h);
+    let obj_from_cam = cam_from_obj.inverse();
+    let rot = obj_from_cam.rotation().to_matrix();
+    (0..w * h)
+        .filter(|&i| points[i].is_some() && uncovered.is_none_or(|u| u[i]))
+        .filter_map(|i| {
+            let p = points[i]?;
+            Some(Candidate {
+                pixel: i,
+                point: obj_from_cam.act(&p),
+                normal: rot * nrm[i],
+                color: [view.rgb[3 * i], view.rgb[3 * i + 1], view.rgb[3 * i + 2]],
+                confidence: confidence[i].max(1.0),
+                footprint: p.z / view.intrinsics.fx,
+            })
         })
         .collect()
 }

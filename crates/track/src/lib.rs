@@ -1,4 +1,5 @@
-//! The GSGTrack tracker (DESIGN.md steps 1-9): crop, pair prior, first-frame
+//! The GSGTrack tracker (steps 1-9 of `docs/ARCHITECTURE.md`, one module
+//! each): crop, pair prior, first-frame
 //! 3DGS initialisation by entropy-guided insertion, pose tracking against
 //! the model (photometric + distance-transform silhouette loss), keyframes
 //! by rotation geodesic distance, the structure graph with its pruner chain
@@ -25,15 +26,24 @@ pub mod config;
 pub mod crop;
 mod error;
 pub mod frame;
+pub mod init;
 pub mod insert;
-pub mod optim;
+pub mod keyframes;
+pub mod map;
+pub mod mapping;
+pub mod occlusion;
 pub mod prior;
+pub mod reloc;
+mod result;
+pub mod structure;
 mod tracker;
+pub mod tracking;
 
 pub use config::TrackerConfig;
 pub use error::TrackError;
 pub use frame::{Frame, View};
-pub use tracker::{
-    FrameResult, FrameStatus, GeometricSummary, Keyframe, Reconstruction, Timings, Tracker,
-    TrackerState,
-};
+pub use keyframes::{Keyframe, KeyframeStore};
+pub use map::GaussianMap;
+pub use result::{FrameResult, FrameStatus, Reconstruction, Timings, TrackerState};
+pub use structure::GeometricSummary;
+pub use tracker::{Tracker, TrackerBuilder};

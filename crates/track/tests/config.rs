@@ -140,3 +140,60 @@ fn unknown_keys_and_bad_values_are_errors_naming_the_field() {
     assert!(!c.tracking.silhouette);
     assert_eq!(c.mapping, TrackerConfig::default().mapping);
 }
+
+#[test]
+fn overrides_set_typed_values_by_dotted_key() {
+    let base = TrackerConfig::default();
+    let cfg = base
+        .with_overrides(&[
+            "tracking.iterations=30",
+            "graph.enabled = false",
+            "crop.size=[96, 80]",
+            "mapping.lr_means=1e-4",
+            "renderer=cpu",
+            "scale.source=object_diameter",
+            "scale.diameter=0.2",
+            "mapping.density.max_gaussians=5000",
+        ])
+        .unwrap();
+    assert_eq!(cfg.tracking.iterations, 30);
+    assert!(!cfg.graph.enabled);
+    assert_eq!(cfg.crop.size, [96, 80]);
+    assert_eq!(cfg.mapping.lr_means, 1e-4);
+    assert_eq!(cfg.renderer, gsgtrack_splat::Backend::Cpu);
+    assert_eq!(
+        cfg.scale,
+        gsgtrack_track::config::ScaleConfig::ObjectDiameter { diameter: 0.2 }
+    );
+    assert_eq!(cfg.mapping.density.max_gaussians, Some(5000));
+    // Everything else stays; no override is the identity.
+    assert_eq!(cfg.keyframe, base.keyframe);
+    assert_eq!(base.with_overrides::<&str>(&[]).unwrap(), base);
+    // A later override wins.
+    let twice = base.with_overrides(&["seed=1", "seed=7"]).unwrap();
+    assert_eq!(twice.seed, 7);
+}
+
+#[test]
+fn bad_overrides_are_refused_naming_the_override() {
+    let base = TrackerConfig::default();
+    let err = |s: &str| base.with_overrides(&[s]).unwrap_err().to_string();
+    let e = err("tracking.iteratons=30");
+    assert!(
+        e.contains("--set tracking.iteratons=30") && e.contains("iteratons"),
+        "{e}"
+    );
+    let e = err("trackin.iterations=30");
+    assert!(e.contains("trackin"), "{e}");
+    let e = err("tracking.iterations=fast");
+    assert!(e.contains("--set tracking.iterations=fast"), "{e}");
+    let e = err("seed.x=1");
+    assert!(e.contains("'seed' is a value, not a section"), "{e}");
+    let e = err("tracking.iterations");
+    assert!(e.contains("expected key=value"), "{e}");
+    let e = err("tracking..iterations=3");
+    assert!(e.contains("not a dotted key"), "{e}");
+    // Well-typed but impossible: validation names the field.
+    let e = err("crop.size=[8, 8]");
+    assert!(e.contains("crop.size must be at least 16 x 16"), "{e}");
+}

@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
 use gsgtrack_graph::structure::Pinhole;
-use gsgtrack_track::optim::{hull_gaps, photometric_weights};
+use gsgtrack_track::occlusion::{hull_gaps, photometric_weights};
 use gsgtrack_track::{Frame, View};
 
 fn mask_of(w: usize, h: usize, f: impl Fn(usize, usize) -> bool) -> Vec<bool> {

@@ -1,7 +1,7 @@
 //! Evaluation of a tracker's output folder against a ground-truth sequence,
 //! and the report: `metrics.json`, an HTML page and PNG plots.
 //!
-//! The prediction folder (what `gsgtrack track` writes, and what BundleSDF
+//! The prediction folder (what `gsgtrack run` writes, and what BundleSDF
 //! writes) holds:
 //! - `poses/NNNNNN.txt` or `ob_in_cam/NNNNNN.txt`: 4x4 `cam_from_obj` per
 //!   frame, named like the ground truth's frames; a missing frame counts as

@@ -1,4 +1,4 @@
-//! The geometric structure graph of GSGTrack (DESIGN.md steps 7 and 8).
+//! The geometric structure graph of GSGTrack (steps 7 and 8 of `docs/ARCHITECTURE.md`).
 //!
 //! Nodes are keyframes (and the current frame): pose, crop intrinsics,
 //! mask, depth and confidence maps. A directed edge `u -> v` holds what the

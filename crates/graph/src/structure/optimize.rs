@@ -1,4 +1,4 @@
-//! Confidence-aware geometric optimisation (the paper's `L_pg`, DESIGN.md
+//! Confidence-aware geometric optimisation (the paper's `L_pg`, docs/ARCHITECTURE.md
 //! step 8).
 //!
 //! For each edge `e` touching the current node and each node `v` of `e`,

@@ -133,7 +133,7 @@ impl SilhouetteMaps {
     }
 }
 
-/// The distance-transform silhouette loss of DESIGN.md step 5:
+/// The distance-transform silhouette loss of the tracker's step 5 (`docs/ARCHITECTURE.md`):
 /// `L_s = mean_p( D_in(p) (1 - A(p)) + D_out(p) A(p) )` with `A` the
 /// rendered alpha, `D_in` the distance into the target mask and `D_out`
 /// the distance from it (pixels). This form (instead of the paper's

@@ -3,7 +3,7 @@
 //!
 //! `DIR/{u:06}_{v:06}.npz` holds `pts_u`, `pts_v` (`H x W x 3`, float32 or
 //! float64, C order) and `conf_u`, `conf_v` (`H x W`), at the tracker's
-//! working size, for the crops of DESIGN.md step 1 (see `crop.rs` for the
+//! working size, for the crops of step 1 (see `crop.rs` for the
 //! rule the script mirrors); optional `crop_u`, `crop_v` (`[x0, y0,
 //! scale]`) are checked against the tracker's crops. Archives may be stored
 //! (`np.savez`) or deflated (`np.savez_compressed`).

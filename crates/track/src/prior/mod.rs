@@ -1,4 +1,4 @@
-//! Pair priors (DESIGN.md step 2): a generalized stereo network's dense
+//! Pair priors (step 2 of `docs/ARCHITECTURE.md`): a generalized stereo network's dense
 //! pointmaps for an image pair, behind the [`PairPrior`] trait.
 //!
 //! DUSt3R's official weights cannot be downloaded here, so two priors are
@@ -71,6 +71,21 @@ impl PairPrediction {
         }
         Ok(())
     }
+}
+
+/// Runs `prior` on `(u, v)`, validates the prediction and adds the time it
+/// took to `seconds`.
+pub fn infer_timed(
+    prior: &mut dyn PairPrior,
+    u: &View,
+    v: &View,
+    seconds: &mut f64,
+) -> Result<PairPrediction, TrackError> {
+    let t = std::time::Instant::now();
+    let p = prior.infer(u, v)?;
+    p.validate(u, v)?;
+    *seconds += t.elapsed().as_secs_f64();
+    Ok(p)
 }
 
 /// A generalized stereo network: pointmaps of both views in `u`'s camera

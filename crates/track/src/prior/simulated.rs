@@ -1,5 +1,5 @@
 //! A simulated pair prior for synthetic sequences, made from their ground
-//! truth with DUSt3R-like errors (DESIGN.md "Pair priors", reference
+//! truth with DUSt3R-like errors (`docs/ARCHITECTURE.md`, "Pair priors", reference
 //! profile).
 
 use std::collections::BTreeMap;
@@ -13,8 +13,8 @@ use super::{PairPrediction, PairPrior};
 use crate::TrackError;
 use crate::frame::View;
 
-/// The simulated prior's error model. [`SimulatedProfile::reference`] is
-/// DESIGN.md's reference profile (benchmark figures use it);
+/// The simulated prior's error model. [`SimulatedProfile::reference`] is the
+/// reference profile of `docs/ARCHITECTURE.md` (benchmark figures use it);
 /// [`SimulatedProfile::perfect`] is an error-free prior for tests of the
 /// pipeline's mechanics.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -56,7 +56,7 @@ pub struct SimulatedProfile {
 }
 
 impl SimulatedProfile {
-    /// DESIGN.md's reference profile, modelled on DUSt3R's reported
+    /// The reference profile of `docs/ARCHITECTURE.md`, modelled on DUSt3R's reported
     /// behaviour.
     pub fn reference() -> Self {
         Self {

@@ -1,0 +1,251 @@
+//! Steps 7-8: a keyframe joins the structure graph. It becomes a node;
+//! edges to chosen earlier nodes carry the pair prior's pointmaps, each
+//! placed by a Sim(3) fitted to the reference node; the pruner chain drops
+//! bad edges; the confidence-aware geometric optimisation corrects the
+//! keyframe's pose and gives its depth target.
+
+use gsgtrack_graph::structure::{
+    Edge, GeometricReport, Node, StructureGraph, align_edge_to_source, optimize_current,
+};
+use gsgtrack_lie::{LieGroup, SE3, Sim3};
+use gsgtrack_prune::{EdgeRecord, PrunerChain};
+use serde::{Deserialize, Serialize};
+
+use crate::TrackError;
+use crate::frame::View;
+use crate::keyframes::KeyframeStore;
+use crate::prior::{PairPrior, infer_timed};
+use gsgtrack_graph::structure::{ConnectionPolicy, GeometricParams};
+use gsgtrack_prune::ChainConfig;
+
+/// The geometric optimisation's figures for a keyframe.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GeometricSummary {
+    /// Edges used.
+    pub edges: usize,
+    /// Residuals.
+    pub residuals: usize,
+    /// Iterations.
+    pub iterations: usize,
+    /// Error before.
+    pub initial_error: f64,
+    /// Error after.
+    pub final_error: f64,
+}
+
+impl From<&GeometricReport> for GeometricSummary {
+    fn from(r: &GeometricReport) -> Self {
+        Self {
+            edges: r.edges,
+            residuals: r.residuals,
+            iterations: r.iterations,
+            initial_error: r.initial_error,
+            final_error: r.final_error,
+        }
+    }
+}
+
+/// What the structure graph makes of a new keyframe.
+#[derive(Clone, Debug)]
+pub struct GraphOutcome {
+    /// The keyframe's pose: the optimised rotation (and translation unless
+    /// `keep_tracked_translation`), or the tracked pose when the graph
+    /// gave nothing.
+    pub cam_from_obj: SE3<f64>,
+    /// Its depth target: the optimised depths, or the given render.
+    pub depth: Vec<f32>,
+    /// The depth target's confidence: the best surviving edge's per pixel
+    /// (at least 1).
+    pub confidence: Vec<f32>,
+    /// `depth` came from the geometric optimisation.
+    pub from_graph: bool,
+    /// The pruner verdicts on the new edges.
+    pub pruning: Vec<EdgeRecord>,
+    /// The geometric optimisation, when it ran.
+    pub geometric: Option<GeometricSummary>,
+}
+
+/// The structure-graph node of a keyframe view.
+pub fn node_of(view: &View, cam_from_obj: SE3<f64>, depth: Vec<f32>, confidence: Vec<f32>) -> Node {
+    Node {
+        frame: view.frame,
+        cam_from_obj,
+        intrinsics: view.intrinsics,
+        width: view.width(),
+        height: view.height(),
+        mask: view.mask.clone(),
+        depth,
+        confidence,
+    }
+}
+
+/// Steps 7-8 for keyframe `view` at its tracked pose `tracked` with the
+/// model's rendered depth `rendered`: node, edges to the nodes
+/// `cfg.connect` chooses (each with the pair prior against that stored
+/// keyframe), pruning by `chain`, then the geometric optimisation. With
+/// the graph off (`cfg.enabled` false) the tracked pose and the render come
+/// back unchanged. `diameter` scales the pruners' thresholds; the prior's
+/// time is added to `prior_seconds`.
+#[allow(clippy::too_many_arguments)]
+pub fn add_keyframe(
+    graph: &mut StructureGraph,
+    chain: &mut PrunerChain,
+    prior: &mut dyn PairPrior,
+    keyframes: &KeyframeStore,
+    view: &View,
+    tracked: SE3<f64>,
+    rendered: Vec<f32>,
+    cfg: &GraphConfig,
+    tracking_enabled: bool,
+    diameter: f64,
+    prior_seconds: &mut f64,
+) -> Result<GraphOutcome, TrackError> {
+    let mut out = GraphOutcome {
+        cam_from_obj: tracked,
+        depth: rendered,
+        confidence: vec![1.0f32; view.pixels()],
+        from_graph: false,
+        pruning: Vec::new(),
+        geometric: None,
+    };
+    if !cfg.enabled {
+        return Ok(out);
+    }
+    graph.add_node(node_of(
+        view,
+        tracked,
+        out.depth.clone(),
+        out.confidence.clone(),
+    ))?;
+    for f in cfg.connect.choose(graph, &tracked, Some(view.frame)) {
+        let Some(kf) = keyframes.find(f) else {
+            continue;
+        };
+        let pred = infer_timed(prior, &kf.view, view, prior_seconds)?;
+        let edge = Edge {
+            points_u: pred.points_u,
+            points_v: pred.points_v,
+            confidence_u: pred.confidence_u,
+            confidence_v: pred.confidence_v,
+            world_from_edge: Sim3::identity(),
+        };
+        graph.add_edge(f, view.frame, edge)?;
+        match align_edge_to_source(graph, f, view.frame, cfg.geometric.min_confidence) {
+            Ok(s) => {
+                if let Some(e) = graph.edge_mut(f, view.frame) {
+                    e.world_from_edge = s;
+                }
+            }
+            Err(_) => {
+                graph.remove_edge(f, view.frame)?;
+            }
+        }
+    }
+    if cfg.prune && !graph.edges_of(view.frame).is_empty() {
+        out.pruning = chain.prune(graph, view.frame, diameter.max(1e-6))?;
+    }
+    if cfg.optimize && !graph.edges_of(view.frame).is_empty() {
+        // Nothing usable (e.g. every pixel below the confidence threshold)
+        // is not an error: the tracked pose and the render stay.
+        if let Ok(rep) = optimize_current(graph, view.frame, &cfg.geometric) {
+            out.geometric = Some(GeometricSummary::from(&rep));
+            if let Some(n) = graph.node(view.frame) {
+                out.cam_from_obj = n.cam_from_obj;
+                out.depth = n.depth.clone();
+                out.from_graph = true;
+            }
+            if cfg.keep_tracked_translation && tracking_enabled {
+                // The graph fixes the rotation the photometric loss is
+                // nearly blind to, but its translation carries the pair
+                // prior's relative-translation error (a few percent of the
+                // object distance), which photometric tracking measures far
+                // better: keep the tracked object position, re-oriented
+                // about the object centre.
+                out.cam_from_obj =
+                    SE3::from_parts(*out.cam_from_obj.rotation(), *tracked.translation());
+            }
+            for (u, v) in graph.edges_of(view.frame) {
+                if let Some(e) = graph.edge(u, v) {
+                    let c = if v == view.frame {
+                        &e.confidence_v
+                    } else {
+                        &e.confidence_u
+                    };
+                    for (dst, src) in out.confidence.iter_mut().zip(c) {
+                        *dst = dst.max(*src);
+                    }
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The structure graph, its pruners and its optimisation (steps 7, 8).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GraphConfig {
+    /// Build the structure graph (the ablation "without graph": no).
+    pub enabled: bool,
+    /// Which earlier nodes a keyframe connects to.
+    pub connect: ConnectionPolicy,
+    /// Prune edges (the ablation "without pruning": no).
+    pub prune: bool,
+    /// The pruner chain.
+    pub pruners: ChainConfig,
+    /// Run the geometric optimisation (the ablation "without geometric
+    /// optimisation": no).
+    pub optimize: bool,
+    /// Its parameters (paper: confidence >= 2, about 300 iterations).
+    pub geometric: GeometricParams,
+    /// Take only the rotation from the geometric optimisation and keep the
+    /// tracked translation (the object centre's position in the camera)
+    /// (ours; see the README).
+    pub keep_tracked_translation: bool,
+}
+
+/// The tracker's pruner chain: the paper's three pruners, with thresholds
+/// (ours) set on the simulated reference profile: `tau_c` 0.1, because
+/// heavily occluded frames (a hand over half the object) score 0.1-0.45
+/// while failed pairs score below 0.1; `tau_r` 30 degrees, because the
+/// tracked rotation between keyframes can be 10-20 degrees off before the
+/// graph corrects it, and symmetry flips score 150-180; Chamfer 8% of the
+/// diameter, because the reference profile's 4% low-frequency depth field
+/// alone gives good pairs 2-5%; PnP inliers within 2 crop pixels.
+pub fn tracker_chain() -> ChainConfig {
+    use gsgtrack_prune::{ChamferPruner, ConfidencePruner, PoseConsistencyPruner, PrunerConfig};
+    ChainConfig {
+        pruners: vec![
+            PrunerConfig::Confidence(ConfidencePruner {
+                min_mean_product: 0.1,
+            }),
+            PrunerConfig::Chamfer(ChamferPruner {
+                max_relative: 0.08,
+                ..ChamferPruner::default()
+            }),
+            PrunerConfig::PoseConsistency(PoseConsistencyPruner {
+                max_rotation_deg: 30.0,
+                pnp: gsgtrack_prune::pnp::PnpParams {
+                    reprojection_threshold_px: 2.0,
+                    ..gsgtrack_prune::pnp::PnpParams::default()
+                },
+                ..PoseConsistencyPruner::default()
+            }),
+        ],
+        short_circuit: true,
+    }
+}
+
+impl Default for GraphConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            connect: ConnectionPolicy::default(),
+            prune: true,
+            pruners: tracker_chain(),
+            optimize: true,
+            geometric: GeometricParams::default(),
+            keep_tracked_translation: true,
+        }
+    }
+}

@@ -1,0 +1,307 @@
+//! Steps 4-5: the starting pose of a frame and pose-only tracking against
+//! the frozen 3DGS model (L1 photometric plus distance-transform
+//! silhouette loss, Adam on the pose about the object centre).
+
+use gsgtrack_lie::{LieGroup, SE3, SO3};
+use gsgtrack_splat::loss::{self, SilhouetteMaps};
+use gsgtrack_splat::{GaussianModel, OutputGrads, RenderSettings, Renderer};
+use nalgebra::{Vector3, Vector6};
+
+use crate::TrackError;
+use crate::frame::View;
+use crate::keyframes::Keyframe;
+use crate::occlusion::{gaps_if, masked_target, photometric_weights};
+use serde::{Deserialize, Serialize};
+
+/// Step 4: where tracking starts. The previous pose (identity before any),
+/// turned, when `cfg.constant_velocity` is on and the previous frame was
+/// not lost, by the rotation rate between the last two keyframes (whose
+/// poses the structure graph corrected), applied about the object centre.
+pub fn predict_start(
+    keyframes: &[Keyframe],
+    last_pose: Option<SE3<f64>>,
+    lost: bool,
+    cfg: &TrackingConfig,
+) -> SE3<f64> {
+    let start = last_pose.unwrap_or_else(SE3::identity);
+    if cfg.constant_velocity
+        && !lost
+        && let [.., k0, k1] = keyframes
+        && k1.view.frame > k0.view.frame
+    {
+        let gap = (k1.view.frame - k0.view.frame) as f64;
+        let step = SO3::exp(
+            &((*k1.cam_from_obj.rotation() * k0.cam_from_obj.rotation().inverse()).log() / gap),
+        );
+        return SE3::from_parts(step * *start.rotation(), *start.translation());
+    }
+    start
+}
+
+/// No tracking: the pose stays at `start`; the outcome's IoU is the
+/// render's at `start`.
+pub fn hold<R: Renderer>(
+    r: &mut R,
+    model: &GaussianModel,
+    view: &View,
+    start: &SE3<f64>,
+) -> Result<TrackOutcome, TrackError> {
+    let out = r.render(model, &view.camera(start)?, &RenderSettings::default())?;
+    Ok(TrackOutcome {
+        pose: *start,
+        iterations: 0,
+        loss: 0.0,
+        iou: silhouette_iou(&out.alpha, &view.mask),
+    })
+}
+
+/// Adam on a pose tangent, rotating about the object centre: with `c` the
+/// object origin in the camera frame, the left perturbation is
+/// `xi = Ad(translation c) xi_c`, which decouples rotation from
+/// translation (a rotation about the camera would swing the object
+/// sideways).
+#[derive(Clone, Debug, Default)]
+pub struct PoseAdam {
+    m: Vector6<f64>,
+    v: Vector6<f64>,
+    t: i32,
+}
+
+impl PoseAdam {
+    /// One step from the renderer's left-perturbation gradient `g`;
+    /// `lr = (translation, rotation)`, `decay` multiplies the rates.
+    /// Returns the new pose and the step's norm.
+    pub fn step(
+        &mut self,
+        pose: &SE3<f64>,
+        g: &[f64; 6],
+        lr: (f64, f64),
+        decay: f64,
+    ) -> (SE3<f64>, f64) {
+        self.t += 1;
+        let gl = Vector6::from_column_slice(g);
+        let c = *pose.translation();
+        let (g_rho, g_phi) = (
+            gl.fixed_rows::<3>(0).into_owned(),
+            gl.fixed_rows::<3>(3).into_owned(),
+        );
+        let gp = g_phi - c.cross(&g_rho);
+        let grad = Vector6::new(g_rho.x, g_rho.y, g_rho.z, gp.x, gp.y, gp.z);
+        self.m = self.m * 0.9 + grad * 0.1;
+        self.v = self.v * 0.999 + grad.component_mul(&grad) * 0.001;
+        let mh = self.m / (1.0 - 0.9f64.powi(self.t));
+        let vh = self.v / (1.0 - 0.999f64.powi(self.t));
+        let rates = Vector6::new(lr.0, lr.0, lr.0, lr.1, lr.1, lr.1) * decay;
+        let step = rates.component_mul(&mh.zip_map(&vh, |a, b| a / (b.sqrt() + 1e-12)));
+        let (s_rho, s_phi) = (
+            step.fixed_rows::<3>(0).into_owned(),
+            step.fixed_rows::<3>(3).into_owned(),
+        );
+        let rho: Vector3<f64> = s_rho + c.cross(&s_phi);
+        let left = Vector6::new(rho.x, rho.y, rho.z, s_phi.x, s_phi.y, s_phi.z);
+        (SE3::exp(&(-left)) * *pose, step.norm())
+    }
+}
+
+/// The outcome of [`track_pose`].
+#[derive(Clone, Debug)]
+pub struct TrackOutcome {
+    /// The tracked pose.
+    pub pose: SE3<f64>,
+    /// Iterations run.
+    pub iterations: usize,
+    /// Loss at the last iteration.
+    pub loss: f64,
+    /// IoU of the rendered silhouette (alpha > 0.5) with the mask.
+    pub iou: f64,
+}
+
+/// IoU of `alpha > 0.5` with `mask`.
+pub fn silhouette_iou(alpha: &[f32], mask: &[bool]) -> f64 {
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (a, &m) in alpha.iter().zip(mask) {
+        let r = *a > 0.5;
+        inter += usize::from(r && m);
+        union += usize::from(r || m);
+    }
+    if union == 0 {
+        0.0
+    } else {
+        inter as f64 / union as f64
+    }
+}
+
+/// Pose-only optimisation against the frozen model: L1 on the masked
+/// image plus the distance-transform silhouette loss, Adam on the pose,
+/// stopping when the update norm falls below `stop_update_norm`.
+pub fn track_pose<R: Renderer>(
+    r: &mut R,
+    model: &GaussianModel,
+    view: &View,
+    start: &SE3<f64>,
+    cfg: &TrackingConfig,
+) -> Result<TrackOutcome, TrackError> {
+    let settings = RenderSettings::default();
+    let target = masked_target(view);
+    let gaps = gaps_if(view, cfg.ignore_occluded);
+    let weights = photometric_weights(view, cfg.photometric_in_mask, gaps.as_deref());
+    let maps = if cfg.silhouette {
+        let mut m = SilhouetteMaps::new(&view.mask, view.width(), view.height())?;
+        // Rendered alpha in a hull gap is not penalised: the object may well
+        // be there, under the occluder.
+        for (d, _) in m
+            .outside
+            .iter_mut()
+            .zip(gaps.iter().flatten())
+            .filter(|(_, g)| **g)
+        {
+            *d = 0.0;
+        }
+        Some(m)
+    } else {
+        None
+    };
+    let mut pose = *start;
+    let mut adam = PoseAdam::default();
+    let mut loss_value = 0.0;
+    let mut iterations = 0;
+    for it in 0..cfg.iterations {
+        let cam = view.camera(&pose)?;
+        let out = r.render(model, &cam, &settings)?;
+        let (l1, g_rgb) = loss::l1_rgb(&out.rgb, &target, weights.as_deref())?;
+        let mut total = l1;
+        let g_alpha = match &maps {
+            Some(m) => {
+                let (ls, g) = loss::silhouette(&out.alpha, m)?;
+                total += cfg.silhouette_weight * ls;
+                Some(
+                    g.iter()
+                        .map(|x| x * cfg.silhouette_weight as f32)
+                        .collect::<Vec<f32>>(),
+                )
+            }
+            None => None,
+        };
+        let grads = r.backward(
+            model,
+            &cam,
+            &settings,
+            &OutputGrads {
+                rgb: Some(&g_rgb),
+                alpha: g_alpha.as_deref(),
+                depth: None,
+            },
+        )?;
+        loss_value = total;
+        iterations = it + 1;
+        let (next, norm) = adam.step(
+            &pose,
+            &grads.pose,
+            (cfg.lr_translation, cfg.lr_rotation),
+            0.98f64.powi(it as i32),
+        );
+        pose = next;
+        if norm < cfg.stop_update_norm {
+            break;
+        }
+    }
+    let iou = if iterations > 0 {
+        let out = r.render(model, &view.camera(&pose)?, &settings)?;
+        silhouette_iou(&out.alpha, &view.mask)
+    } else {
+        0.0
+    };
+    Ok(TrackOutcome {
+        pose,
+        iterations,
+        loss: loss_value,
+        iou,
+    })
+}
+
+/// How a frame's pose is tracked before the structure graph sees it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackingMethod {
+    /// Photometric (and optionally silhouette) alignment of the frozen 3DGS
+    /// model (the paper's step 5).
+    #[default]
+    Photometric,
+    /// No rendering: the pair prior between the last keyframe and this
+    /// frame, its source pointmap scaled to the keyframe's depth and placed
+    /// by the keyframe's pose, then PnP-RANSAC on this frame's pixels (the
+    /// `reloc` settings). With `keyframe.max_interval = 1` that chains the
+    /// pose between consecutive frames from the prior alone: the
+    /// DUSt3R-like baseline of `configs/ablation/baselines.toml`. The
+    /// placed pointmap is also the keyframe's depth target.
+    PairPnp,
+}
+
+/// Pose tracking (step 5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackingConfig {
+    /// Track at all (the ablation "without tracking" keeps the previous
+    /// pose until the geometric optimisation).
+    pub enabled: bool,
+    /// Photometric alignment (default) or PnP on the pair prior.
+    pub method: TrackingMethod,
+    /// Iteration limit (paper: 100; ours: 50). On the 100-frame `ho3d`
+    /// sequences 50 scores as well as 100 (ADD-S / ADD AUC 93.0 / 85.9 and
+    /// 94.3 / 88.8 against 92.8 / 85.4 and 93.6 / 87.7) at 1.2x the speed;
+    /// 30 loses a little (91.8 / 84.0 on the mustard bottle).
+    pub iterations: usize,
+    /// Stop when the pose update norm falls below this (paper: 1e-4).
+    pub stop_update_norm: f64,
+    /// Adam learning rate of the translation, metres (ours).
+    pub lr_translation: f64,
+    /// Adam learning rate of the rotation about the object centre, radians
+    /// (ours; 0 holds the rotation: see `constant_velocity`).
+    pub lr_rotation: f64,
+    /// Start each frame from the previous pose turned by the rotation rate
+    /// between the last two keyframes (whose rotations the structure graph
+    /// corrected) instead of the previous pose itself (ours; default on).
+    pub constant_velocity: bool,
+    /// Use the distance-transform silhouette loss (paper: yes; default
+    /// here: no). The mask is the *visible* object: where a hand covers it,
+    /// the silhouette term pushes the rendered object out of the hand, which
+    /// the tracker can only do by shrinking it, i.e. by moving it away. On
+    /// the synthetic `ho3d` preset this drifted the depth by 15 cm over 30
+    /// frames (ADD-S AUC 84.8 with it, 98.0 without; README "Tracker").
+    pub silhouette: bool,
+    /// Its weight against the L1 photometric loss (ours).
+    pub silhouette_weight: f64,
+    /// Photometric loss inside the mask only (ours; default off). Outside
+    /// the visible mask may be an occluder, where a black target drags the
+    /// pose; but the whole-crop loss is what keeps the translation from
+    /// drifting (README "Tracker": with this and
+    /// `mapping.photometric_in_mask` on, the 60-frame demo scores ADD-S /
+    /// ADD AUC 84.9 / 76.5 instead of 96.8 / 93.1, with a better model).
+    pub photometric_in_mask: bool,
+    /// Leave out of the whole-crop photometric loss the pixels outside the
+    /// mask but inside its convex hull (ours; default on): there the object
+    /// is most likely hidden by an occluder (fingers across it), and a black
+    /// target pushes the object away from the hand, i.e. the depth drifts.
+    /// The silhouette term, when on, does not penalise alpha there either.
+    /// On the 100-frame `ho3d` mustard bottle: ADD-S / ADD AUC 92.8 / 85.4
+    /// with it, 28.4 / 23.2 without (the depth ran off by 70 cm).
+    pub ignore_occluded: bool,
+}
+
+impl Default for TrackingConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            method: TrackingMethod::Photometric,
+            iterations: 50,
+            stop_update_norm: 1e-4,
+            lr_translation: 1e-3,
+            lr_rotation: 5e-3,
+            constant_velocity: true,
+            silhouette: false,
+            silhouette_weight: 0.05,
+            photometric_in_mask: false,
+            ignore_occluded: true,
+        }
+    }
+}

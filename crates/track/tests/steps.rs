@@ -1,0 +1,339 @@
+//! Each tracker step on its own (docs/ARCHITECTURE.md's table): the Gaussian
+//! map's invariant, the keyframe test and store, the starting pose,
+//! relocalisation's PnP on placed points, and a custom pruner chain reaching
+//! the tracker through the builder.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use std::collections::BTreeMap;
+
+use gsgtrack_eval::synth::mesh::Mesh;
+use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
+use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_lie::rng::Rng;
+use gsgtrack_lie::{Action, LieGroup, SE3, SO3};
+use gsgtrack_prune::{EdgeContext, PruneError, Pruner, PrunerChain, Verdict};
+use gsgtrack_splat::{CpuRenderer, LearningRates};
+use gsgtrack_track::config::{KeyframeConfig, RelocConfig, TrackingConfig};
+use gsgtrack_track::init::robust_extent;
+use gsgtrack_track::insert::Candidate;
+use gsgtrack_track::keyframes::{Keyframe, KeyframeStore};
+use gsgtrack_track::map::GaussianMap;
+use gsgtrack_track::prior::{GroundTruthFrame, SimulatedPrior};
+use gsgtrack_track::reloc::{Placed, pnp_placed};
+use gsgtrack_track::tracking::predict_start;
+use gsgtrack_track::{Frame, FrameStatus, Tracker, TrackerConfig, View};
+use nalgebra::{Vector3, Vector6};
+
+/// A frame whose mask is a centred square covering half of each side.
+fn square_frame(index: usize, w: usize, h: usize) -> Frame {
+    let mask = (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            x >= w / 4 && x < 3 * w / 4 && y >= h / 4 && y < 3 * h / 4
+        })
+        .collect();
+    Frame {
+        index,
+        width: w,
+        height: h,
+        rgb: (0..3 * w * h).map(|i| (i % 7) as f32 / 7.0).collect(),
+        mask,
+        intrinsics: Pinhole::new(60.0, 60.0, w as f64 / 2.0, h as f64 / 2.0),
+        depth: None,
+    }
+}
+
+fn view(index: usize) -> View {
+    View::of(&square_frame(index, 64, 64), [32, 32], 0.1).unwrap()
+}
+
+fn keyframe(frame: usize, cam_from_obj: SE3<f64>) -> Keyframe {
+    let v = view(frame);
+    let n = v.pixels();
+    Keyframe {
+        view: v,
+        cam_from_obj,
+        depth: vec![0.5; n],
+        confidence: vec![5.0; n],
+    }
+}
+
+/// A pose turned `deg` degrees about the camera's y axis, 0.5 m ahead.
+fn turned(deg: f64) -> SE3<f64> {
+    SE3::from_parts(
+        SO3::exp(&Vector3::new(0.0, deg.to_radians(), 0.0)),
+        Vector3::new(0.0, 0.0, 0.5),
+    )
+}
+
+#[test]
+fn the_map_keeps_tags_in_step_with_the_model() {
+    let mut map = GaussianMap::new(LearningRates::default()).unwrap();
+    let v = view(3);
+    let cands: Vec<Candidate> = (0..v.pixels())
+        .filter(|&i| v.mask[i])
+        .map(|i| Candidate {
+            pixel: i,
+            point: Vector3::new((i % 32) as f64 * 0.01, (i / 32) as f64 * 0.01, 0.0),
+            normal: Vector3::new(0.0, 0.0, -1.0),
+            color: [0.5; 3],
+            confidence: 3.0,
+            footprint: 0.01,
+        })
+        .collect();
+    let mut rng = Rng::new(7);
+    // Each sample with one companion behind it.
+    let added = map.insert(&v, &cands, 8, 100, 1, 3, &mut rng);
+    assert!(added > 0 && added.is_multiple_of(2), "added {added}");
+    assert_eq!(map.len(), added);
+    assert_eq!(map.tags().len(), map.len());
+    assert!(map.tags().iter().all(|&t| t == 3));
+    let first = map.len();
+    let second = map.insert(&v, &cands, 8, 50, 0, 9, &mut rng);
+    assert_eq!(map.len(), first + second);
+    assert_eq!(map.tags().len(), map.len());
+    assert_eq!(
+        map.tags().iter().filter(|&&t| t == 9).count(),
+        map.len() - first
+    );
+    // Dropping every Gaussian of frame 3 leaves exactly frame 9's.
+    let keep: Vec<bool> = map.tags().iter().map(|&t| t == 9).collect();
+    let means_kept: Vec<[f32; 3]> = (0..map.len())
+        .filter(|&g| keep[g])
+        .map(|g| map.model().means[g])
+        .collect();
+    map.retain(&keep);
+    assert_eq!(map.len(), means_kept.len());
+    assert!(map.tags().iter().all(|&t| t == 9));
+    assert_eq!(map.model().means, means_kept);
+    // A checkpoint whose tags do not match its model is refused by name.
+    let (model, adam, mut tags) = map.into_parts();
+    tags.push(1);
+    let err = GaussianMap::from_parts(model, adam, tags).unwrap_err();
+    assert!(err.to_string().contains("insertion tags"), "{err}");
+}
+
+#[test]
+fn the_keyframe_test_needs_rotation_or_an_interval() {
+    let cfg = KeyframeConfig {
+        rotation_threshold_deg: 10.0,
+        max_interval: 0,
+        max_keyframes: 0,
+    };
+    let mut store = KeyframeStore::new();
+    assert!(
+        store.is_keyframe(0, &turned(0.0), &cfg),
+        "an empty store takes any frame"
+    );
+    store.push(keyframe(0, turned(0.0)), 0);
+    store.push(keyframe(5, turned(20.0)), 0);
+    assert!(!store.is_keyframe(9, &turned(9.0), &cfg));
+    assert!(
+        !store.is_keyframe(9, &turned(25.0), &cfg),
+        "5 degrees from frame 5"
+    );
+    assert!(store.is_keyframe(9, &turned(30.5), &cfg));
+    assert!(store.is_keyframe(9, &turned(-10.5), &cfg));
+    let every_3 = KeyframeConfig {
+        max_interval: 3,
+        ..cfg
+    };
+    assert!(!store.is_keyframe(7, &turned(20.0), &every_3));
+    assert!(store.is_keyframe(8, &turned(20.0), &every_3));
+}
+
+#[test]
+fn a_full_store_drops_the_most_redundant_keyframe_never_the_first_or_newest() {
+    let mut store = KeyframeStore::new();
+    for (f, deg) in [(0, 0.0), (1, 30.0), (2, 31.0), (3, 60.0)] {
+        assert!(store.push(keyframe(f, turned(deg)), 4).is_empty());
+    }
+    // Frames 1 and 2 are 1 degree apart: the older of the two goes.
+    assert_eq!(store.push(keyframe(4, turned(90.0)), 4), vec![1]);
+    let frames: Vec<usize> = store.as_slice().iter().map(|k| k.view.frame).collect();
+    assert_eq!(frames, vec![0, 2, 3, 4]);
+    // The newest stays even when it is the most redundant: its twin goes.
+    assert_eq!(store.push(keyframe(5, turned(90.5)), 4), vec![4]);
+    assert_eq!(store.last().unwrap().view.frame, 5);
+    assert_eq!(store.as_slice()[0].view.frame, 0);
+    let frames: Vec<usize> = store.as_slice().iter().map(|k| k.view.frame).collect();
+    assert_eq!(frames, vec![0, 2, 3, 5]);
+    assert!(store.find(4).is_none() && store.find(3).is_some());
+}
+
+#[test]
+fn tracking_starts_from_the_keyframes_rotation_rate() {
+    let mut cfg = TrackingConfig::default();
+    let kfs = [keyframe(0, turned(0.0)), keyframe(4, turned(8.0))];
+    let last = turned(10.0);
+    // 8 degrees over 4 frames: 2 degrees a frame, about the object centre.
+    let start = predict_start(&kfs, Some(last), false, &cfg);
+    assert!((start.rotation_distance(&turned(12.0))).to_degrees() < 1e-9);
+    assert_eq!(start.translation(), last.translation());
+    // After a lost frame, or with the option off: the previous pose.
+    assert_eq!(predict_start(&kfs, Some(last), true, &cfg), last);
+    cfg.constant_velocity = false;
+    assert_eq!(predict_start(&kfs, Some(last), false, &cfg), last);
+    assert_eq!(predict_start(&[], None, false, &cfg), SE3::identity());
+}
+
+#[test]
+fn pnp_on_placed_points_recovers_the_pose_and_writes_depth() {
+    let v = view(2);
+    let truth = SE3::exp(&Vector6::new(0.01, -0.02, 0.6, 0.1, -0.2, 0.05));
+    // Object points on a bumpy surface seen through every mask pixel.
+    let obj_from_cam = truth.inverse();
+    let points: Vec<Option<Vector3<f64>>> = (0..v.pixels())
+        .map(|i| {
+            v.mask[i].then(|| {
+                let z = 0.6 + 0.02 * ((i % 5) as f64 - 2.0);
+                obj_from_cam.act(&v.intrinsics.unproject_pixel(i, v.width(), z))
+            })
+        })
+        .collect();
+    let placed = Placed {
+        points,
+        confidence: vec![4.0; v.pixels()],
+    };
+    let cfg = RelocConfig::default();
+    let (inliers, pose) = pnp_placed(&placed, &v, &cfg).unwrap();
+    assert_eq!(inliers, v.mask.iter().filter(|&&m| m).count());
+    assert!(pose.rotation_distance(&truth).to_degrees() < 1e-3);
+    assert!((pose.translation() - truth.translation()).norm() < 1e-4);
+    // The placed geometry as a depth target at the true pose.
+    let (mut depth, mut conf) = (vec![0.0f32; v.pixels()], vec![1.0f32; v.pixels()]);
+    placed.write_depth(&truth, &mut depth, &mut conf);
+    for i in 0..v.pixels() {
+        if v.mask[i] {
+            let z = 0.6 + 0.02 * ((i % 5) as f32 - 2.0);
+            assert!((depth[i] - z).abs() < 1e-5 && conf[i] == 4.0, "pixel {i}");
+        } else {
+            assert!(depth[i] == 0.0 && conf[i] == 1.0, "pixel {i}");
+        }
+    }
+    // Too few points for the inlier floor: no pose.
+    let strict = RelocConfig {
+        min_inliers: inliers + 1,
+        ..cfg
+    };
+    assert!(pnp_placed(&placed, &v, &strict).is_none());
+}
+
+#[test]
+fn the_robust_extent_ignores_two_percent_outliers() {
+    let mut pts: Vec<Vector3<f64>> = (0..1000)
+        .map(|i| {
+            let t = i as f64 / 999.0;
+            Vector3::new(t * 0.3, (t * 7.0).fract() * 0.4, 0.0)
+        })
+        .collect();
+    let clean = robust_extent(&pts);
+    assert!((clean - 0.5).abs() < 0.03, "{clean}");
+    pts.extend(std::iter::repeat_n(Vector3::new(10.0, 10.0, 10.0), 10));
+    assert!((robust_extent(&pts) - clean).abs() < 0.02);
+    assert_eq!(robust_extent(&[]), 0.0);
+}
+
+/// Drops every edge and counts its calls.
+struct DropAll;
+
+impl Pruner for DropAll {
+    fn name(&self) -> &'static str {
+        "drop_all"
+    }
+    fn judge(&self, ctx: &EdgeContext<'_>) -> Result<Verdict, PruneError> {
+        Ok(Verdict {
+            pruner: self.name().into(),
+            keep: false,
+            score: ctx.u as f64,
+            threshold: 0.0,
+            reason: "test pruner".into(),
+        })
+    }
+}
+
+#[test]
+fn a_custom_pruner_chain_reaches_the_tracker() {
+    let mesh = Mesh::read_gltf(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../assets/ycb/006_mustard_bottle_textured.gltf"),
+    )
+    .unwrap();
+    let params = SynthParams {
+        width: 160,
+        height: 120,
+        focal: 154.0,
+        ..SynthParams::new(Preset::Ho3d, 8, 3)
+    };
+    let synth = Synthesizer::new(&mesh, params.clone()).unwrap();
+    let frames: Vec<_> = (0..8).map(|i| synth.frame(i)).collect();
+    let truth: BTreeMap<usize, GroundTruthFrame> = frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            (
+                i,
+                GroundTruthFrame {
+                    cam_from_obj: f.cam_from_obj,
+                    depth: f.depth.clone(),
+                    width: params.width,
+                    height: params.height,
+                },
+            )
+        })
+        .collect();
+    let source = Box::new(move |i: usize| Ok(truth[&i].clone()));
+    let mut cfg = TrackerConfig::default();
+    cfg.crop.size = [48, 48];
+    cfg.init.iterations = 20;
+    cfg.init.gaussians = 400;
+    cfg.tracking.iterations = 5;
+    cfg.mapping.iterations = 6;
+    cfg.keyframe.max_interval = 2;
+    let prior = SimulatedPrior::new(source, cfg.prior.simulated.clone(), 1).unwrap();
+    let k = params.intrinsics();
+    let mut tracker = Tracker::builder(cfg, Box::new(prior), CpuRenderer::new())
+        .pruners(PrunerChain::new(vec![Box::new(DropAll)], true))
+        .build()
+        .unwrap();
+    for (i, f) in frames.iter().enumerate() {
+        let frame = Frame {
+            index: i,
+            width: params.width,
+            height: params.height,
+            rgb: f.rgb.clone(),
+            mask: f.mask.clone(),
+            intrinsics: Pinhole::new(
+                f64::from(k.fx),
+                f64::from(k.fy),
+                f64::from(k.cx),
+                f64::from(k.cy),
+            ),
+            depth: Some(f.depth.clone()),
+        };
+        tracker.step(&frame).unwrap();
+    }
+    let results = tracker.results();
+    assert_eq!(results[0].status, FrameStatus::Initialised);
+    let keyframes: Vec<_> = results[1..].iter().filter(|r| r.keyframe).collect();
+    assert!(keyframes.len() >= 3, "{} keyframes", keyframes.len());
+    for r in &keyframes {
+        assert!(!r.pruning.is_empty(), "frame {}: no edge judged", r.frame);
+        for rec in &r.pruning {
+            assert!(!rec.keep);
+            assert_eq!(rec.verdicts.len(), 1);
+            assert_eq!(rec.verdicts[0].pruner, "drop_all");
+        }
+        // Every edge dropped: no geometric optimisation ran.
+        assert!(r.geometric.is_none(), "frame {}", r.frame);
+    }
+    assert_eq!(tracker.graph().edge_count(), 0);
+    assert_eq!(tracker.pruners().names(), vec!["drop_all"]);
+    assert_eq!(
+        tracker.pruners().log().len(),
+        keyframes.iter().map(|r| r.pruning.len()).sum::<usize>()
+    );
+    assert_eq!(tracker.keyframes().len(), keyframes.len() + 1);
+    assert_eq!(tracker.map().tags().len(), tracker.model().len());
+}
