@@ -5,11 +5,11 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
-use gsgtrack_eval::io::Sequence;
-use gsgtrack_eval::report::{EvalOptions, Prediction, evaluate, model_from_mesh};
-use gsgtrack_eval::synth::mesh::Mesh;
-use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
+use anyhow::Result;
+use gsgtrack_eval::report::model_from_mesh;
+use gsgtrack_eval::synth::{Preset, SynthParams};
+use gsgtrack_pipeline::RunOptions;
+use gsgtrack_pipeline::flow::{mesh_path, standing_still, synthesise, track_and_evaluate};
 
 /// Options of `bench track`.
 #[derive(clap::Args, Debug)]
@@ -60,11 +60,7 @@ pub fn track(a: TrackArgs) -> Result<()> {
     a.renderer.apply(&mut cfg);
     let mut rows = Vec::new();
     for obj in &a.objects {
-        let path = if PathBuf::from(obj).is_file() {
-            PathBuf::from(obj)
-        } else {
-            crate::demo::asset(obj)
-        };
+        let path = mesh_path(obj);
         let name = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -75,58 +71,36 @@ pub fn track(a: TrackArgs) -> Result<()> {
             "bench track: synthesising {} ho3d frames of {name} (640 x 480) ...",
             a.frames
         );
-        let mesh =
-            Mesh::read_gltf(&path).with_context(|| format!("cannot read {}", path.display()))?;
-        Synthesizer::new(&mesh, SynthParams::new(Preset::Ho3d, a.frames, a.seed))?.write(
+        let mesh = synthesise(
+            &path,
+            SynthParams::new(Preset::Ho3d, a.frames, a.seed),
             &seq_dir,
-            &name,
-            |_, _| {},
         )?;
+        let model = model_from_mesh(&mesh, 50_000);
         let t0 = Instant::now();
-        let s = crate::run::track_sequence(
-            &cfg,
-            &seq_dir,
-            &dir.join("track"),
-            "simulated",
-            false,
-            None,
-            true,
-        )?;
+        let opts = RunOptions {
+            progress: true,
+            ..RunOptions::default()
+        };
+        let x = track_and_evaluate(&cfg, &seq_dir, &dir.join("track"), &opts, &model)?;
         eprintln!(
             "bench track: {name}: {} frames in {:.0} s",
-            s.frames,
+            x.run.frames,
             t0.elapsed().as_secs_f64()
         );
-        let gt = Sequence::open(&seq_dir)?;
-        let model = model_from_mesh(&mesh, 50_000);
-        let opts = EvalOptions::default();
-        let e = evaluate(
-            &gt,
-            &Prediction::open(dir.join("track"), &gt.frames)?,
-            &model,
-            &opts,
-        )?;
         // The peer: the first frame's pose held for the whole sequence.
-        let still = dir.join("standing-still");
-        std::fs::create_dir_all(still.join("poses"))?;
-        let first = gt
-            .pose(0)?
-            .context("the synthetic sequence has no pose for frame 0")?;
-        for f in &gt.frames {
-            gsgtrack_eval::io::write_pose(&still.join("poses").join(format!("{f}.txt")), &first)?;
-        }
-        let b = evaluate(&gt, &Prediction::open(&still, &gt.frames)?, &model, &opts)?;
-        let m = &e.summary;
+        let b = standing_still(&seq_dir, &dir.join("standing-still"), &model)?;
+        let m = &x.eval.summary;
         rows.push(Row {
             name,
-            frames: s.frames,
+            frames: x.run.frames,
             adds: m.adds_auc,
             add: m.add_auc,
             rot: m.mean_rotation_error_deg,
             psnr: m.psnr,
             ssim: m.ssim,
             chamfer: m.chamfer_cm,
-            fps: s.fps,
+            fps: x.run.fps,
             still_adds: b.summary.adds_auc,
             still_add: b.summary.add_auc,
         });

@@ -1,13 +1,14 @@
-//! `gsgtrack demo`: synthesise, track, evaluate, report.
+//! `gsgtrack demo`: synthesise, track, evaluate, report
+//! (`gsgtrack_pipeline::flow`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use gsgtrack_eval::io::Sequence;
-use gsgtrack_eval::report::{EvalOptions, Prediction, evaluate, model_from_mesh, write_report};
-use gsgtrack_eval::synth::mesh::Mesh;
-use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
+use gsgtrack_eval::report::{model_from_mesh, write_report};
+use gsgtrack_eval::synth::{Preset, SynthParams};
+use gsgtrack_pipeline::flow::{asset, synthesise, track_and_evaluate};
+use gsgtrack_pipeline::{PriorChoice, RunOptions};
 use gsgtrack_track::TrackerConfig;
 
 /// The demo's configuration (configs/demo.toml, compiled in).
@@ -34,34 +35,6 @@ pub struct Args {
     renderer: crate::run::RendererArg,
 }
 
-/// The shipped asset `name`, looked up in the working directory's
-/// `assets/ycb/` first, then next to the sources this binary was built from.
-pub fn asset(name: &str) -> PathBuf {
-    let here = Path::new("assets/ycb").join(name);
-    if here.is_file() {
-        return here;
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets/ycb")
-        .join(name)
-}
-
-/// Synthesises `frames` ho3d frames of `mesh_path` into `dir` (at the demo's
-/// 320 x 240, f = 307, a quarter of the pixels of HO3D's 640 x 480).
-pub fn synthesise(mesh_path: &Path, frames: usize, seed: u64, dir: &Path) -> Result<Mesh> {
-    let mesh = Mesh::read_gltf(mesh_path)?;
-    let mut p = SynthParams::new(Preset::Ho3d, frames, seed);
-    p.width = 320;
-    p.height = 240;
-    p.focal = 307.0;
-    let name = mesh_path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    Synthesizer::new(&mesh, p)?.write(dir, &name, |_, _| {})?;
-    Ok(mesh)
-}
-
 pub fn run(a: Args) -> Result<()> {
     let t0 = Instant::now();
     let mut cfg = a
@@ -78,23 +51,34 @@ pub fn run(a: Args) -> Result<()> {
         a.frames,
         object.display()
     );
-    let mesh = synthesise(&object, a.frames, a.seed, &seq_dir)
+    // 320 x 240, f = 307: a quarter of the pixels of HO3D's 640 x 480.
+    let params = SynthParams {
+        width: 320,
+        height: 240,
+        focal: 307.0,
+        ..SynthParams::new(Preset::Ho3d, a.frames, a.seed)
+    };
+    let mesh = synthesise(&object, params, &seq_dir)
         .with_context(|| format!("cannot synthesise from {}", object.display()))?;
     let track_dir = a.out.join("track");
-    let s = crate::run::track_sequence(&cfg, &seq_dir, &track_dir, "simulated", false, None, true)?;
-    let gt = Sequence::open(&seq_dir)?;
-    let pred = Prediction::open(&track_dir, &gt.frames)?;
-    let e = evaluate(
-        &gt,
-        &pred,
+    let opts = RunOptions {
+        prior: PriorChoice::Simulated,
+        progress: true,
+        ..RunOptions::default()
+    };
+    let x = track_and_evaluate(
+        &cfg,
+        &seq_dir,
+        &track_dir,
+        &opts,
         &model_from_mesh(&mesh, 50_000),
-        &EvalOptions::default(),
     )?;
+    let (s, e) = (&x.run, &x.eval);
     let report = a.out.join("report");
     write_report(
         &report,
         "demo: ho3d mustard bottle (simulated prior, reference profile)",
-        &e,
+        e,
     )?;
     let m = &e.summary;
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));

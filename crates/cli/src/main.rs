@@ -40,7 +40,7 @@ enum Command {
     /// model.ply (3DGS), points.ply (fused keyframe depths, confidence > 2,
     /// 5 mm voxels), renders/ at the ground-truth views when the sequence has
     /// annotated poses, run.json (per-frame timings, iterations, losses,
-    /// keyframes, relocalisations, pruner verdicts), and checkpoint.json
+    /// keyframes, relocalisations, pruner verdicts), and checkpoint.bin
     /// while unfinished (continue with --resume).
     Run(run::Args),
     /// Synthesise an ho3d sequence of the shipped mustard bottle, track it

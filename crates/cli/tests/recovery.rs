@@ -125,7 +125,7 @@ fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
         at >= 2 && at <= kill_after && at.is_multiple_of(2),
         "resumed at {at} after a kill at {kill_after}"
     );
-    assert!(!out.join("checkpoint.json").exists());
+    assert!(!out.join("checkpoint.bin").exists());
     let (a, b) = (outputs(&full), outputs(&out));
     assert_eq!(a.len(), b.len());
     for ((na, ba), (nb, bb)) in a.iter().zip(&b) {

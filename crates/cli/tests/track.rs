@@ -171,17 +171,17 @@ fn tracks_better_than_standing_still_writes_everything_and_resumes_exactly() {
             >= 1
     );
     assert!(
-        !full.join("checkpoint.json").exists(),
+        !full.join("checkpoint.bin").exists(),
         "a finished run keeps no checkpoint"
     );
 
     // Stop after 10 frames, resume: the same bytes as the uninterrupted run.
     let split = dir.join("split");
     ok(run(&cfg, &seq, &split, &["--frames", "10"]));
-    assert!(split.join("checkpoint.json").is_file());
+    assert!(split.join("checkpoint.bin").is_file());
     assert_eq!(std::fs::read_dir(split.join("poses")).unwrap().count(), 10);
     ok(run(&cfg, &seq, &split, &["--resume"]));
-    assert!(!split.join("checkpoint.json").exists());
+    assert!(!split.join("checkpoint.bin").exists());
     for n in &names {
         let p = format!("poses/{n}.txt");
         assert_eq!(

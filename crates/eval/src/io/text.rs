@@ -16,11 +16,16 @@ fn read(path: &Path) -> Result<String, EvalError> {
 
 /// Writes `text` to `path` atomically (temporary file, then rename).
 pub fn write_atomic(path: &Path, text: &str) -> Result<(), EvalError> {
+    write_atomic_bytes(path, text.as_bytes())
+}
+
+/// [`write_atomic`] for bytes.
+pub fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
     let tmp = path.with_extension(format!(
         "{}.tmp",
         path.extension().and_then(|e| e.to_str()).unwrap_or("")
     ));
-    std::fs::write(&tmp, text).map_err(|e| EvalError::io(&tmp, e))?;
+    std::fs::write(&tmp, bytes).map_err(|e| EvalError::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| EvalError::io(path, e))
 }
 

@@ -13,6 +13,7 @@
 //! an edge keeps every other index valid; nodes are addressed by their
 //! frame id.
 
+mod align;
 mod camera;
 pub mod optimize;
 
@@ -24,10 +25,10 @@ use petgraph::stable_graph::{EdgeIndex, NodeIndex, StableDiGraph};
 use petgraph::visit::{EdgeRef, IntoEdgeReferences};
 use serde::{Deserialize, Serialize};
 
+pub use align::{align_edge, align_edge_to_source, source_frame_scale, weighted_median};
 pub use camera::{Pinhole, pixel_centre};
 pub use optimize::{
-    GeometricParams, GeometricReport, GeometricSolver, PixelFactor, align_edge,
-    align_edge_to_source, optimize_current, source_frame_scale, weighted_median,
+    GeometricParams, GeometricReport, GeometricSolver, PixelFactor, optimize_current,
 };
 
 /// Why a structure-graph operation was refused.

@@ -1,0 +1,35 @@
+//! GSGTrack runs as a library: what `gsgtrack run`, `demo`, `bench track`
+//! and `ablate` do, callable by an embedder.
+//!
+//! - [`runner::track_sequence`]: a sequence folder (BundleSDF layout) in,
+//!   the outputs of [`outputs`] out, inputs checked first
+//!   ([`sequence::validate_sequence`]), checkpoints and resume
+//!   ([`checkpoint`]), the pair prior chosen by [`PriorChoice`];
+//! - [`flow`]: synthesise a sequence, track it, evaluate it beside the
+//!   do-nothing peer;
+//! - [`ablate`]: suites of (configuration, sequence) pairs run in parallel,
+//!   resumable, tabulated.
+//!
+//! ```no_run
+//! use gsgtrack_pipeline::{PriorChoice, RunOptions, track_sequence};
+//! use gsgtrack_track::TrackerConfig;
+//! use std::path::Path;
+//! let cfg = TrackerConfig::default().with_overrides(&["tracking.iterations=30"])?;
+//! let opts = RunOptions { prior: PriorChoice::Simulated, ..RunOptions::default() };
+//! let s = track_sequence(&cfg, Path::new("seq"), Path::new("out"), &opts)?;
+//! println!("{} frames at {:.2} fps", s.frames, s.fps);
+//! # Ok::<(), gsgtrack_pipeline::PipelineError>(())
+//! ```
+
+pub mod ablate;
+pub mod checkpoint;
+pub mod error;
+pub mod flow;
+pub mod outputs;
+pub mod prior;
+pub mod runner;
+pub mod sequence;
+
+pub use error::{Context, PipelineError, Result};
+pub use prior::PriorChoice;
+pub use runner::{RunOptions, RunSummary, track_sequence};

@@ -1,0 +1,146 @@
+//! A run's output folder and its `run.json`.
+//!
+//! ```text
+//! OUT/poses/NAME.txt                 4x4 cam_from_obj per frame (written as tracked)
+//! OUT/model.ply                      the 3DGS model (object frame)
+//! OUT/points.ply                     fused keyframe depths (confidence > 2), 5 mm voxels
+//! OUT/trajectory_obj_from_cam.tum    TUM trajectory (timestamps: frame indices)
+//! OUT/results_bop.csv                BOP results
+//! OUT/renders/NAME.png               the model at the ground-truth views, when the sequence has poses
+//! OUT/run.json                       RunReport: configuration, timings, per-frame results
+//! OUT/checkpoint.bin                while a run is unfinished (see crate::checkpoint)
+//! ```
+
+use std::path::Path;
+
+use gsgtrack_eval::io::image::write_rgb8;
+use gsgtrack_eval::io::text::write_atomic;
+use gsgtrack_eval::io::{BopResult, Sequence, write_bop_csv, write_tum};
+use gsgtrack_eval::metrics::voxel_downsample;
+use gsgtrack_lie::{LieGroup, SE3};
+use gsgtrack_splat::{Camera, Renderer};
+use gsgtrack_track::{FrameResult, Reconstruction, Tracker, TrackerConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+
+/// The name of the run report in an output folder.
+pub const RUN_JSON: &str = "run.json";
+
+/// `run.json`: what a run was and how it went (keys in alphabetical order,
+/// as earlier versions wrote them).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunReport {
+    /// The configuration it ran with.
+    pub config: TrackerConfig,
+    /// Structure-graph edges the pruners dropped.
+    pub edges_pruned: usize,
+    /// Frames per second of this segment (tracking only).
+    pub fps: f64,
+    /// Frames tracked in all.
+    pub frames: usize,
+    /// Gaussians in the final model.
+    pub gaussians: usize,
+    /// Keyframes.
+    pub keyframes: usize,
+    /// Frames without a mask.
+    pub lost: usize,
+    /// The object diameter the tracker estimated, metres.
+    pub object_diameter_m: f64,
+    /// The process's peak resident memory, MiB (Linux).
+    pub peak_rss_mib: Option<f64>,
+    /// Every frame's result.
+    pub per_frame: Vec<FrameResult>,
+    /// The pair prior (`simulated` or `file:DIR`).
+    pub prior: String,
+    /// Frames recovered by relocalisation.
+    pub relocalisations: usize,
+    /// The rasterizer used.
+    pub renderer: String,
+    /// The frame this segment started at (0, or where `--resume` went on).
+    pub resumed_at: usize,
+    /// Wall time of this segment's tracking, seconds.
+    pub seconds: f64,
+    /// The sequence folder, as given.
+    pub sequence: String,
+}
+
+impl RunReport {
+    /// Writes it (pretty JSON, atomically).
+    pub fn write(&self, path: &Path) -> Result<()> {
+        Ok(write_atomic(
+            path,
+            &format!("{}\n", serde_json::to_string_pretty(self)?),
+        )?)
+    }
+
+    /// Reads one.
+    pub fn read(path: &Path) -> Result<Self> {
+        use crate::error::Context;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("{} is not a run.json", path.display()))
+    }
+}
+
+/// Renders the model at the ground-truth views of the first `n` frames
+/// (aligned by the first frame, as the evaluation does) into `OUT/renders`,
+/// when the sequence has poses.
+pub fn render_ground_truth_views<R: Renderer>(
+    tracker: &mut Tracker<R>,
+    seq: &Sequence,
+    results: &[FrameResult],
+    n: usize,
+    out: &Path,
+) -> Result<()> {
+    let (Ok(Some(g0)), Some(first)) = (seq.pose(0), results.first()) else {
+        return Ok(());
+    };
+    std::fs::create_dir_all(out.join("renders"))?;
+    let fix = g0.inverse() * first.cam_from_obj;
+    for (i, name) in seq.frames.iter().enumerate().take(n) {
+        if let Some(gi) = seq.pose(i)? {
+            let cam = Camera::new(seq.intrinsics, seq.width, seq.height, (gi * fix).cast())?;
+            let img = tracker.render(&cam)?;
+            write_rgb8(
+                &out.join("renders").join(format!("{name}.png")),
+                seq.width,
+                seq.height,
+                &img.rgb,
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes the model, the fused point cloud (5 mm voxels), the TUM
+/// trajectory and the BOP results of a finished run.
+pub fn write_reconstruction(rec: &Reconstruction, out: &Path) -> Result<()> {
+    gsgtrack_splat::ply::write(&rec.model, out.join("model.ply"))?;
+    let fused = voxel_downsample(&rec.fused_points, 0.005);
+    let fused_f32: Vec<[f32; 3]> = fused
+        .iter()
+        .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+        .collect();
+    gsgtrack_splat::ply::write_points(out.join("points.ply"), &fused_f32, None)?;
+    let tum: Vec<(f64, SE3<f64>)> = rec
+        .results
+        .iter()
+        .map(|r| (r.frame as f64, r.cam_from_obj.inverse()))
+        .collect();
+    write_tum(&out.join("trajectory_obj_from_cam.tum"), &tum)?;
+    let bop: Vec<BopResult> = rec
+        .results
+        .iter()
+        .map(|r| BopResult {
+            scene_id: 0,
+            im_id: r.frame as u32,
+            obj_id: 1,
+            score: r.iou,
+            cam_from_obj: r.cam_from_obj,
+            time: r.seconds.total,
+        })
+        .collect();
+    write_bop_csv(&out.join("results_bop.csv"), &bop)?;
+    Ok(())
+}

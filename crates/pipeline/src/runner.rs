@@ -1,0 +1,204 @@
+//! The sequence runner: a sequence folder in, the outputs of
+//! [`crate::outputs`] out, with checkpoints and `--resume`.
+
+use std::path::Path;
+use std::time::Instant;
+
+use gsgtrack_eval::io::Sequence;
+use gsgtrack_eval::io::write_pose;
+use gsgtrack_splat::Renderer;
+use gsgtrack_track::config::ScaleConfig;
+use gsgtrack_track::{FrameStatus, Tracker, TrackerConfig};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint};
+use crate::error::{Context, Result, bail};
+use crate::outputs::{RUN_JSON, RunReport, render_ground_truth_views, write_reconstruction};
+use crate::prior::PriorChoice;
+use crate::sequence::{load_frame, validate_sequence};
+
+/// How to run a sequence (besides the tracker's configuration).
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// The pair prior.
+    pub prior: PriorChoice,
+    /// Continue from the output folder's checkpoint when it matches.
+    pub resume: bool,
+    /// Track only the first this many frames (a checkpoint is kept, so
+    /// `resume` goes on).
+    pub limit: Option<usize>,
+    /// Show a progress bar on standard error.
+    pub progress: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            prior: PriorChoice::Simulated,
+            resume: false,
+            limit: None,
+            progress: false,
+        }
+    }
+}
+
+/// What a run produced, for the callers that evaluate it.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    /// Frames tracked.
+    pub frames: usize,
+    /// Frames per second (tracking only).
+    pub fps: f64,
+    /// Keyframes.
+    pub keyframes: usize,
+}
+
+/// Runs the tracker over the sequence folder `seq_dir` into `out` (the
+/// layout of [`crate::outputs`]): checks every input first, resumes from
+/// `out`'s checkpoint when asked and it matches, writes a checkpoint every
+/// `cfg.checkpoint_every` frames, and the outputs at the end.
+pub fn track_sequence(
+    cfg: &TrackerConfig,
+    seq_dir: &Path,
+    out: &Path,
+    opts: &RunOptions,
+) -> Result<RunSummary> {
+    let (prior_choice, resume, limit, progress) =
+        (&opts.prior, opts.resume, opts.limit, opts.progress);
+    let prior_spec = prior_choice.to_string();
+    let seq = Sequence::open(seq_dir)?;
+    let n = limit.map_or(seq.len(), |l| l.min(seq.len()));
+    if n == 0 {
+        bail!("{}: no frames to track", seq_dir.display());
+    }
+    validate_sequence(&seq, n, prior_choice, cfg)?;
+    let prior = prior_choice.build(&seq, cfg)?;
+    std::fs::create_dir_all(out.join("poses"))
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    let ckpt_path = out.join(CHECKPOINT_FILE);
+    let seq_name = seq.dir.display().to_string();
+    let opened = gsgtrack_splat::backend::open(cfg.renderer)?;
+    eprintln!("renderer: {}", opened.message);
+    let renderer_name = opened.renderer.name();
+    let mut tracker = if resume && ckpt_path.is_file() {
+        let c = Checkpoint::read(&ckpt_path)?;
+        if !c.matches(cfg, &seq.dir, prior_choice) {
+            bail!(
+                "{} was written for another configuration, sequence or prior; remove it or drop --resume",
+                ckpt_path.display()
+            );
+        }
+        Tracker::from_state(cfg.clone(), prior, opened.renderer, c.state)?
+    } else {
+        if resume {
+            eprintln!(
+                "note: {} not found, starting from the first frame",
+                ckpt_path.display()
+            );
+        }
+        Tracker::new(cfg.clone(), prior, opened.renderer)?
+    };
+    let save_checkpoint = |tracker: &Tracker<Box<dyn Renderer + Send>>| -> Result<()> {
+        Checkpoint {
+            config: cfg.clone(),
+            sequence: seq_name.clone(),
+            prior: prior_spec.clone(),
+            state: tracker.state(),
+        }
+        .write(&ckpt_path)
+    };
+    let start = tracker.frames_done();
+    let bar = if progress {
+        let b = ProgressBar::new(n as u64);
+        b.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        b.set_prefix("track");
+        b.set_position(start as u64);
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let t0 = Instant::now();
+    let want_depth = matches!(cfg.scale, ScaleConfig::FirstFrameDepth);
+    for i in start..n {
+        let frame = load_frame(&seq, i, want_depth && i == 0)?;
+        let r = tracker
+            .step(&frame)
+            .with_context(|| format!("frame {i} ({})", seq.frames[i]))?;
+        write_pose(
+            &out.join("poses").join(format!("{}.txt", seq.frames[i])),
+            &r.cam_from_obj,
+        )?;
+        let done = i + 1 - start;
+        bar.set_position((i + 1) as u64);
+        bar.set_message(format!(
+            "{:.2} fps, loss {:.4}, {} Gaussians{}",
+            done as f64 / t0.elapsed().as_secs_f64(),
+            r.tracking_loss,
+            r.gaussians,
+            if r.keyframe { ", keyframe" } else { "" }
+        ));
+        if cfg.checkpoint_every > 0 && (i + 1) % cfg.checkpoint_every == 0 && i + 1 < n {
+            save_checkpoint(&tracker)?;
+        }
+    }
+    bar.finish_and_clear();
+    let elapsed = t0.elapsed().as_secs_f64();
+    if n < seq.len() {
+        // Stopped early (--frames): keep a checkpoint so --resume goes on.
+        save_checkpoint(&tracker)?;
+    } else if ckpt_path.is_file() {
+        std::fs::remove_file(&ckpt_path)
+            .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
+    }
+    let results = tracker.results().to_vec();
+    render_ground_truth_views(&mut tracker, &seq, &results, n, out)?;
+    let rec = tracker.finish();
+    write_reconstruction(&rec, out)?;
+    let keyframes = rec.results.iter().filter(|r| r.keyframe).count();
+    let tracked = n - start;
+    let fps = tracked as f64 / elapsed.max(1e-9);
+    let count = |s: FrameStatus| rec.results.iter().filter(|r| r.status == s).count();
+    let (lost, relocalisations) = (count(FrameStatus::Lost), count(FrameStatus::Relocalised));
+    let report = RunReport {
+        config: cfg.clone(),
+        edges_pruned: rec
+            .results
+            .iter()
+            .flat_map(|r| &r.pruning)
+            .filter(|p| !p.keep)
+            .count(),
+        fps,
+        frames: n,
+        gaussians: rec.model.len(),
+        keyframes,
+        lost,
+        object_diameter_m: rec.diameter,
+        peak_rss_mib: peak_rss_mib(),
+        per_frame: rec.results,
+        prior: prior_spec,
+        relocalisations,
+        renderer: renderer_name.to_string(),
+        resumed_at: start,
+        seconds: elapsed,
+        sequence: seq_name,
+    };
+    report.write(&out.join(RUN_JSON))?;
+    Ok(RunSummary {
+        frames: n,
+        fps,
+        keyframes,
+    })
+}
+
+/// The process's peak resident memory, MiB (Linux's VmHWM; `None`
+/// elsewhere).
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}

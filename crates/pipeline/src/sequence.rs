@@ -1,0 +1,128 @@
+//! Reading a sequence folder for the tracker: every input checked before
+//! anything is tracked or written, and frames loaded one at a time.
+
+use std::path::Path;
+
+use gsgtrack_eval::io::Sequence;
+use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_splat::Intrinsics;
+use gsgtrack_track::config::ScaleConfig;
+use gsgtrack_track::{Frame, TrackerConfig};
+
+use crate::error::{Context, Result, bail};
+use crate::prior::PriorChoice;
+
+/// The tracker's (f64) camera of a sequence's intrinsics.
+pub fn pinhole(k: &Intrinsics) -> Pinhole {
+    Pinhole::new(
+        f64::from(k.fx),
+        f64::from(k.fy),
+        f64::from(k.cx),
+        f64::from(k.cy),
+    )
+}
+
+/// Checks every input file of the first `n` frames before anything is
+/// tracked or written, so that a bad sequence stops at once with the file
+/// named: PNG headers (readable, one size; depth 16-bit single-channel),
+/// every mask present and none covering the whole image, the first mask not
+/// empty, and the ground truth the simulated prior and the first-frame
+/// scale need (annotated poses parsed: finite and rigid).
+pub fn validate_sequence(
+    seq: &Sequence,
+    n: usize,
+    prior: &PriorChoice,
+    cfg: &TrackerConfig,
+) -> Result<()> {
+    use gsgtrack_eval::io::image::png_header;
+    let size = (seq.width, seq.height);
+    let sized = |p: &Path, what: &str| -> Result<(usize, u8)> {
+        let (w, h, c, d) = png_header(p)?;
+        if (w, h) != size {
+            bail!(
+                "{}: {what} is {w}x{h}, the sequence's frames are {}x{} (rgb/{}.png)",
+                p.display(),
+                size.0,
+                size.1,
+                seq.frames[0]
+            );
+        }
+        Ok((c, d))
+    };
+    let simulated = prior.needs_ground_truth();
+    let first_depth = matches!(cfg.scale, ScaleConfig::FirstFrameDepth);
+    for (i, name) in seq.frames.iter().enumerate().take(n) {
+        let file = |sub: &str, ext: &str| seq.dir.join(sub).join(format!("{name}.{ext}"));
+        sized(&file("rgb", "png"), "the image")?;
+        let mask_path = file("masks", "png");
+        if !mask_path.is_file() {
+            bail!(
+                "{} is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)",
+                mask_path.display()
+            );
+        }
+        sized(&mask_path, "the mask")?;
+        let mask = seq.mask(i)?.unwrap_or_default();
+        let on = mask.iter().filter(|&&m| m).count();
+        if on == mask.len() {
+            bail!(
+                "{}: the mask covers the whole image; expected the object only, non-zero on the object (is it inverted?)",
+                mask_path.display()
+            );
+        }
+        if i == 0 && on == 0 {
+            bail!(
+                "{}: the first frame's mask is empty; the object must be visible in the first frame",
+                mask_path.display()
+            );
+        }
+        if simulated || (i == 0 && first_depth) {
+            let d = file("depth", "png");
+            if !d.is_file() {
+                bail!(
+                    "{} is missing ({})",
+                    d.display(),
+                    if simulated {
+                        "the simulated prior is made from the sequence's depth and poses; use --prior file:DIR for a sequence without them"
+                    } else {
+                        "scale.source = \"first_frame_depth\" needs the first frame's depth; or set scale.source = \"object_diameter\""
+                    }
+                );
+            }
+            let (c, bits) = sized(&d, "the depth map")?;
+            if c != 1 || bits != 16 {
+                bail!(
+                    "{}: depth must be a 16-bit single-channel PNG (millimetres), got {bits}-bit with {c} channel(s)",
+                    d.display()
+                );
+            }
+        }
+        if simulated {
+            let p = file("annotated_poses", "txt");
+            if !p.is_file() {
+                bail!(
+                    "{} is missing (the simulated prior needs the ground-truth poses; use --prior file:DIR for a sequence without them)",
+                    p.display()
+                );
+            }
+            gsgtrack_eval::io::text::read_pose(&p)?;
+        }
+    }
+    Ok(())
+}
+
+/// Frame `i` of `seq` for the tracker (with its depth map if `want_depth`).
+pub fn load_frame(seq: &Sequence, i: usize, want_depth: bool) -> Result<Frame> {
+    let rgb = seq.rgb(i)?;
+    let mask = seq.mask(i)?.with_context(|| format!("{}/masks/{}.png is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)", seq.dir.display(), seq.frames[i]))?;
+    let depth = if want_depth { seq.depth(i)? } else { None };
+    Ok(Frame {
+        index: i,
+        width: seq.width,
+        height: seq.height,
+        rgb,
+        mask,
+        intrinsics: pinhole(&seq.intrinsics),
+        depth,
+    })
+}

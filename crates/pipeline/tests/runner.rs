@@ -1,0 +1,232 @@
+//! The sequence runner as a library: every output written and read back
+//! through its typed form, a run stopped early and resumed gives the same
+//! bytes as an uninterrupted one, and checkpoints round-trip bit for bit and
+//! refuse what they are not (other formats, truncation, other inputs).
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use std::path::{Path, PathBuf};
+
+use gsgtrack_eval::report::model_from_mesh;
+use gsgtrack_eval::synth::{Preset, SynthParams};
+use gsgtrack_pipeline::checkpoint::{CHECKPOINT_FILE, CHECKPOINT_MAGIC, Checkpoint, resumable};
+use gsgtrack_pipeline::flow::{asset, standing_still, synthesise, track_and_evaluate};
+use gsgtrack_pipeline::outputs::{RUN_JSON, RunReport};
+use gsgtrack_pipeline::{PriorChoice, RunOptions, track_sequence};
+use gsgtrack_track::TrackerConfig;
+
+fn tmpdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gsgtrack-pipeline-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Short schedules at a small working size; the CPU backend, whose reruns
+/// are byte-identical.
+fn config() -> TrackerConfig {
+    TrackerConfig::default()
+        .with_overrides(&[
+            "checkpoint_every=4",
+            "renderer=cpu",
+            "crop.size=[48, 48]",
+            "init.gaussians=600",
+            "init.iterations=40",
+            "tracking.iterations=10",
+            "mapping.iterations=12",
+            "mapping.insert_gaussians=150",
+        ])
+        .unwrap()
+}
+
+fn sequence(dir: &Path, frames: usize) -> (PathBuf, gsgtrack_eval::synth::mesh::Mesh) {
+    let seq = dir.join("seq");
+    let params = SynthParams {
+        width: 200,
+        height: 150,
+        focal: 192.0,
+        ..SynthParams::new(Preset::Ho3d, frames, 5)
+    };
+    let mesh = synthesise(&asset("006_mustard_bottle_textured.gltf"), params, &seq).unwrap();
+    (seq, mesh)
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    for sub in ["poses", "renders"] {
+        let mut names: Vec<_> = std::fs::read_dir(dir.join(sub))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        names.sort();
+        for p in names {
+            let name = p.strip_prefix(dir).unwrap().display().to_string();
+            out.push((name, std::fs::read(&p).unwrap()));
+        }
+    }
+    // Not results_bop.csv or run.json: they hold timings.
+    for f in ["model.ply", "points.ply", "trajectory_obj_from_cam.tum"] {
+        out.push((f.to_string(), std::fs::read(dir.join(f)).unwrap()));
+    }
+    out
+}
+
+#[test]
+fn a_stopped_and_resumed_run_writes_what_an_uninterrupted_one_does() {
+    let dir = tmpdir("resume");
+    let (seq, mesh) = sequence(&dir, 10);
+    let cfg = config();
+    let full = dir.join("full");
+    let model = model_from_mesh(&mesh, 5_000);
+    let x = track_and_evaluate(&cfg, &seq, &full, &RunOptions::default(), &model).unwrap();
+    assert_eq!(x.run.frames, 10);
+    assert!(
+        !full.join(CHECKPOINT_FILE).exists(),
+        "a finished run keeps no checkpoint"
+    );
+    let report = RunReport::read(&full.join(RUN_JSON)).unwrap();
+    assert_eq!(report.frames, 10);
+    assert_eq!(report.per_frame.len(), 10);
+    assert_eq!(report.resumed_at, 0);
+    assert_eq!(report.prior, "simulated");
+    assert_eq!(report.config, cfg);
+    assert_eq!(report.keyframes, x.run.keyframes);
+    assert_eq!(
+        report.keyframes,
+        report.per_frame.iter().filter(|r| r.keyframe).count()
+    );
+    // The tracker against the do-nothing peer, on a 10-frame sequence:
+    // both evaluated the same way; holding the first pose still loses.
+    let still = standing_still(&seq, &dir.join("still"), &model).unwrap();
+    assert!(
+        x.eval.summary.mean_rotation_error_deg < still.summary.mean_rotation_error_deg,
+        "tracked {} deg, still {} deg",
+        x.eval.summary.mean_rotation_error_deg,
+        still.summary.mean_rotation_error_deg
+    );
+
+    // Stopped after 6 frames: a checkpoint stays; resumed: the same bytes.
+    let split = dir.join("split");
+    let first = RunOptions {
+        limit: Some(6),
+        ..RunOptions::default()
+    };
+    assert_eq!(
+        track_sequence(&cfg, &seq, &split, &first).unwrap().frames,
+        6
+    );
+    let ck = split.join(CHECKPOINT_FILE);
+    assert!(ck.is_file());
+    let c = Checkpoint::read(&ck).unwrap();
+    assert_eq!(c.state.results.len(), 6);
+    assert!(c.matches(&cfg, &seq, &PriorChoice::Simulated));
+    assert!(resumable(&cfg, &seq, &split, &PriorChoice::Simulated));
+    let other = cfg.with_overrides(&["tracking.iterations=11"]).unwrap();
+    assert!(!resumable(&other, &seq, &split, &PriorChoice::Simulated));
+    assert!(!resumable(
+        &cfg,
+        &seq,
+        &split,
+        &PriorChoice::File("pairs".into())
+    ));
+    let cpu_or_gpu = cfg.with_overrides(&["renderer=auto"]).unwrap();
+    assert!(resumable(
+        &cpu_or_gpu,
+        &seq,
+        &split,
+        &PriorChoice::Simulated
+    ));
+    let rest = RunOptions {
+        resume: true,
+        ..RunOptions::default()
+    };
+    assert_eq!(
+        track_sequence(&cfg, &seq, &split, &rest).unwrap().frames,
+        10
+    );
+    assert!(!ck.exists());
+    assert_eq!(
+        RunReport::read(&split.join(RUN_JSON)).unwrap().resumed_at,
+        6
+    );
+    let (a, b) = (files(&full), files(&split));
+    assert_eq!(a.len(), b.len());
+    for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
+        assert_eq!(na, nb);
+        assert!(ba == bb, "{na} differs after resuming");
+    }
+    // A mismatched checkpoint is refused by name, not silently restarted.
+    track_sequence(&cfg, &seq, &split, &first).unwrap();
+    let e = track_sequence(&other, &seq, &split, &rest)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("another configuration") && e.contains(CHECKPOINT_FILE),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn checkpoints_round_trip_and_refuse_other_bytes() {
+    let dir = tmpdir("ckpt");
+    let (seq, _) = sequence(&dir, 5);
+    let cfg = config();
+    let out = dir.join("out");
+    let opts = RunOptions {
+        limit: Some(4),
+        ..RunOptions::default()
+    };
+    track_sequence(&cfg, &seq, &out, &opts).unwrap();
+    let path = out.join(CHECKPOINT_FILE);
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(&bytes[..8], CHECKPOINT_MAGIC);
+    let c = Checkpoint::from_bytes(&bytes, "ck").unwrap();
+    // Bit for bit: encoding the decoded checkpoint gives the same bytes.
+    assert_eq!(c.to_bytes().unwrap(), bytes);
+    assert_eq!(c.config, cfg);
+    assert_eq!(c.sequence, seq.display().to_string());
+    assert_eq!(c.state.results.len(), 4);
+    assert_eq!(c.state.tags.len(), c.state.model.len());
+    let err = |b: &[u8]| Checkpoint::from_bytes(b, "ck").unwrap_err().to_string();
+    let e = err(b"{\"format\": 1, \"config\": {}}");
+    assert!(e.contains("not a gsgtrack checkpoint"), "{e}");
+    let mut v3 = bytes.clone();
+    v3[8..12].copy_from_slice(&3u32.to_le_bytes());
+    let e = err(&v3);
+    assert!(
+        e.contains("format 3") && e.contains("reads format 2"),
+        "{e}"
+    );
+    let e = err(&bytes[..bytes.len() / 2]);
+    assert!(e.contains("truncated or corrupt"), "{e}");
+    let e = err(&bytes[..5]);
+    assert!(e.contains("not a gsgtrack checkpoint"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_sequences_are_refused_before_anything_is_written() {
+    let dir = tmpdir("bad");
+    let cfg = config();
+    let out = dir.join("out");
+    let e = track_sequence(&cfg, &dir.join("nowhere"), &out, &RunOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("nowhere"), "{e}");
+    assert!(!out.exists());
+    let (seq, _) = sequence(&dir, 3);
+    std::fs::remove_file(seq.join("depth/000001.png")).unwrap();
+    let e = track_sequence(&cfg, &seq, &out, &RunOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("000001.png is missing") && e.contains("--prior file:DIR"),
+        "{e}"
+    );
+    assert!(!out.exists());
+    assert!("file:pairs".parse::<PriorChoice>().unwrap() == PriorChoice::File("pairs".into()));
+    let e = "dust3r".parse::<PriorChoice>().unwrap_err().to_string();
+    assert!(e.contains("'simulated' or 'file:DIR'"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
