@@ -1,11 +1,12 @@
 //! The extension points used from outside the crate: a user-defined
 //! variable (a positive scale parameterised by its logarithm) and a
-//! user-defined factor (a range measurement between a pose and a point),
-//! checked by the shared Jacobian test and optimised.
+//! user-defined factor (a range measurement between a pose and a point,
+//! written as a `Residual` and wrapped with its keys and noise in a
+//! `NoiseModelFactor`), checked by the shared Jacobian test and optimised.
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_graph::factor::{Factor, FactorVars, Jacobians, Noise, PriorFactor};
+use gsgtrack_graph::factor::{FactorVars, Jacobians, NoiseModelFactor, PriorFactor, Residual};
 use gsgtrack_graph::optimizer::{LevenbergMarquardt, Optimizer};
 use gsgtrack_graph::testing::check_factor_jacobians;
 use gsgtrack_graph::{FactorGraph, GraphError, Key, NoiseModel, Values, Variable};
@@ -30,20 +31,12 @@ impl Variable for Scale {
 /// scale: `r = s |t - l| - measured`.
 #[derive(Debug)]
 struct ScaledRange {
-    keys: [Key; 3],
     measured: f64,
-    noise: Noise,
 }
 
-impl Factor for ScaledRange {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
+impl Residual for ScaledRange {
+    fn dim(&self) -> usize {
         1
-    }
-    fn noise(&self) -> &Noise {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -100,11 +93,16 @@ fn user_variable_and_factor_work_end_to_end() {
         let k = Key::symbol('l', j as u64);
         values.insert(k, l + Vector2::new(0.2, -0.1));
         for (i, p) in poses.iter().enumerate() {
-            graph.add(ScaledRange {
-                keys: [Key::symbol('x', i as u64), k, Key::symbol('s', 0)],
-                measured: truth_scale * (p.translation() - l).norm(),
-                noise: NoiseModel::isotropic(1, 0.01).unwrap().into(),
-            });
+            graph.add(
+                NoiseModelFactor::from_residual(
+                    [Key::symbol('x', i as u64), k, Key::symbol('s', 0)],
+                    ScaledRange {
+                        measured: truth_scale * (p.translation() - l).norm(),
+                    },
+                    NoiseModel::isotropic(1, 0.01).unwrap(),
+                )
+                .unwrap(),
+            );
         }
     }
     // Anchor one landmark fully and the scale weakly to make it observable.

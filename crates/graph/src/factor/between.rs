@@ -3,7 +3,7 @@
 use gsgtrack_lie::LieGroup;
 use nalgebra::SVector;
 
-use super::{Factor, FactorVars, Jacobians, Noise};
+use super::{FactorVars, Jacobians, Noise, NoiseModelFactor, Residual};
 use crate::variable::Variable;
 use crate::{GraphError, Key};
 
@@ -13,39 +13,31 @@ use crate::{GraphError, Key};
 /// Jacobians (right perturbations `x <- x exp(d)`):
 /// `dr/dx_j = Jr^-1(r)`, `dr/dx_i = -Jr^-1(r) Ad(x_j^-1 x_i)`.
 #[derive(Clone, Debug)]
-pub struct BetweenFactor<G, const N: usize> {
-    keys: [Key; 2],
+pub struct Between<G, const N: usize> {
     measured_inverse: G,
-    noise: Noise,
 }
+
+/// The factor of [`Between`]: keys `[x_i, x_j]`.
+pub type BetweenFactor<G, const N: usize> = NoiseModelFactor<Between<G, N>>;
 
 impl<G: LieGroup<N, Scalar = f64> + Variable, const N: usize> BetweenFactor<G, N> {
     /// A measurement `z` of `x_i^-1 x_j`; the noise dimension must be `N`.
     pub fn new(i: Key, j: Key, measured: G, noise: impl Into<Noise>) -> Result<Self, GraphError> {
-        let noise = noise.into();
-        super::check_noise_dim(&noise, N)?;
-        Ok(Self {
-            keys: [i, j],
+        let residual = Between {
             measured_inverse: measured.inverse(),
-            noise,
-        })
+        };
+        Self::from_residual([i, j], residual, noise)
     }
 
     /// The measurement `z`.
     pub fn measured(&self) -> G {
-        self.measured_inverse.inverse()
+        self.residual_fn().measured_inverse.inverse()
     }
 }
 
-impl<G: LieGroup<N, Scalar = f64> + Variable, const N: usize> Factor for BetweenFactor<G, N> {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
+impl<G: LieGroup<N, Scalar = f64> + Variable, const N: usize> Residual for Between<G, N> {
+    fn dim(&self) -> usize {
         N
-    }
-    fn noise(&self) -> &Noise {
-        &self.noise
     }
     fn evaluate(
         &self,

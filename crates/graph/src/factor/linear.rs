@@ -2,18 +2,19 @@
 
 use nalgebra::{SMatrix, SVector};
 
-use super::{Factor, FactorVars, Jacobians, Noise};
+use super::{FactorVars, Jacobians, Noise, NoiseModelFactor, Residual};
 use crate::{GraphError, Key};
 
 /// `r = sum_k A_k x_k - b` over `N`-vector variables (`SVector<f64, N>`),
 /// GTSAM's `JacobianFactor`. Jacobians: the constant `A_k`.
 #[derive(Clone, Debug)]
-pub struct LinearFactor<const N: usize> {
-    keys: Vec<Key>,
+pub struct Linear<const N: usize> {
     a: Vec<SMatrix<f64, N, N>>,
     b: SVector<f64, N>,
-    noise: Noise,
 }
+
+/// The factor of [`Linear`]: one key per term.
+pub type LinearFactor<const N: usize> = NoiseModelFactor<Linear<N>>;
 
 impl<const N: usize> LinearFactor<N> {
     /// `sum_k terms[k].1 * x[terms[k].0] - b`.
@@ -22,22 +23,14 @@ impl<const N: usize> LinearFactor<N> {
         b: SVector<f64, N>,
         noise: impl Into<Noise>,
     ) -> Result<Self, GraphError> {
-        let noise = noise.into();
-        super::check_noise_dim(&noise, N)?;
-        let (keys, a) = terms.into_iter().unzip();
-        Ok(Self { keys, a, b, noise })
+        let (keys, a): (Vec<Key>, _) = terms.into_iter().unzip();
+        Self::from_residual(keys, Linear { a, b }, noise)
     }
 }
 
-impl<const N: usize> Factor for LinearFactor<N> {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
+impl<const N: usize> Residual for Linear<N> {
+    fn dim(&self) -> usize {
         N
-    }
-    fn noise(&self) -> &Noise {
-        &self.noise
     }
     fn evaluate(
         &self,

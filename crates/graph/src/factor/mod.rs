@@ -5,7 +5,8 @@
 //! (`x_k <- retract(x_k, d)`, i.e. `x_k * exp(d)` for Lie groups), the
 //! solver's convention. The graph whitens with the factor's
 //! [`NoiseModel`] and applies its robust loss. Users add factor types by
-//! implementing [`Factor`]; [`crate::testing::check_factor_jacobians`]
+//! implementing [`Residual`] (wrapped in a [`NoiseModelFactor`]) or [`Factor`]
+//! itself; [`crate::testing::check_factor_jacobians`]
 //! checks their Jacobians against central differences.
 
 mod between;
@@ -18,10 +19,13 @@ use std::sync::Arc;
 
 use nalgebra::{DMatrixViewMut, SMatrix};
 
-pub use between::BetweenFactor;
-pub use linear::LinearFactor;
-pub use point::{PointTarget, PointToPointFactor, PointToTransformedPointFactor};
-pub use prior::PriorFactor;
+pub use between::{Between, BetweenFactor};
+pub use linear::{Linear, LinearFactor};
+pub use point::{
+    PointTarget, PointToPoint, PointToPointFactor, PointToTransformedPoint,
+    PointToTransformedPointFactor,
+};
+pub use prior::{Prior, PriorFactor};
 
 use crate::robust::RobustLoss;
 use crate::variable::{Variable, VariableSlot};
@@ -173,6 +177,79 @@ pub trait Factor: Debug + Send + Sync {
         residual: &mut [f64],
         jacobians: Option<&mut Jacobians<'_>>,
     ) -> Result<(), GraphError>;
+}
+
+/// A residual function `r(x)` of a few variables: its dimension and its
+/// unwhitened value, with the Jacobians with respect to right retractions
+/// of each variable when asked. It holds the measurement, not the keys or
+/// the noise: [`NoiseModelFactor`] adds those (factrs's `Residual` /
+/// GTSAM's `NoiseModelFactor` split), so a new factor type is only this.
+pub trait Residual: Debug + Send + Sync {
+    /// Dimension of the residual.
+    fn dim(&self) -> usize;
+
+    /// Writes `r(x)` into `residual` (length [`dim`](Self::dim)) and, if
+    /// asked, the Jacobians (right perturbations `x <- x exp(d)`), reading
+    /// the variables in the factor's key order.
+    fn evaluate(
+        &self,
+        vars: &FactorVars<'_>,
+        residual: &mut [f64],
+        jacobians: Option<&mut Jacobians<'_>>,
+    ) -> Result<(), GraphError>;
+}
+
+/// A factor made of its keys, a noise model (with an optional robust loss)
+/// and a [`Residual`]: every factor type of this crate is one
+/// (`BetweenFactor<G, N>` is `NoiseModelFactor<Between<G, N>>`, ...).
+#[derive(Clone, Debug)]
+pub struct NoiseModelFactor<R> {
+    keys: Vec<Key>,
+    noise: Noise,
+    residual: R,
+}
+
+impl<R: Residual> NoiseModelFactor<R> {
+    /// The factor `residual` over `keys` (in the order it reads them)
+    /// with `noise`, whose dimension must be the residual's.
+    pub fn from_residual(
+        keys: impl Into<Vec<Key>>,
+        residual: R,
+        noise: impl Into<Noise>,
+    ) -> Result<Self, GraphError> {
+        let noise = noise.into();
+        check_noise_dim(&noise, residual.dim())?;
+        Ok(Self {
+            keys: keys.into(),
+            noise,
+            residual,
+        })
+    }
+
+    /// The residual function.
+    pub fn residual_fn(&self) -> &R {
+        &self.residual
+    }
+}
+
+impl<R: Residual> Factor for NoiseModelFactor<R> {
+    fn keys(&self) -> &[Key] {
+        &self.keys
+    }
+    fn residual_dim(&self) -> usize {
+        self.residual.dim()
+    }
+    fn noise(&self) -> &Noise {
+        &self.noise
+    }
+    fn evaluate(
+        &self,
+        vars: &FactorVars<'_>,
+        residual: &mut [f64],
+        jacobians: Option<&mut Jacobians<'_>>,
+    ) -> Result<(), GraphError> {
+        self.residual.evaluate(vars, residual, jacobians)
+    }
 }
 
 /// Checks that a noise model has the residual's dimension.

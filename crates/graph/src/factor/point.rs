@@ -4,39 +4,28 @@
 use gsgtrack_lie::Action;
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
-use super::{Factor, FactorVars, Jacobians, Noise};
+use super::{FactorVars, Jacobians, Noise, NoiseModelFactor, Residual};
 use crate::variable::Variable;
 use crate::{GraphError, Key};
 
 /// `r = p_a - p_b` between two 3D point variables (`Vector3<f64>`).
 /// Jacobians: `I` and `-I`.
-#[derive(Clone, Debug)]
-pub struct PointToPointFactor {
-    keys: [Key; 2],
-    noise: Noise,
-}
+#[derive(Clone, Copy, Debug)]
+pub struct PointToPoint;
+
+/// The factor of [`PointToPoint`]: keys `[a, b]`.
+pub type PointToPointFactor = NoiseModelFactor<PointToPoint>;
 
 impl PointToPointFactor {
     /// A factor pulling the points `a` and `b` together.
     pub fn new(a: Key, b: Key, noise: impl Into<Noise>) -> Result<Self, GraphError> {
-        let noise = noise.into();
-        super::check_noise_dim(&noise, 3)?;
-        Ok(Self {
-            keys: [a, b],
-            noise,
-        })
+        Self::from_residual([a, b], PointToPoint, noise)
     }
 }
 
-impl Factor for PointToPointFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
+impl Residual for PointToPoint {
+    fn dim(&self) -> usize {
         3
-    }
-    fn noise(&self) -> &Noise {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -71,13 +60,15 @@ pub enum PointTarget {
 /// Jacobians: `dr/dT = -dact/d(right perturbation)` (e.g. SE(3):
 /// `-[R, -R [p]x]`), `dr/dtarget = I`.
 #[derive(Clone, Debug)]
-pub struct PointToTransformedPointFactor<G, const N: usize> {
-    keys: Vec<Key>,
+pub struct PointToTransformedPoint<G, const N: usize> {
     source: Vector3<f64>,
     target: Option<Vector3<f64>>,
-    noise: Noise,
     _group: std::marker::PhantomData<G>,
 }
+
+/// The factor of [`PointToTransformedPoint`]: keys `[T]` or `[T, target]`.
+pub type PointToTransformedPointFactor<G, const N: usize> =
+    NoiseModelFactor<PointToTransformedPoint<G, N>>;
 
 impl<G: Action<N, 3, Scalar = f64> + Variable, const N: usize> PointToTransformedPointFactor<G, N> {
     /// `target - transform * source`.
@@ -87,33 +78,24 @@ impl<G: Action<N, 3, Scalar = f64> + Variable, const N: usize> PointToTransforme
         target: PointTarget,
         noise: impl Into<Noise>,
     ) -> Result<Self, GraphError> {
-        let noise = noise.into();
-        super::check_noise_dim(&noise, 3)?;
         let (keys, target) = match target {
             PointTarget::Variable(k) => (vec![transform, k], None),
             PointTarget::Fixed(p) => (vec![transform], Some(p)),
         };
-        Ok(Self {
-            keys,
+        let residual = PointToTransformedPoint {
             source,
             target,
-            noise,
             _group: std::marker::PhantomData,
-        })
+        };
+        Self::from_residual(keys, residual, noise)
     }
 }
 
-impl<G: Action<N, 3, Scalar = f64> + Variable, const N: usize> Factor
-    for PointToTransformedPointFactor<G, N>
+impl<G: Action<N, 3, Scalar = f64> + Variable, const N: usize> Residual
+    for PointToTransformedPoint<G, N>
 {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
+    fn dim(&self) -> usize {
         3
-    }
-    fn noise(&self) -> &Noise {
-        &self.noise
     }
     fn evaluate(
         &self,

@@ -3,7 +3,7 @@
 use gsgtrack_lie::LieGroup;
 use nalgebra::SVector;
 
-use super::{Factor, FactorVars, Jacobians, Noise};
+use super::{FactorVars, Jacobians, Noise, NoiseModelFactor, Residual};
 use crate::variable::Variable;
 use crate::{GraphError, Key};
 
@@ -11,39 +11,28 @@ use crate::{GraphError, Key};
 /// exponential chart). Jacobian (right perturbation of `x`):
 /// `Jr^-1(r)`.
 #[derive(Clone, Debug)]
-pub struct PriorFactor<G, const N: usize> {
-    key: [Key; 1],
+pub struct Prior<G, const N: usize> {
     prior: G,
-    noise: Noise,
 }
+
+/// The factor of [`Prior`]: key `[x]`.
+pub type PriorFactor<G, const N: usize> = NoiseModelFactor<Prior<G, N>>;
 
 impl<G: LieGroup<N, Scalar = f64> + Variable, const N: usize> PriorFactor<G, N> {
     /// A prior on `key` at `prior`; the noise dimension must be `N`.
     pub fn new(key: Key, prior: G, noise: impl Into<Noise>) -> Result<Self, GraphError> {
-        let noise = noise.into();
-        super::check_noise_dim(&noise, N)?;
-        Ok(Self {
-            key: [key],
-            prior,
-            noise,
-        })
+        Self::from_residual([key], Prior { prior }, noise)
     }
 
     /// The prior value.
     pub fn prior(&self) -> &G {
-        &self.prior
+        &self.residual_fn().prior
     }
 }
 
-impl<G: LieGroup<N, Scalar = f64> + Variable, const N: usize> Factor for PriorFactor<G, N> {
-    fn keys(&self) -> &[Key] {
-        &self.key
-    }
-    fn residual_dim(&self) -> usize {
+impl<G: LieGroup<N, Scalar = f64> + Variable, const N: usize> Residual for Prior<G, N> {
+    fn dim(&self) -> usize {
         N
-    }
-    fn noise(&self) -> &Noise {
-        &self.noise
     }
     fn evaluate(
         &self,

@@ -34,7 +34,7 @@ use nalgebra::{SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::{StructureError, StructureGraph};
-use crate::factor::{Factor, FactorVars, Jacobians, Noise};
+use crate::factor::{FactorVars, Jacobians, Noise, NoiseModelFactor, Residual};
 use crate::linear::{SchurComplement, SparseCholesky};
 use crate::optimizer::{GaussNewton, NonlinearParams, Optimizer, Termination};
 use crate::robust::Huber;
@@ -142,13 +142,14 @@ pub struct GeometricReport {
 /// Jacobians under right perturbations: `c R [I, -[q]x]` for the pose with
 /// `q = d ray`, `c R ray` for the depth, `-c dS x/dS` for the Sim(3).
 #[derive(Clone, Debug)]
-pub struct PixelFactor {
-    keys: [Key; 3],
+pub struct Pixel {
     ray: Vector3<f64>,
     target: Vector3<f64>,
     weight: f64,
-    noise: Noise,
 }
+
+/// The factor of [`Pixel`]: keys `[pose, depth, edge]`.
+pub type PixelFactor = NoiseModelFactor<Pixel>;
 
 impl PixelFactor {
     /// The factor on `[pose, depth, edge]` keys for a pixel with ray
@@ -160,26 +161,21 @@ impl PixelFactor {
         weight: f64,
         noise: Noise,
     ) -> Result<Self, GraphError> {
-        crate::factor::check_noise_dim(&noise, 3)?;
-        Ok(Self {
+        Self::from_residual(
             keys,
-            ray,
-            target,
-            weight,
+            Pixel {
+                ray,
+                target,
+                weight,
+            },
             noise,
-        })
+        )
     }
 }
 
-impl Factor for PixelFactor {
-    fn keys(&self) -> &[Key] {
-        &self.keys
-    }
-    fn residual_dim(&self) -> usize {
+impl Residual for Pixel {
+    fn dim(&self) -> usize {
         3
-    }
-    fn noise(&self) -> &Noise {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -205,23 +201,15 @@ impl Factor for PixelFactor {
     }
 }
 
-/// `r = (d - d0) / sigma` on a depth.
+/// `r = d - d0` on a depth (whitened by its noise).
 #[derive(Clone, Debug)]
 struct DepthPrior {
-    key: [Key; 1],
     depth: f64,
-    noise: Noise,
 }
 
-impl Factor for DepthPrior {
-    fn keys(&self) -> &[Key] {
-        &self.key
-    }
-    fn residual_dim(&self) -> usize {
+impl Residual for DepthPrior {
+    fn dim(&self) -> usize {
         1
-    }
-    fn noise(&self) -> &Noise {
-        &self.noise
     }
     fn evaluate(
         &self,
@@ -362,13 +350,16 @@ pub fn optimize_current(
                     depth_vars.push((slot, i, d0));
                 }
                 let p = points[i];
-                fg.add(PixelFactor {
-                    keys: [pose_key(slot), dk, edge_key(eslot)],
-                    ray: n.intrinsics.unproject_pixel(i, n.width, 1.0),
-                    target: Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])),
-                    weight: f64::from(c),
-                    noise: huber_noise.clone(),
-                });
+                fg.add(
+                    PixelFactor::new(
+                        [pose_key(slot), dk, edge_key(eslot)],
+                        n.intrinsics.unproject_pixel(i, n.width, 1.0),
+                        Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])),
+                        f64::from(c),
+                        huber_noise.clone(),
+                    )
+                    .map_err(|e| StructureError::Invalid(e.to_string()))?,
+                );
                 residuals += 1;
             }
         }
@@ -389,11 +380,14 @@ pub fn optimize_current(
             let sigma = rel * d0;
             let noise = NoiseModel::isotropic(1, sigma)
                 .map_err(|e| StructureError::Invalid(e.to_string()))?;
-            fg.add(DepthPrior {
-                key: [depth_key(slot, i)],
-                depth: d0,
-                noise: noise.into(),
-            });
+            fg.add(
+                NoiseModelFactor::from_residual(
+                    [depth_key(slot, i)],
+                    DepthPrior { depth: d0 },
+                    noise,
+                )
+                .map_err(|e| StructureError::Invalid(e.to_string()))?,
+            );
         }
     }
     let nl = NonlinearParams {
