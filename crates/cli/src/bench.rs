@@ -140,13 +140,13 @@ fn time_backend(
     let mut tf = Vec::new();
     let mut tb = Vec::new();
     let mut out = r.render(model, cam, &settings)?;
-    r.backward(model, cam, &settings, &grads)?;
+    r.backward(&out.tape, model, &grads)?;
     for _ in 0..repeat.max(1) {
         let t0 = Instant::now();
         out = r.render(model, cam, &settings)?;
         tf.push(t0.elapsed().as_secs_f64() * 1e3);
         let t0 = Instant::now();
-        r.backward(model, cam, &settings, &grads)?;
+        r.backward(&out.tape, model, &grads)?;
         tb.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     Ok(Timing {

@@ -1,6 +1,6 @@
 //! Choosing a rasterizer at run time: `renderer = "cpu" | "wgpu" | "auto"`.
 
-use crate::renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};
+use crate::renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer, Tape};
 use crate::{Camera, CpuRenderer, GaussianModel, SplatError};
 
 /// Which rasterizer to use.
@@ -103,12 +103,11 @@ impl<R: Renderer + ?Sized> Renderer for Box<R> {
 
     fn backward(
         &mut self,
+        tape: &Tape,
         model: &GaussianModel,
-        camera: &Camera,
-        settings: &RenderSettings,
         grads: &OutputGrads<'_>,
     ) -> Result<Gradients, SplatError> {
-        (**self).backward(model, camera, settings, grads)
+        (**self).backward(tape, model, grads)
     }
 }
 

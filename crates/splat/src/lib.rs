@@ -42,4 +42,4 @@ pub use error::SplatError;
 #[cfg(feature = "wgpu")]
 pub use gpu::{Schedule, WgpuRenderer};
 pub use model::{GaussianModel, logit, sh_coeffs, sigmoid};
-pub use renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};
+pub use renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer, Tape};

@@ -39,6 +39,57 @@ pub struct RenderOutput {
     /// Screen radius of each Gaussian in pixels (the larger axis of its
     /// 3-sigma box; 0 if culled), for density control.
     pub radii: Vec<f32>,
+    /// The handle `backward` differentiates this render by.
+    pub tape: Tape,
+}
+
+/// A handle on one render: [`Renderer::backward`] differentiates exactly
+/// the render whose output carries it. The backend keeps that render's
+/// intermediate data (projected splats, tile lists, transmittance, on the
+/// device for wgpu) until its next render, so a tape of an earlier render,
+/// or of another renderer, is refused rather than silently differentiating
+/// the wrong images.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Tape {
+    renderer: u64,
+    render: u64,
+}
+
+impl Tape {
+    /// The tape of no render (outputs made by hand, e.g. for density
+    /// control in tests); every `backward` refuses it.
+    pub fn detached() -> Self {
+        Self::default()
+    }
+}
+
+/// The tapes one renderer hands out: its own id (unique in the process)
+/// and a count of its renders.
+#[derive(Debug)]
+pub(crate) struct Tapes {
+    id: u64,
+    renders: u64,
+}
+
+impl Default for Tapes {
+    fn default() -> Self {
+        static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+        Self {
+            id: NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+            renders: 0,
+        }
+    }
+}
+
+impl Tapes {
+    /// The tape of a new render.
+    pub(crate) fn next(&mut self) -> Tape {
+        self.renders += 1;
+        Tape {
+            renderer: self.id,
+            render: self.renders,
+        }
+    }
 }
 
 /// Gradients of a scalar loss with respect to the rendered images (any may
@@ -122,34 +173,48 @@ pub trait Renderer {
     ) -> Result<RenderOutput, SplatError>;
 
     /// Gradients of a loss, given its gradients with respect to the images
-    /// of the last `render`, which must have been of this model and camera.
+    /// of the render that returned `tape` (its camera and settings are the
+    /// render's; `model` must be the model it rendered). Only the newest
+    /// render of this renderer can be differentiated: an older tape is an
+    /// error.
     fn backward(
         &mut self,
+        tape: &Tape,
         model: &GaussianModel,
-        camera: &Camera,
-        settings: &RenderSettings,
         grads: &OutputGrads<'_>,
     ) -> Result<Gradients, SplatError>;
 }
 
 /// The checks every backend's `backward` makes: that there was a render
-/// (`state`), that it was of this model size, camera and settings (`key`
-/// reads them from the state), and that each image gradient has the
-/// image's size. Returns the state.
+/// (`state`), that `tape` is its tape (`key` reads the tape, the model size
+/// and the camera from the state), that it was of this model's size, and
+/// that each image gradient has the image's size. Returns the state.
 pub(crate) fn check_backward<'a, S>(
     state: Option<&'a S>,
-    key: impl Fn(&S) -> (usize, &Camera, &RenderSettings),
+    key: impl Fn(&S) -> (Tape, usize, &Camera),
+    tape: &Tape,
     model: &GaussianModel,
-    camera: &Camera,
-    settings: &RenderSettings,
     grads: &OutputGrads<'_>,
 ) -> Result<&'a S, SplatError> {
     let st = state.ok_or_else(|| SplatError::NoForward("no render has been done".into()))?;
-    let (n, cam, set) = key(st);
-    if n != model.len() || cam != camera || set != settings {
-        return Err(SplatError::NoForward(
-            "the last render was of another model size, camera or settings".into(),
-        ));
+    let (last, n, camera) = key(st);
+    if *tape != last {
+        return Err(SplatError::NoForward(if *tape == Tape::detached() {
+            "the tape belongs to no render".into()
+        } else if tape.renderer != last.renderer {
+            "the tape is of another renderer's render".into()
+        } else {
+            format!(
+                "the tape is of render {}, this renderer has rendered {} since; only the newest render can be differentiated",
+                tape.render, last.render
+            )
+        }));
+    }
+    if n != model.len() {
+        return Err(SplatError::NoForward(format!(
+            "the render was of {n} Gaussians, the model has {}",
+            model.len()
+        )));
     }
     let np = camera.pixels();
     for (name, v, len) in [

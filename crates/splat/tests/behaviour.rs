@@ -9,7 +9,7 @@ use gsgtrack_splat::loss::{self, SilhouetteMaps, SsimWindow};
 use gsgtrack_splat::rng::Rng;
 use gsgtrack_splat::{
     Adam, Camera, CpuRenderer, GaussianModel, Intrinsics, LearningRates, OutputGrads,
-    RenderSettings, Renderer,
+    RenderSettings, Renderer, Tape,
 };
 use nalgebra::{Vector3, Vector6};
 
@@ -103,9 +103,8 @@ fn fitting_reaches_psnr_30() {
         let g: Vec<f32> = g1.iter().zip(&g2).map(|(a, b)| 0.8 * a + 0.2 * b).collect();
         let grads = r
             .backward(
+                &out.tape,
                 &model,
-                &cam,
-                &settings,
                 &OutputGrads {
                     rgb: Some(&g),
                     ..Default::default()
@@ -189,9 +188,8 @@ fn pose_tracking_recovers_a_perturbed_pose() {
         let g_alpha: Vec<f32> = g_sil.iter().map(|g| 0.05 * g).collect();
         let g = r
             .backward(
+                &out.tape,
                 &model,
-                &cam,
-                &settings,
                 &OutputGrads {
                     rgb: Some(&g_rgb),
                     alpha: Some(&g_alpha),
@@ -243,5 +241,67 @@ fn pose_tracking_recovers_a_perturbed_pose() {
         "recovered to {rot:.3} deg, {:.2} mm (centre off by {:.2} mm)",
         trans * 1e3,
         c.norm() * 1e3
+    );
+}
+
+#[test]
+fn backward_differentiates_only_the_render_its_tape_names() {
+    let k = Intrinsics {
+        fx: 60.0,
+        fy: 60.0,
+        cx: 24.0,
+        cy: 24.0,
+    };
+    let near = Camera::new(
+        k,
+        48,
+        48,
+        SE3::from_translation(Vector3::new(0.0, 0.0, 1.0)),
+    )
+    .unwrap();
+    let far = Camera::new(
+        k,
+        48,
+        48,
+        SE3::from_translation(Vector3::new(0.0, 0.0, 1.5)),
+    )
+    .unwrap();
+    let model = random_model(40, 2, false);
+    let s = RenderSettings::default();
+    let ones = vec![1.0; 48 * 48];
+    let grads = OutputGrads {
+        alpha: Some(&ones),
+        ..Default::default()
+    };
+    let mut r = CpuRenderer::new();
+    let e = r.backward(&Tape::detached(), &model, &grads).unwrap_err();
+    assert!(e.to_string().contains("no render"), "{e}");
+    let a = r.render(&model, &near, &s).unwrap();
+    let g_near = r.backward(&a.tape, &model, &grads).unwrap();
+    let b = r.render(&model, &far, &s).unwrap();
+    // The older render's tape is refused, not silently applied to the newer.
+    let e = r.backward(&a.tape, &model, &grads).unwrap_err();
+    assert!(e.to_string().contains("only the newest render"), "{e}");
+    let g_far = r.backward(&b.tape, &model, &grads).unwrap();
+    assert_ne!(g_near.opacities, g_far.opacities);
+    // Rendering `near` again reproduces its gradients under the new tape.
+    let c = r.render(&model, &near, &s).unwrap();
+    assert_ne!(c.tape, a.tape);
+    assert_eq!(
+        r.backward(&c.tape, &model, &grads).unwrap().opacities,
+        g_near.opacities
+    );
+    // Another renderer's tape, a detached one, another model size.
+    let mut other = CpuRenderer::new();
+    let d = other.render(&model, &near, &s).unwrap();
+    let e = r.backward(&d.tape, &model, &grads).unwrap_err();
+    assert!(e.to_string().contains("another renderer"), "{e}");
+    let e = r.backward(&Tape::detached(), &model, &grads).unwrap_err();
+    assert!(e.to_string().contains("belongs to no render"), "{e}");
+    let smaller = random_model(39, 2, false);
+    let e = r.backward(&c.tape, &smaller, &grads).unwrap_err();
+    assert!(
+        e.to_string().contains("40 Gaussians, the model has 39"),
+        "{e}"
     );
 }

@@ -111,12 +111,11 @@ fn pose_gradient_matches_finite_differences() {
         weights(np, 1).iter().map(|v| v * 0.3).collect::<Vec<f32>>(),
     );
     let mut r = CpuRenderer::new();
-    r.render(&m, &cam, &s).unwrap();
+    let out = r.render(&m, &cam, &s).unwrap();
     let g = r
         .backward(
+            &out.tape,
             &m,
-            &cam,
-            &s,
             &OutputGrads {
                 rgb: Some(&w.0),
                 alpha: Some(&w.1),
@@ -155,12 +154,11 @@ fn parameter_gradients_with_sh_match_finite_differences() {
     let np = cam.pixels();
     let w = (weights(np, 3), weights(np, 1), weights(np, 1));
     let mut r = CpuRenderer::new();
-    r.render(&m, &cam, &s).unwrap();
+    let out = r.render(&m, &cam, &s).unwrap();
     let g = r
         .backward(
+            &out.tape,
             &m,
-            &cam,
-            &s,
             &OutputGrads {
                 rgb: Some(&w.0),
                 alpha: Some(&w.1),

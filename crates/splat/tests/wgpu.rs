@@ -17,7 +17,7 @@ use gsgtrack_lie::{LieGroup, SE3};
 use gsgtrack_splat::rng::Rng;
 use gsgtrack_splat::{
     Camera, CpuRenderer, GaussianModel, Intrinsics, OutputGrads, RenderSettings, Renderer,
-    Schedule, WgpuRenderer,
+    Schedule, Tape, WgpuRenderer,
 };
 use nalgebra::Vector6;
 
@@ -173,8 +173,8 @@ fn matches_the_cpu_backend_on_10k_gaussians() {
             alpha: Some(&va),
             depth: Some(&vd),
         };
-        let gc = cpu.backward(&model, &cam, &settings, &grads).unwrap();
-        let gg = gpu.backward(&model, &cam, &settings, &grads).unwrap();
+        let gc = cpu.backward(&c.tape, &model, &grads).unwrap();
+        let gg = gpu.backward(&g.tape, &model, &grads).unwrap();
         let flat3 = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<_>>();
         let flat4 = |v: &[[f32; 4]]| v.iter().flatten().copied().collect::<Vec<_>>();
         let pose = |p: [f64; 6]| p.map(|v| v as f32).to_vec();
@@ -232,8 +232,8 @@ fn repeated_and_resized_renders_reuse_buffers_correctly() {
             alpha: Some(&ones),
             ..Default::default()
         };
-        let gc = cpu.backward(&model, &cam, &settings, &grads).unwrap();
-        let gg = gpu.backward(&model, &cam, &settings, &grads).unwrap();
+        let gc = cpu.backward(&c.tape, &model, &grads).unwrap();
+        let gg = gpu.backward(&g.tape, &model, &grads).unwrap();
         assert_eq!(gg.opacities.len(), n);
         if n > 0 {
             let e = rel_l2(&gg.opacities, &gc.opacities);
@@ -248,16 +248,15 @@ fn backward_without_a_matching_render_is_refused() {
     let (model, cam) = scene(10, 0, 1);
     let settings = RenderSettings::default();
     let e = gpu
-        .backward(&model, &cam, &settings, &OutputGrads::default())
+        .backward(&Tape::detached(), &model, &OutputGrads::default())
         .unwrap_err();
     assert!(e.to_string().contains("no render"), "{e}");
-    gpu.render(&model, &cam, &settings).unwrap();
+    let first = gpu.render(&model, &cam, &settings).unwrap();
     let short = vec![0.0; 5];
     let e = gpu
         .backward(
+            &first.tape,
             &model,
-            &cam,
-            &settings,
             &OutputGrads {
                 rgb: Some(&short),
                 ..Default::default()
@@ -265,5 +264,26 @@ fn backward_without_a_matching_render_is_refused() {
         )
         .unwrap_err();
     assert!(e.to_string().contains("rgb gradient has 5 values"), "{e}");
+    // Only the newest render: an older tape, or another renderer's, is
+    // refused by name.
+    let second = gpu.render(&model, &cam, &settings).unwrap();
+    let e = gpu
+        .backward(&first.tape, &model, &OutputGrads::default())
+        .unwrap_err();
+    assert!(e.to_string().contains("only the newest render"), "{e}");
+    assert!(
+        gpu.backward(&second.tape, &model, &OutputGrads::default())
+            .is_ok()
+    );
+    let mut cpu = CpuRenderer::new();
+    let e = cpu
+        .backward(&second.tape, &model, &OutputGrads::default())
+        .unwrap_err();
+    assert!(e.to_string().contains("no render"), "{e}");
+    let other = cpu.render(&model, &cam, &settings).unwrap();
+    let e = gpu
+        .backward(&other.tape, &model, &OutputGrads::default())
+        .unwrap_err();
+    assert!(e.to_string().contains("another renderer"), "{e}");
     assert!(gpu.name().starts_with("wgpu ("), "{}", gpu.name());
 }

@@ -115,9 +115,8 @@ pub fn refine<R: Renderer>(
             None
         };
         let grads = r.backward(
+            &out.tape,
             map.model(),
-            &cam,
-            &settings,
             &OutputGrads {
                 rgb: Some(&g_rgb),
                 alpha: None,

@@ -183,9 +183,8 @@ pub fn track_pose<R: Renderer>(
             None => None,
         };
         let grads = r.backward(
+            &out.tape,
             model,
-            &cam,
-            &settings,
             &OutputGrads {
                 rgb: Some(&g_rgb),
                 alpha: g_alpha.as_deref(),

@@ -11,7 +11,9 @@ pub(crate) use project::CamParams;
 use project::{RasterGrad, Splat, project, project_backward};
 use raster::{Binning, Forward, bin};
 
-use crate::renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};
+use crate::renderer::{
+    Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer, Tape, Tapes,
+};
 use crate::{Camera, GaussianModel, SplatError};
 
 /// The reference rasterizer, exact to gsplat's rules and the oracles.
@@ -23,9 +25,11 @@ use crate::{Camera, GaussianModel, SplatError};
 #[derive(Default)]
 pub struct CpuRenderer {
     state: Option<State>,
+    tapes: Tapes,
 }
 
 struct State {
+    tape: Tape,
     n: usize,
     camera: Camera,
     settings: RenderSettings,
@@ -91,8 +95,10 @@ impl Renderer for CpuRenderer {
             depth: std::mem::take(&mut fwd.depth),
             visible: splats.len(),
             radii,
+            tape: self.tapes.next(),
         };
         self.state = Some(State {
+            tape: out.tape,
             n: model.len(),
             camera: *camera,
             settings: *settings,
@@ -107,19 +113,18 @@ impl Renderer for CpuRenderer {
 
     fn backward(
         &mut self,
+        tape: &Tape,
         model: &GaussianModel,
-        camera: &Camera,
-        settings: &RenderSettings,
         grads: &OutputGrads<'_>,
     ) -> Result<Gradients, SplatError> {
         let st = crate::renderer::check_backward(
             self.state.as_ref(),
-            |st| (st.n, &st.camera, &st.settings),
+            |st| (st.tape, st.n, &st.camera),
+            tape,
             model,
-            camera,
-            settings,
             grads,
         )?;
+        let (camera, settings) = (&st.camera, &st.settings);
         let raster = raster::backward(
             &st.splats,
             &st.bins,

@@ -34,7 +34,9 @@ use wgpu::util::DeviceExt;
 
 use resources::{Buffers, Pipelines};
 
-use crate::renderer::{Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer};
+use crate::renderer::{
+    Gradients, OutputGrads, RenderOutput, RenderSettings, Renderer, Tape, Tapes,
+};
 use crate::{Camera, GaussianModel, SplatError};
 
 /// Words of the uniform block (`struct U` in `common.wgsl`).
@@ -84,9 +86,9 @@ pub enum Schedule {
 
 /// What `backward` needs from the last `render`.
 struct State {
+    tape: Tape,
     n: usize,
     camera: Camera,
-    settings: RenderSettings,
     visible: u32,
     uniform: [u32; UWORDS],
     /// The last render's buffers that `backward` reads: the model, the
@@ -118,6 +120,7 @@ pub struct WgpuRenderer {
     pipes: Pipelines,
     bufs: Buffers,
     state: Option<State>,
+    tapes: Tapes,
     schedule: Schedule,
 }
 
@@ -153,6 +156,7 @@ impl WgpuRenderer {
             pipes,
             bufs: Buffers::default(),
             state: None,
+            tapes: Tapes::default(),
             schedule,
         })
     }
@@ -390,12 +394,13 @@ impl Renderer for WgpuRenderer {
             depth: img[4 * np..5 * np].to_vec(),
             visible: visible as usize,
             radii: bytemuck::cast_slice(&back[1]).to_vec(),
+            tape: self.tapes.next(),
         };
         u[U_N] = n;
         self.state = Some(State {
+            tape: out.tape,
             n: model.len(),
             camera: *camera,
-            settings: *settings,
             visible,
             uniform: u,
             params: params_buf,
@@ -412,19 +417,18 @@ impl Renderer for WgpuRenderer {
 
     fn backward(
         &mut self,
+        tape: &Tape,
         model: &GaussianModel,
-        camera: &Camera,
-        settings: &RenderSettings,
         grads: &OutputGrads<'_>,
     ) -> Result<Gradients, SplatError> {
         let st = crate::renderer::check_backward(
             self.state.as_ref(),
-            |st| (st.n, &st.camera, &st.settings),
+            |st| (st.tape, st.n, &st.camera),
+            tape,
             model,
-            camera,
-            settings,
             grads,
         )?;
+        let camera = st.camera;
         let np = camera.pixels();
         let mut vgrad = vec![0f32; 5 * np];
         if let Some(v) = grads.rgb {

@@ -142,9 +142,8 @@ pub fn check_oracle(r: &mut dyn Renderer, text: &str, origin: &str) -> Result<St
     let (wr, wa, wd) = (flat32(&w["rgb"]), flat32(&w["alpha"]), flat32(&w["depth"]));
     let g = r
         .backward(
+            &out.tape,
             &s.model,
-            &s.camera,
-            &s.settings,
             &OutputGrads {
                 rgb: Some(&wr),
                 alpha: Some(&wa),
