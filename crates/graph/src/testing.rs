@@ -118,7 +118,7 @@ pub mod scene {
     use gsgtrack_lie::{Action, LieGroup, SE3, SO3, Sim3};
     use nalgebra::{Matrix3, Vector3};
 
-    use crate::structure::{Edge, Node, Pinhole};
+    use crate::structure::{Edge, Node, Pinhole, Pointmaps};
 
     /// An ellipsoid `x^2/a^2 + y^2/b^2 + z^2/c^2 = 1` centred at the object
     /// origin.
@@ -265,10 +265,12 @@ pub mod scene {
         )
         .unwrap_or_else(|_| Sim3::identity());
         Edge {
-            points_u,
-            points_v,
-            confidence_u,
-            confidence_v,
+            maps: Pointmaps {
+                points_u,
+                points_v,
+                confidence_u,
+                confidence_v,
+            },
             world_from_edge,
         }
     }

@@ -61,7 +61,7 @@ fn graph_operations_and_snapshot() {
 
     // A mis-sized edge is refused with the sizes in the message.
     let mut bad = g.edge(0, 3).unwrap().clone();
-    bad.points_v.pop();
+    bad.maps.points_v.pop();
     let err = g.add_edge(0, 3, bad).unwrap_err().to_string();
     assert!(
         err.contains("points_v has 12287 entries, the node 12288 pixels"),

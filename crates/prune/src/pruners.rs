@@ -36,8 +36,8 @@ pub fn edge_confidence(g: &StructureGraph, u: usize, v: usize) -> Result<(f64, f
             .sum::<f64>()
     };
     let (su, sv) = (
-        sum(&e.confidence_u, &nu.mask),
-        sum(&e.confidence_v, &nv.mask),
+        sum(&e.maps.confidence_u, &nu.mask),
+        sum(&e.maps.confidence_v, &nv.mask),
     );
     let (wu, wv) = (nu.mask.len() as f64, nv.mask.len() as f64);
     Ok((su * sv / (wu * wv).sqrt(), (su / wu) * (sv / wv)))
@@ -149,9 +149,9 @@ impl Pruner for ChamferPruner {
             .ok_or_else(|| PruneError::Invalid(format!("no edge {} -> {}", ctx.u, ctx.v)))?;
         let n = node(g, reference)?;
         let (points, conf) = if reference == ctx.u {
-            (&e.points_u, &e.confidence_u)
+            (&e.maps.points_u, &e.maps.confidence_u)
         } else {
-            (&e.points_v, &e.confidence_v)
+            (&e.maps.points_v, &e.maps.confidence_v)
         };
         let fail = |reason: String| Verdict {
             pruner: "chamfer".into(),
@@ -247,9 +247,9 @@ impl Pruner for PoseConsistencyPruner {
             .ok_or_else(|| PruneError::Invalid(format!("no edge {} -> {}", ctx.u, ctx.v)))?;
         let (nt, nr) = (node(g, target)?, node(g, reference)?);
         let (points, conf) = if target == ctx.u {
-            (&e.points_u, &e.confidence_u)
+            (&e.maps.points_u, &e.maps.confidence_u)
         } else {
-            (&e.points_v, &e.confidence_v)
+            (&e.maps.points_v, &e.maps.confidence_v)
         };
         let fail = |reason: String| Verdict {
             pruner: "pose_consistency".into(),

@@ -102,7 +102,7 @@ fn garbage_edge() -> Edge {
     for i in 0..r.mask.len() {
         if r.mask[i] && i % W < mid {
             let f = 1.0 + 0.3 * (rng.uniform() - 0.5);
-            e.points_u[i] = e.points_u[i].map(|x| x * f as f32);
+            e.maps.points_u[i] = e.maps.points_u[i].map(|x| x * f as f32);
         }
     }
     e
@@ -110,7 +110,12 @@ fn garbage_edge() -> Edge {
 
 fn low_confidence_edge() -> Edge {
     let mut e = good_edge();
-    for c in e.confidence_u.iter_mut().chain(e.confidence_v.iter_mut()) {
+    for c in e
+        .maps
+        .confidence_u
+        .iter_mut()
+        .chain(e.maps.confidence_v.iter_mut())
+    {
         *c = c.min(1.5);
     }
     e

@@ -123,10 +123,7 @@ pub fn add_keyframe(
         };
         let pred = infer_timed(prior, &kf.view, view, prior_seconds)?;
         let edge = Edge {
-            points_u: pred.points_u,
-            points_v: pred.points_v,
-            confidence_u: pred.confidence_u,
-            confidence_v: pred.confidence_v,
+            maps: pred,
             world_from_edge: Sim3::identity(),
         };
         graph.add_edge(f, view.frame, edge)?;
@@ -167,9 +164,9 @@ pub fn add_keyframe(
             for (u, v) in graph.edges_of(view.frame) {
                 if let Some(e) = graph.edge(u, v) {
                     let c = if v == view.frame {
-                        &e.confidence_v
+                        &e.maps.confidence_v
                     } else {
-                        &e.confidence_u
+                        &e.maps.confidence_u
                     };
                     for (dst, src) in out.confidence.iter_mut().zip(c) {
                         *dst = dst.max(*src);

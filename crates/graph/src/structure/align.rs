@@ -27,8 +27,8 @@ pub fn align_edge(
         .ok_or_else(|| StructureError::Invalid(format!("no edge {u} -> {v}")))?;
     let (mut src, mut dst, mut w) = (Vec::new(), Vec::new(), Vec::new());
     for (f, points, conf) in [
-        (u, &e.points_u, &e.confidence_u),
-        (v, &e.points_v, &e.confidence_v),
+        (u, &e.maps.points_u, &e.maps.confidence_u),
+        (v, &e.maps.points_v, &e.maps.confidence_v),
     ] {
         if Some(f) == exclude {
             continue;
@@ -96,8 +96,8 @@ pub fn align_edge_to_source(
     let scale = source_frame_scale(
         &n.mask,
         &n.depth,
-        &e.points_u,
-        &e.confidence_u,
+        &e.maps.points_u,
+        &e.maps.confidence_u,
         min_confidence,
     )
     .map_err(|count| {

@@ -111,18 +111,28 @@ impl Node {
     }
 }
 
+/// A pair's pointmaps: one point per pixel of each view, both in the
+/// pair's frame (view `u`'s camera up to scale), with confidences
+/// (DUSt3R-style, >= 1). What a pair prior predicts
+/// (`gsgtrack_track::prior::PairPrediction` is this type) and what a
+/// structure-graph [`Edge`] holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pointmaps {
+    /// Points of view `u`'s pixels.
+    pub points_u: Vec<[f32; 3]>,
+    /// Points of view `v`'s pixels, in `u`'s frame.
+    pub points_v: Vec<[f32; 3]>,
+    /// Confidence per pixel of `u`.
+    pub confidence_u: Vec<f32>,
+    /// Confidence per pixel of `v`.
+    pub confidence_v: Vec<f32>,
+}
+
 /// The pair prior's prediction for two nodes, placed in the world.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Edge {
-    /// Pointmap of the source node `u`, in the edge frame (one point per
-    /// pixel of `u`).
-    pub points_u: Vec<[f32; 3]>,
-    /// Pointmap of the target node `v`, in the edge frame.
-    pub points_v: Vec<[f32; 3]>,
-    /// Confidence of each point of `points_u` (DUSt3R-style, >= 1).
-    pub confidence_u: Vec<f32>,
-    /// Confidence of each point of `points_v`.
-    pub confidence_v: Vec<f32>,
+    /// The pointmaps, in the edge frame.
+    pub maps: Pointmaps,
     /// The edge frame in the world (object) frame.
     pub world_from_edge: Sim3<f64>,
 }
@@ -241,10 +251,10 @@ impl StructureGraph {
         }
         let (nu, nv) = (&self.graph[iu], &self.graph[iv]);
         for (name, len, n) in [
-            ("points_u", edge.points_u.len(), nu.mask.len()),
-            ("confidence_u", edge.confidence_u.len(), nu.mask.len()),
-            ("points_v", edge.points_v.len(), nv.mask.len()),
-            ("confidence_v", edge.confidence_v.len(), nv.mask.len()),
+            ("points_u", edge.maps.points_u.len(), nu.mask.len()),
+            ("confidence_u", edge.maps.confidence_u.len(), nu.mask.len()),
+            ("points_v", edge.maps.points_v.len(), nv.mask.len()),
+            ("confidence_v", edge.maps.confidence_v.len(), nv.mask.len()),
         ] {
             if len != n {
                 return Err(StructureError::Size(format!(
@@ -253,9 +263,10 @@ impl StructureGraph {
             }
         }
         if !edge
+            .maps
             .points_u
             .iter()
-            .chain(&edge.points_v)
+            .chain(&edge.maps.points_v)
             .flatten()
             .all(|x| x.is_finite())
             || !gsgtrack_lie::LieGroup::is_finite(&edge.world_from_edge)

@@ -334,8 +334,8 @@ pub fn optimize_current(
             }
         }
         for (f, points, conf) in [
-            (u, &e.points_u, &e.confidence_u),
-            (v, &e.points_v, &e.confidence_v),
+            (u, &e.maps.points_u, &e.maps.confidence_u),
+            (v, &e.maps.points_v, &e.maps.confidence_v),
         ] {
             let n = graph.node(f).ok_or(StructureError::UnknownFrame(f))?;
             let slot = slot_of(f);

@@ -9,8 +9,6 @@
 mod file;
 mod simulated;
 
-use serde::{Deserialize, Serialize};
-
 pub use file::{FilePrior, NPZ_MEMBER_MAX_BYTES, parse_npz, read_npz};
 pub use simulated::{
     GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior, SimulatedProfile,
@@ -21,21 +19,18 @@ use crate::frame::View;
 
 /// A pair prediction: one point per pixel of each view, both in the frame
 /// of view `u`'s camera up to an unknown scale, with confidences (>= 1).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PairPrediction {
-    /// Points of view `u`'s pixels.
-    pub points_u: Vec<[f32; 3]>,
-    /// Points of view `v`'s pixels, in `u`'s frame.
-    pub points_v: Vec<[f32; 3]>,
-    /// Confidence per pixel of `u`.
-    pub confidence_u: Vec<f32>,
-    /// Confidence per pixel of `v`.
-    pub confidence_v: Vec<f32>,
+/// The same type as a structure-graph edge's pointmaps, so a prediction
+/// becomes an edge without copying.
+pub type PairPrediction = gsgtrack_graph::structure::Pointmaps;
+
+/// A prediction checked against its views: sizes, and every value finite.
+pub trait CheckedPrediction {
+    /// Checks the sizes against the views and that everything is finite.
+    fn validate(&self, u: &View, v: &View) -> Result<(), TrackError>;
 }
 
-impl PairPrediction {
-    /// Checks the sizes against the views and that everything is finite.
-    pub fn validate(&self, u: &View, v: &View) -> Result<(), TrackError> {
+impl CheckedPrediction for PairPrediction {
+    fn validate(&self, u: &View, v: &View) -> Result<(), TrackError> {
         let (nu, nv) = (u.pixels(), v.pixels());
         if self.points_u.len() != nu
             || self.confidence_u.len() != nu
