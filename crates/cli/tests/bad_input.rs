@@ -8,6 +8,7 @@
 
 mod common;
 
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 use std::sync::OnceLock;
@@ -39,13 +40,13 @@ fn config(dir: &Path, text: &str) -> PathBuf {
     p
 }
 
-/// Runs `gsgtrack run` and returns its stderr, asserting that it failed and
-/// left no output folder.
-fn run_fails(dir: &Path, seq: &Path, cfg_text: &str) -> String {
+/// Runs `gsgtrack run --quiet EXTRA --seq SEQ --out DIR/out` and returns
+/// its stderr, asserting that it failed and left no output folder.
+fn run_with_fails(dir: &Path, seq: &Path, extra: &[&OsStr]) -> String {
     let out = dir.join("out");
     let o = bin()
-        .args(["run", "--quiet", "--config"])
-        .arg(config(dir, cfg_text))
+        .args(["run", "--quiet"])
+        .args(extra)
         .arg("--seq")
         .arg(seq)
         .arg("--out")
@@ -53,6 +54,12 @@ fn run_fails(dir: &Path, seq: &Path, cfg_text: &str) -> String {
         .output()
         .unwrap();
     fails(&o, &out)
+}
+
+/// [`run_with_fails`] with the configuration `cfg_text`.
+fn run_fails(dir: &Path, seq: &Path, cfg_text: &str) -> String {
+    let cfg = config(dir, cfg_text);
+    run_with_fails(dir, seq, &["--config".as_ref(), cfg.as_os_str()])
 }
 
 fn fails(o: &Output, out: &Path) -> String {
@@ -198,19 +205,10 @@ fn run_refuses_bad_configurations_naming_the_key() {
     assert!(
         e.contains("cfg.toml") && e.contains("gpu") && e.contains("`cpu`, `wgpu`, `auto`"),
         "{e}"
-    ); // --set: unknown keys and bad values are refused by name, without
+    );
+    // --set: unknown keys and bad values are refused by name, without
     // --config too.
-    let set_fails = |set: &str| {
-        let out = dir.join("out");
-        let o = bin()
-            .args(["run", "--quiet", "--set", set, "--seq"])
-            .arg(seq)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
-        fails(&o, &out)
-    };
+    let set_fails = |set: &str| run_with_fails(&dir, seq, &["--set".as_ref(), set.as_ref()]);
     let e = set_fails("tracking.max_iter=3");
     assert!(
         e.contains("--set tracking.max_iter=3") && e.contains("iterations"),

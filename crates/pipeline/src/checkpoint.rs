@@ -45,7 +45,7 @@ pub struct Checkpoint {
 }
 
 /// What follows the magic and the version.
-#[derive(Serialize, Deserialize)]
+#[derive(Deserialize)]
 struct Body {
     config_toml: String,
     sequence: String,
@@ -53,21 +53,30 @@ struct Body {
     state: TrackerState,
 }
 
+/// [`Body`] borrowed from a [`Checkpoint`], for writing without copying
+/// the state (serde encodes a reference as its value, so the bytes are
+/// `Body`'s).
+#[derive(Serialize)]
+struct BodyRef<'a> {
+    config_toml: String,
+    sequence: &'a str,
+    prior: &'a str,
+    state: &'a TrackerState,
+}
+
 impl Checkpoint {
     /// The bytes of the file.
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
-        let body = Body {
+        let body = BodyRef {
             config_toml: toml::to_string(&self.config)?,
-            sequence: self.sequence.clone(),
-            prior: self.prior.clone(),
-            state: self.state.clone(),
+            sequence: &self.sequence,
+            prior: &self.prior,
+            state: &self.state,
         };
         let mut bytes = CHECKPOINT_MAGIC.to_vec();
         bytes.extend_from_slice(&CHECKPOINT_FORMAT.to_le_bytes());
-        let encoded = postcard::to_stdvec(&body)
-            .map_err(|e| PipelineError::Invalid(format!("cannot encode the checkpoint: {e}")))?;
-        bytes.extend_from_slice(&encoded);
-        Ok(bytes)
+        postcard::to_extend(&body, bytes)
+            .map_err(|e| PipelineError::Invalid(format!("cannot encode the checkpoint: {e}")))
     }
 
     /// Parses a file's bytes (`origin` names it in errors): the magic and

@@ -84,20 +84,20 @@ impl RunReport {
 }
 
 /// Renders the model at the ground-truth views of the first `n` frames
-/// (aligned by the first frame, as the evaluation does) into `OUT/renders`,
-/// when the sequence has poses.
+/// (aligned by the first frame's estimate `first`, as the evaluation does)
+/// into `OUT/renders`, when the sequence has poses.
 pub fn render_ground_truth_views<R: Renderer>(
     tracker: &mut Tracker<R>,
     seq: &Sequence,
-    results: &[FrameResult],
+    first: Option<SE3<f64>>,
     n: usize,
     out: &Path,
 ) -> Result<()> {
-    let (Ok(Some(g0)), Some(first)) = (seq.pose(0), results.first()) else {
+    let (Ok(Some(g0)), Some(first)) = (seq.pose(0), first) else {
         return Ok(());
     };
     std::fs::create_dir_all(out.join("renders"))?;
-    let fix = g0.inverse() * first.cam_from_obj;
+    let fix = g0.inverse() * first;
     for (i, name) in seq.frames.iter().enumerate().take(n) {
         if let Some(gi) = seq.pose(i)? {
             let cam = Camera::new(seq.intrinsics, seq.width, seq.height, (gi * fix).cast())?;

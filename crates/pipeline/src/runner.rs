@@ -154,8 +154,8 @@ pub fn track_sequence(
         std::fs::remove_file(&ckpt_path)
             .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
     }
-    let results = tracker.results().to_vec();
-    render_ground_truth_views(&mut tracker, &seq, &results, n, out)?;
+    let first = tracker.results().first().map(|r| r.cam_from_obj);
+    render_ground_truth_views(&mut tracker, &seq, first, n, out)?;
     let rec = tracker.finish();
     write_reconstruction(&rec, out)?;
     let keyframes = rec.results.iter().filter(|r| r.keyframe).count();

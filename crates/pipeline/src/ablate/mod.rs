@@ -44,27 +44,8 @@ pub fn run_only(out: &Path, only: &str, force: bool) -> Result<()> {
     let (cn, sn) = only
         .split_once('/')
         .with_context(|| format!("--only takes CONFIG/SEQUENCE, got '{only}'"))?;
-    let names = |v: Vec<&String>| v.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ");
-    let c = suite
-        .configs
-        .iter()
-        .find(|c| c.name == cn)
-        .with_context(|| {
-            format!(
-                "no config '{cn}' in the suite (it has {})",
-                names(suite.configs.iter().map(|c| &c.name).collect())
-            )
-        })?;
-    let s = suite
-        .sequences
-        .iter()
-        .find(|s| s.name == sn)
-        .with_context(|| {
-            format!(
-                "no sequence '{sn}' in the suite (it has {})",
-                names(suite.sequences.iter().map(|s| &s.name).collect())
-            )
-        })?;
+    let c = named(&suite.configs, cn, "config", |c| &c.name)?;
+    let s = named(&suite.sequences, sn, "sequence", |s| &s.name)?;
     if !force && let Some(r) = finished(out, c, s) {
         eprintln!(
             "{only}: already finished (ADD-S AUC {})",
@@ -80,6 +61,23 @@ pub fn run_only(out: &Path, only: &str, force: bool) -> Result<()> {
         r.fps
     );
     Ok(())
+}
+
+/// The item of `items` called `name`, or an error listing the names there
+/// are (`kind` says what they are).
+fn named<'a, T>(
+    items: &'a [T],
+    name: &str,
+    kind: &str,
+    name_of: impl Fn(&T) -> &String,
+) -> Result<&'a T> {
+    items.iter().find(|x| name_of(x) == name).with_context(|| {
+        let all: Vec<&str> = items.iter().map(|x| name_of(x).as_str()).collect();
+        format!(
+            "no {kind} '{name}' in the suite (it has {})",
+            all.join(", ")
+        )
+    })
 }
 
 /// A sweep started: the resolved suite (written to `OUT/suite.json`) and

@@ -5,8 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use gsgtrack_eval::io::text::write_atomic;
-use gsgtrack_eval::synth::mesh::Mesh;
-use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
+use gsgtrack_eval::synth::{Preset, SynthParams};
 use gsgtrack_track::TrackerConfig;
 use serde::{Deserialize, Serialize};
 
@@ -363,13 +362,7 @@ pub(crate) fn ensure_sequence(s: &ResolvedSequence) -> Result<()> {
         .with_context(|| format!("cannot create {}", parent.display()))?;
     let tmp = parent.join(format!(".{}.tmp-{}", s.name, std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
-    let mesh = Mesh::read_gltf(mesh_path)
-        .with_context(|| format!("cannot read {}", mesh_path.display()))?;
-    let name = mesh_path
-        .file_stem()
-        .map(|x| x.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    Synthesizer::new(&mesh, params.clone())?.write(&tmp, &name, |_, _| {})?;
+    crate::flow::synthesise(mesh_path, params.clone(), &tmp)?;
     write_atomic(
         &tmp.join("suite_sequence.json"),
         &serde_json::to_string_pretty(&params)?,
