@@ -1,19 +1,14 @@
 //! The three pruners of the paper.
 
 use gsgtrack_graph::structure::{
-    Node, StructureGraph, align_edge, align_edge_to_source, pixel_centre,
+    Node, StructureGraph, align_edge, align_edge_to_source, pixel_centre, point_f64,
 };
 use gsgtrack_lie::{Action, LieGroup, Sim3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
-use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::pnp::{PnpParams, pnp_ransac};
 use crate::{EdgeContext, PruneError, Pruner, Verdict};
-
-fn v3(p: &[f32; 3]) -> Vector3<f64> {
-    Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
-}
 
 fn node(g: &StructureGraph, f: usize) -> Result<&Node, PruneError> {
     g.node(f)
@@ -171,7 +166,7 @@ impl Pruner for ChamferPruner {
         let (mut pred, mut own) = (Vec::new(), Vec::new());
         for i in 0..n.mask.len() {
             if n.mask[i] && conf[i] >= self.min_confidence && n.depth[i] > 0.0 {
-                let p = s.act(&v3(&points[i]));
+                let p = s.act(&point_f64(&points[i]));
                 pred.push([p.x, p.y, p.z]);
                 let q = n.point_obj(i);
                 own.push([q.x, q.y, q.z]);
@@ -280,7 +275,7 @@ impl Pruner for PoseConsistencyPruner {
         let step = candidates.len().div_ceil(self.max_matches.max(1)).max(1);
         let (mut obj, mut pix) = (Vec::new(), Vec::new());
         for &i in candidates.iter().step_by(step) {
-            obj.push(s.act(&v3(&points[i])));
+            obj.push(s.act(&point_f64(&points[i])));
             pix.push(pixel_centre(i, nt.width));
         }
         if obj.len() < 6 {

@@ -15,7 +15,7 @@ use crate::insert::candidates;
 use crate::map::GaussianMap;
 use crate::mapping::{MapView, RefineSettings, refine};
 use crate::prior::PairPrediction;
-use crate::reloc::v3;
+use gsgtrack_graph::structure::point_f64;
 use serde::{Deserialize, Serialize};
 
 /// Pixels below this prior confidence are not used for geometry (the
@@ -65,7 +65,7 @@ pub fn initialise<R: Renderer>(
     }
     let scale = metric_scale(frame, view, pred, &usable, &cfg.scale)?;
     let points: Vec<Option<Vector3<f64>>> = (0..w * h)
-        .map(|i| usable_at(i).then(|| v3(&pred.points_u[i]) * scale))
+        .map(|i| usable_at(i).then(|| point_f64(&pred.points_u[i]) * scale))
         .collect();
     let cam_pts: Vec<Vector3<f64>> = points.iter().flatten().copied().collect();
     let centroid = cam_pts.iter().fold(Vector3::zeros(), |a, p| a + p) / cam_pts.len() as f64;
@@ -150,7 +150,7 @@ fn metric_scale(
                 / robust_extent(
                     &usable
                         .iter()
-                        .map(|&i| v3(&pred.points_u[i]))
+                        .map(|&i| point_f64(&pred.points_u[i]))
                         .collect::<Vec<_>>(),
                 )
                 .max(1e-9)

@@ -17,8 +17,8 @@ use crate::insert::candidates;
 use crate::keyframes::KeyframeStore;
 use crate::map::GaussianMap;
 use crate::occlusion::{gaps_if, masked_target, photometric_weights};
-use crate::reloc::v3;
 use crate::tracking::PoseAdam;
+use gsgtrack_graph::structure::point_f64;
 use serde::{Deserialize, Serialize};
 
 /// One view of a refinement: the crop, its masked target, a depth target
@@ -236,7 +236,7 @@ pub fn prune_outside_masks(
         if map.tags().get(g) != Some(&tag) {
             continue;
         }
-        let p = v3(&map.model().means[g]);
+        let p = point_f64(&map.model().means[g]);
         let mut outside = 0;
         for k in keyframes.as_slice() {
             let q = k.cam_from_obj.act(&p);

@@ -4,7 +4,7 @@
 //! pointmap scaled to its depth and placed by its pose, then PnP-RANSAC of
 //! the placed points against the current view's pixels.
 
-use gsgtrack_graph::structure::{pixel_centre, source_frame_scale};
+use gsgtrack_graph::structure::{pixel_centre, point_f64, source_frame_scale};
 use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
 use gsgtrack_prune::pnp::pnp_ransac;
 use nalgebra::Vector3;
@@ -42,10 +42,6 @@ impl Placed {
     }
 }
 
-pub(crate) fn v3(p: &[f32; 3]) -> Vector3<f64> {
-    Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
-}
-
 /// The pair prior between keyframe `kf` and `view`, placed in the object
 /// frame: the edge frame is the keyframe's camera up to scale (as in
 /// `align_edge_to_source`), so the scale is fitted to the keyframe's depth
@@ -76,7 +72,7 @@ pub fn place_pair(
     let points = (0..view.pixels())
         .map(|i| {
             (view.mask[i] && pred.confidence_v[i] >= min_confidence)
-                .then(|| s.act(&v3(&pred.points_v[i])))
+                .then(|| s.act(&point_f64(&pred.points_v[i])))
         })
         .collect();
     Ok(Some(Placed {

@@ -4,7 +4,6 @@
 //! median they share with relocalisation.
 
 use gsgtrack_lie::{Action, LieGroup, Sim3};
-use nalgebra::Vector3;
 
 use super::{StructureError, StructureGraph};
 
@@ -36,12 +35,7 @@ pub fn align_edge(
         let n = graph.node(f).ok_or(StructureError::UnknownFrame(f))?;
         for i in 0..n.mask.len() {
             if n.mask[i] && conf[i] >= min_confidence && n.depth[i] > 0.0 {
-                let p = points[i];
-                src.push(Vector3::new(
-                    f64::from(p[0]),
-                    f64::from(p[1]),
-                    f64::from(p[2]),
-                ));
+                src.push(super::point_f64(&points[i]));
                 dst.push(n.point_obj(i));
                 w.push(f64::from(conf[i]));
             }

@@ -9,6 +9,12 @@ pub fn pixel_centre(i: usize, width: usize) -> Vector2<f64> {
     Vector2::new((i % width) as f64 + 0.5, (i / width) as f64 + 0.5)
 }
 
+/// A pointmap entry (`f32`, as priors and edges store them) as an `f64`
+/// point for geometry.
+pub fn point_f64(p: &[f32; 3]) -> Vector3<f64> {
+    Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]))
+}
+
 /// Pinhole intrinsics in continuous pixel coordinates: pixel `(i, j)` has
 /// its centre at `(i + 0.5, j + 0.5)` (OpenCV's `cx`, `cy` plus 0.5).
 /// Projection: `u = fx x / z + cx`, `v = fy y / z + cy`.

@@ -26,7 +26,7 @@ use petgraph::visit::{EdgeRef, IntoEdgeReferences};
 use serde::{Deserialize, Serialize};
 
 pub use align::{align_edge, align_edge_to_source, source_frame_scale, weighted_median};
-pub use camera::{Pinhole, pixel_centre};
+pub use camera::{Pinhole, pixel_centre, point_f64};
 pub use optimize::{
     GeometricParams, GeometricReport, GeometricSolver, PixelFactor, optimize_current,
 };

@@ -349,12 +349,11 @@ pub fn optimize_current(
                     values.insert(dk, d0);
                     depth_vars.push((slot, i, d0));
                 }
-                let p = points[i];
                 fg.add(
                     PixelFactor::new(
                         [pose_key(slot), dk, edge_key(eslot)],
                         n.intrinsics.unproject_pixel(i, n.width, 1.0),
-                        Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])),
+                        super::point_f64(&points[i]),
                         f64::from(c),
                         huber_noise.clone(),
                     )
