@@ -196,3 +196,70 @@ fn metric_properties() {
     assert!((ds[0][0] - 0.0015).abs() < 1e-12);
     assert!(metrics::chamfer(&[], &cloud).is_infinite());
 }
+
+/// The masked object-crop PSNR/SSIM against scikit-image on the same crop
+/// (`fixtures/metrics/gen_masked.py`): a disc, a small mask in a corner
+/// (the crop grows inwards to the 11-pixel window), a ring with a gap;
+/// outside each mask the two images differ at random, which the protocol
+/// must not see.
+#[test]
+fn masked_crop_metrics_match_scikit_image() {
+    let d: Value = serde_json::from_str(include_str!("fixtures/metrics/masked_crop.json")).unwrap();
+    let mut f = Vec::new();
+    for c in d["cases"].as_array().unwrap() {
+        let (w, h) = (
+            c["width"].as_u64().unwrap() as usize,
+            c["height"].as_u64().unwrap() as usize,
+        );
+        let a: Vec<f32> = nums(&c["a"]).iter().map(|v| *v as f32).collect();
+        let b: Vec<f32> = nums(&c["b"]).iter().map(|v| *v as f32).collect();
+        let m: Vec<bool> = nums(&c["mask"]).iter().map(|v| *v > 0.5).collect();
+        let (p, s) = metrics::masked_crop_psnr_ssim(&a, &b, w, h, &m).unwrap();
+        let kind = c["kind"].as_str().unwrap();
+        close(
+            &format!("{kind} psnr"),
+            p,
+            c["psnr"].as_f64().unwrap(),
+            &mut f,
+        );
+        close(
+            &format!("{kind} ssim"),
+            s,
+            c["ssim"].as_f64().unwrap(),
+            &mut f,
+        );
+        // Changing the images outside the mask changes nothing.
+        let mut b2 = b.clone();
+        for (i, _) in m.iter().enumerate().filter(|(_, m)| !**m) {
+            b2[3 * i] = 1.0 - b2[3 * i];
+        }
+        assert_eq!(
+            metrics::masked_crop_psnr_ssim(&a, &b2, w, h, &m).unwrap(),
+            (p, s)
+        );
+    }
+    assert!(f.is_empty(), "{}", f.join("\n"));
+    let err = metrics::masked_crop_psnr_ssim(&[0.0; 300], &[0.0; 300], 10, 10, &[true; 100])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("at least 11x11"), "{err}");
+    let err = metrics::masked_crop_psnr_ssim(&[0.0; 432], &[0.0; 432], 12, 12, &[false; 144])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("empty mask"), "{err}");
+}
+
+/// The silhouette IoU leaves occluder pixels out of the union, not out of
+/// the intersection.
+#[test]
+fn silhouette_iou_ignores_occluders_outside_the_mask() {
+    let alpha = [0.9f32, 0.9, 0.9, 0.1];
+    let mask = [true, true, false, false];
+    assert!((metrics::silhouette_iou(&alpha, &mask, None) - 2.0 / 3.0).abs() < 1e-12);
+    let occ = [false, false, true, true];
+    assert_eq!(metrics::silhouette_iou(&alpha, &mask, Some(&occ)), 1.0);
+    // An occluder flag on a mask pixel is ignored (the mask wins).
+    let occ = [true, false, false, false];
+    let alpha = [0.1f32, 0.9, 0.1, 0.1];
+    assert!((metrics::silhouette_iou(&alpha, &mask, Some(&occ)) - 0.5).abs() < 1e-12);
+}

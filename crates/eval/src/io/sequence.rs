@@ -5,6 +5,9 @@
 //! DIR/rgb/NNNNNN.png              colour frames (8-bit RGB or grey)
 //! DIR/masks/NNNNNN.png            object masks (non-zero = object; a
 //!                                 missing file means "no mask": lost)
+//! DIR/masks_occluder/NNNNNN.png   optional occluder masks (non-zero =
+//!                                 a hand or tool that may hide the
+//!                                 object, as HO3D's hand masks)
 //! DIR/depth/NNNNNN.png            optional, uint16 millimetres
 //! DIR/annotated_poses/NNNNNN.txt  optional 4x4 cam_from_obj
 //! ```
@@ -145,6 +148,18 @@ impl Sequence {
         Ok(Some(img.first_channel().iter().map(|&v| v > 0).collect()))
     }
 
+    /// Occluder mask of frame `i` (`masks_occluder/`, non-zero = an
+    /// occluder that may hide the object); `None` if the file does not
+    /// exist.
+    pub fn occluder_mask(&self, i: usize) -> Result<Option<Vec<bool>>, EvalError> {
+        let p = self.path("masks_occluder", i, "png");
+        if !p.exists() {
+            return Ok(None);
+        }
+        let img = self.sized(&p, read_png(&p)?)?;
+        Ok(Some(img.first_channel().iter().map(|&v| v > 0).collect()))
+    }
+
     /// Depth of frame `i` in metres (0 = none); `None` without a depth file.
     pub fn depth(&self, i: usize) -> Result<Option<Vec<f32>>, EvalError> {
         let p = self.path("depth", i, "png");
@@ -223,8 +238,7 @@ impl SequenceWriter {
         let id = format!("{i:06}");
         let (w, h) = (self.width, self.height);
         write_rgb8(&self.dir.join("rgb").join(format!("{id}.png")), w, h, rgb)?;
-        let m: Vec<u8> = mask.iter().map(|&b| if b { 255 } else { 0 }).collect();
-        write_gray8(&self.dir.join("masks").join(format!("{id}.png")), w, h, &m)?;
+        self.write_mask("masks", i, mask)?;
         let d: Vec<u16> = depth
             .iter()
             .map(|&z| (z * 1000.0).round().clamp(0.0, 65535.0) as u16)
@@ -234,6 +248,22 @@ impl SequenceWriter {
             &self.dir.join("annotated_poses").join(format!("{id}.txt")),
             cam_from_obj,
         )
+    }
+}
+
+impl SequenceWriter {
+    /// Writes frame `i`'s occluder mask to `masks_occluder/` (created on
+    /// first use).
+    pub fn write_occluder(&self, i: usize, occluder: &[bool]) -> Result<(), EvalError> {
+        let sub = self.dir.join("masks_occluder");
+        std::fs::create_dir_all(&sub).map_err(|e| EvalError::io(&sub, e))?;
+        self.write_mask("masks_occluder", i, occluder)
+    }
+
+    fn write_mask(&self, sub: &str, i: usize, mask: &[bool]) -> Result<(), EvalError> {
+        let m: Vec<u8> = mask.iter().map(|&b| if b { 255 } else { 0 }).collect();
+        let p = self.dir.join(sub).join(format!("{i:06}.png"));
+        write_gray8(&p, self.width, self.height, &m)
     }
 }
 

@@ -6,12 +6,20 @@
 //! - `poses/NNNNNN.txt` or `ob_in_cam/NNNNNN.txt`: 4x4 `cam_from_obj` per
 //!   frame, named like the ground truth's frames; a missing frame counts as
 //!   a tracking failure (infinite ADD/ADD-S);
-//! - optionally `renders/NNNNNN.png`: the model rendered at the estimated
-//!   pose, for PSNR/SSIM against the input frame (inside the ground-truth
-//!   mask by default);
-//! - optionally `points.ply` (a surface point cloud) or `model.ply` (the
-//!   3DGS model, whose means are used), in the estimate's object frame,
-//!   for the Chamfer distance.
+//! - optionally `model.ply`, the 3DGS model in the estimate's object
+//!   frame: it is rendered at every estimated pose (the paper's PSNR/SSIM:
+//!   `psnr`, `ssim`, and the silhouette IoU `mean_iou`) and at every
+//!   ground-truth pose mapped into the estimate's frame by the first-frame
+//!   alignment (`psnr_gt`, `ssim_gt`: the model alone, without the pose
+//!   error);
+//! - without `model.ply`, optionally `renders/NNNNNN.png`: renders at the
+//!   estimated poses, for `psnr` and `ssim`;
+//! - optionally `points.ply` (a surface point cloud) or `model.ply` (whose
+//!   means are used), for the Chamfer distance.
+//!
+//! PSNR and SSIM are computed on masked object crops by default (see
+//! [`metrics::masked_crop_psnr_ssim`]): render and frame composited on
+//! black outside the ground-truth mask and cut to its bounding box.
 //!
 //! Conventions follow BundleSDF's evaluation: the estimate's object frame
 //! is only defined up to a choice, so (by default) every estimated pose is
@@ -53,8 +61,11 @@ pub struct EvalOptions {
     pub rpe_delta: usize,
     /// Voxel edge of the Chamfer downsampling, metres (the paper's 5 mm).
     pub chamfer_voxel_m: f64,
-    /// PSNR/SSIM inside the ground-truth mask only.
+    /// PSNR/SSIM on masked object crops (else over the whole image).
     pub masked_image_metrics: bool,
+    /// Render `model.ply` for the image metrics when the prediction has
+    /// one (else only `renders/` are read).
+    pub render_model: bool,
 }
 
 impl Default for EvalOptions {
@@ -66,6 +77,7 @@ impl Default for EvalOptions {
             rpe_delta: 1,
             chamfer_voxel_m: 0.005,
             masked_image_metrics: true,
+            render_model: true,
         }
     }
 }
@@ -81,6 +93,8 @@ pub struct Prediction {
     pub renders: Vec<Option<PathBuf>>,
     /// The reconstruction file, if any (`points.ply` or `model.ply`).
     pub reconstruction: Option<PathBuf>,
+    /// The 3DGS model (`model.ply`), if any.
+    pub model: Option<PathBuf>,
 }
 
 impl Prediction {
@@ -121,11 +135,13 @@ impl Prediction {
             .iter()
             .map(|s| dir.join(s))
             .find(|p| p.is_file());
+        let model = Some(dir.join("model.ply")).filter(|p| p.is_file());
         Ok(Self {
             dir,
             poses,
             renders,
             reconstruction,
+            model,
         })
     }
 }
@@ -143,10 +159,17 @@ pub struct FrameMetrics {
     pub rotation_error_deg: Option<f64>,
     /// Translation error of `cam_from_obj`, metres.
     pub translation_error_m: Option<f64>,
-    /// PSNR of the render, dB.
+    /// PSNR of the render at the estimated pose, dB.
     pub psnr: Option<f64>,
-    /// SSIM of the render.
+    /// SSIM of the render at the estimated pose.
     pub ssim: Option<f64>,
+    /// PSNR of the model rendered at the ground-truth pose, dB.
+    pub psnr_gt: Option<f64>,
+    /// SSIM of the model rendered at the ground-truth pose.
+    pub ssim_gt: Option<f64>,
+    /// IoU of the silhouette rendered at the estimated pose with the
+    /// visible mask, occluder pixels (`masks_occluder/`) left out.
+    pub iou: Option<f64>,
 }
 
 /// The figures of one evaluation. Areas under curves are in percent.
@@ -160,6 +183,10 @@ pub struct Summary {
     pub adds_auc: f64,
     /// ADD AUC (VOCap rule), percent.
     pub add_auc: f64,
+    /// ADD-S AUC on [0, 0.1 m] (YCB-Video's range), percent.
+    pub adds_auc_10cm: f64,
+    /// ADD AUC on [0, 0.1 m], percent.
+    pub add_auc_10cm: f64,
     /// ADD-S AUC by the trapezoid rule, percent.
     pub adds_auc_trapezoid: f64,
     /// ADD AUC by the trapezoid rule, percent.
@@ -172,6 +199,10 @@ pub struct Summary {
     pub mean_adds_cm: f64,
     /// Mean rotation error over tracked frames, degrees.
     pub mean_rotation_error_deg: f64,
+    /// Median rotation error over tracked frames, degrees.
+    pub median_rotation_error_deg: f64,
+    /// Largest rotation error over tracked frames, degrees.
+    pub max_rotation_error_deg: f64,
     /// APE (translation RMSE) of the camera trajectory in the object frame,
     /// after the first-frame alignment only, cm.
     pub ape_cm: f64,
@@ -182,10 +213,18 @@ pub struct Summary {
     pub ape_sim3_cm: Option<f64>,
     /// RPE (translation RMSE over pairs `rpe_delta` apart), cm.
     pub rpe_cm: Option<f64>,
-    /// Mean PSNR of the renders, dB.
+    /// Mean PSNR of the renders at the estimated poses, dB (the paper's).
     pub psnr: Option<f64>,
-    /// Mean SSIM of the renders.
+    /// Mean SSIM of the renders at the estimated poses.
     pub ssim: Option<f64>,
+    /// Mean PSNR of the model at the ground-truth poses, dB.
+    pub psnr_gt: Option<f64>,
+    /// Mean SSIM of the model at the ground-truth poses.
+    pub ssim_gt: Option<f64>,
+    /// Mean silhouette IoU at the estimated poses.
+    pub mean_iou: Option<f64>,
+    /// Smallest per-frame silhouette IoU.
+    pub min_iou: Option<f64>,
     /// Chamfer distance of the reconstruction, cm.
     pub chamfer_cm: Option<f64>,
 }
@@ -266,11 +305,12 @@ pub fn evaluate(
     };
     let est: Vec<Option<SE3<f64>>> = pred.poses.iter().map(|p| p.map(|e| e * fix)).collect();
 
+    let mut images = ModelImages::open(pred, opts)?;
     let mut per_frame = Vec::with_capacity(gt.len());
     for (i, (g, e)) in gt_poses.iter().zip(&est).enumerate() {
-        let (psnr, ssim) = match (&pred.renders[i], e) {
-            (Some(path), Some(_)) => image_metrics(gt, i, path, opts.masked_image_metrics)?,
-            _ => (None, None),
+        let im = match (pred.poses[i], e) {
+            (Some(raw), Some(_)) => images.frame(gt, i, &raw, &(*g * fix.inverse()), opts)?,
+            _ => FrameImages::default(),
         };
         per_frame.push(FrameMetrics {
             frame: gt.frames[i].clone(),
@@ -278,8 +318,11 @@ pub fn evaluate(
             adds_m: e.map(|e| metrics::adds(g, &e, &model.points)),
             rotation_error_deg: e.map(|e| g.rotation_distance(&e).to_degrees()),
             translation_error_m: e.map(|e| (e.translation() - g.translation()).norm()),
-            psnr,
-            ssim,
+            psnr: im.psnr,
+            ssim: im.ssim,
+            psnr_gt: im.psnr_gt,
+            ssim_gt: im.ssim_gt,
+            iou: im.iou,
         });
     }
     let errors = |f: fn(&FrameMetrics) -> Option<f64>| {
@@ -325,23 +368,43 @@ pub fn evaluate(
         None => None,
     };
     let frame_mean = |f: fn(&FrameMetrics) -> Option<f64>| mean(per_frame.iter().filter_map(f));
+    let mut rot: Vec<f64> = per_frame
+        .iter()
+        .filter_map(|m| m.rotation_error_deg)
+        .collect();
+    rot.sort_by(f64::total_cmp);
+    let median_rot = if rot.is_empty() {
+        f64::INFINITY
+    } else if rot.len() % 2 == 1 {
+        rot[rot.len() / 2]
+    } else {
+        0.5 * (rot[rot.len() / 2 - 1] + rot[rot.len() / 2])
+    };
     let summary = Summary {
         frames: gt.len(),
         tracked_frames: tracked.len(),
         adds_auc: metrics::auc_vocap(&adds_e, opts.auc_max_m),
         add_auc: metrics::auc_vocap(&add_e, opts.auc_max_m),
+        adds_auc_10cm: metrics::auc_vocap(&adds_e, 0.1),
+        add_auc_10cm: metrics::auc_vocap(&add_e, 0.1),
         adds_auc_trapezoid: metrics::auc_trapezoid(&adds_e, opts.auc_max_m, opts.auc_step_m),
         add_auc_trapezoid: metrics::auc_trapezoid(&add_e, opts.auc_max_m, opts.auc_step_m),
         auc_max_m: opts.auc_max_m,
         mean_add_cm: frame_mean(|m| m.add_m).map_or(f64::INFINITY, |v| v * 100.0),
         mean_adds_cm: frame_mean(|m| m.adds_m).map_or(f64::INFINITY, |v| v * 100.0),
         mean_rotation_error_deg: frame_mean(|m| m.rotation_error_deg).unwrap_or(f64::INFINITY),
+        median_rotation_error_deg: median_rot,
+        max_rotation_error_deg: rot.last().copied().unwrap_or(f64::INFINITY),
         ape_cm: ape * 100.0,
         ape_se3_cm: ape_se3 * 100.0,
         ape_sim3_cm: ape_sim3.map(|v| v * 100.0),
         rpe_cm: rpe.map(|v| v * 100.0),
         psnr: frame_mean(|m| m.psnr),
         ssim: frame_mean(|m| m.ssim),
+        psnr_gt: frame_mean(|m| m.psnr_gt),
+        ssim_gt: frame_mean(|m| m.ssim_gt),
+        mean_iou: frame_mean(|m| m.iou),
+        min_iou: per_frame.iter().filter_map(|m| m.iou).reduce(f64::min),
         chamfer_cm: chamfer,
     };
     Ok(Evaluation {
@@ -373,32 +436,113 @@ fn rpe_with_gaps(gt: &[SE3<f64>], est: &[Option<SE3<f64>>], delta: usize) -> Opt
     (n > 0).then(|| (se / n as f64).sqrt())
 }
 
-fn image_metrics(
-    gt: &Sequence,
-    i: usize,
-    render: &Path,
-    masked: bool,
-) -> Result<(Option<f64>, Option<f64>), EvalError> {
-    let img = read_png(render)?;
-    if (img.width, img.height) != (gt.width, gt.height) {
-        return Err(EvalError::io(
-            render,
-            format!(
-                "render is {}x{}, the sequence {}x{}",
-                img.width, img.height, gt.width, gt.height
-            ),
-        ));
+/// The image figures of one frame.
+#[derive(Default)]
+struct FrameImages {
+    psnr: Option<f64>,
+    ssim: Option<f64>,
+    psnr_gt: Option<f64>,
+    ssim_gt: Option<f64>,
+    iou: Option<f64>,
+}
+
+/// Where the image figures come from: the 3DGS model rendered on the CPU,
+/// or the prediction's `renders/`.
+struct ModelImages<'a> {
+    model: Option<(gsgtrack_splat::GaussianModel, gsgtrack_splat::CpuRenderer)>,
+    renders: &'a [Option<PathBuf>],
+}
+
+impl<'a> ModelImages<'a> {
+    fn open(pred: &'a Prediction, opts: &EvalOptions) -> Result<Self, EvalError> {
+        let model = match (&pred.model, opts.render_model) {
+            (Some(path), true) => Some((
+                gsgtrack_splat::ply::read(path).map_err(|e| EvalError::io(path, e))?,
+                gsgtrack_splat::CpuRenderer::new(),
+            )),
+            _ => None,
+        };
+        Ok(Self {
+            model,
+            renders: &pred.renders,
+        })
     }
-    let rendered = img.to_rgb_f32();
-    let frame = gt.rgb(i)?;
-    let mask = if masked { gt.mask(i)? } else { None };
-    if mask.as_ref().is_some_and(|m| !m.iter().any(|&v| v)) {
-        // The object is not visible: nothing to compare.
-        return Ok((None, None));
+
+    /// Frame `i`'s figures: the model at the estimated pose `est` and at
+    /// the ground-truth pose in the estimate's frame `gt_pose`, or the
+    /// render file.
+    fn frame(
+        &mut self,
+        gt: &Sequence,
+        i: usize,
+        est: &SE3<f64>,
+        gt_pose: &SE3<f64>,
+        opts: &EvalOptions,
+    ) -> Result<FrameImages, EvalError> {
+        let frame = gt.rgb(i)?;
+        let mask = gt.mask(i)?;
+        if mask.as_ref().is_some_and(|m| !m.iter().any(|&v| v)) {
+            // The object is not visible: nothing to compare.
+            return Ok(FrameImages::default());
+        }
+        let compare = |rendered: &[f32]| -> Result<(f64, f64), EvalError> {
+            match mask.as_deref().filter(|_| opts.masked_image_metrics) {
+                Some(m) => metrics::masked_crop_psnr_ssim(rendered, &frame, gt.width, gt.height, m),
+                None => Ok((
+                    metrics::psnr(rendered, &frame, 3, None)?,
+                    metrics::ssim(rendered, &frame, gt.width, gt.height, 3, None)?,
+                )),
+            }
+        };
+        let Some((model, renderer)) = &mut self.model else {
+            let Some(path) = &self.renders[i] else {
+                return Ok(FrameImages::default());
+            };
+            let img = read_png(path)?;
+            if (img.width, img.height) != (gt.width, gt.height) {
+                return Err(EvalError::io(
+                    path,
+                    format!(
+                        "render is {}x{}, the sequence {}x{}",
+                        img.width, img.height, gt.width, gt.height
+                    ),
+                ));
+            }
+            let (p, s) = compare(&img.to_rgb_f32())?;
+            return Ok(FrameImages {
+                psnr: Some(p),
+                ssim: Some(s),
+                ..FrameImages::default()
+            });
+        };
+        let mut render = |pose: &SE3<f64>| -> Result<gsgtrack_splat::RenderOutput, EvalError> {
+            use gsgtrack_splat::Renderer;
+            let cam = gsgtrack_splat::Camera::new(gt.intrinsics, gt.width, gt.height, pose.cast())
+                .map_err(|e| EvalError::Invalid(e.to_string()))?;
+            renderer
+                .render(model, &cam, &gsgtrack_splat::RenderSettings::default())
+                .map_err(|e| EvalError::Invalid(e.to_string()))
+        };
+        let at_est = render(est)?;
+        let at_gt = render(gt_pose)?;
+        let (p, s) = compare(&at_est.rgb)?;
+        let (pg, sg) = compare(&at_gt.rgb)?;
+        let iou = match &mask {
+            Some(m) => Some(metrics::silhouette_iou(
+                &at_est.alpha,
+                m,
+                gt.occluder_mask(i)?.as_deref(),
+            )),
+            None => None,
+        };
+        Ok(FrameImages {
+            psnr: Some(p),
+            ssim: Some(s),
+            psnr_gt: Some(pg),
+            ssim_gt: Some(sg),
+            iou,
+        })
     }
-    let p = metrics::psnr(&rendered, &frame, 3, mask.as_deref())?;
-    let s = metrics::ssim(&rendered, &frame, gt.width, gt.height, 3, mask.as_deref())?;
-    Ok((Some(p), Some(s)))
 }
 
 fn chamfer_cm(

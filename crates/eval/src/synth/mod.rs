@@ -112,6 +112,9 @@ pub struct SynthFrame {
     pub rgb: Vec<f32>,
     /// Visible object pixels.
     pub mask: Vec<bool>,
+    /// Occluder (hand) pixels, for the presets that have one: written to
+    /// `masks_occluder/`, as HO3D ships hand masks.
+    pub occluder: Option<Vec<bool>>,
     /// Object depth in metres (amodal; 0 off the object).
     pub depth: Vec<f32>,
     /// `cam_from_obj`.
@@ -475,19 +478,23 @@ impl<'a> Synthesizer<'a> {
             );
         }
         let mask: Vec<bool> = scene.label.iter().map(|&l| l == label::OBJECT).collect();
+        let occluder: Option<Vec<bool>> = (p.preset == Preset::Ho3d)
+            .then(|| scene.label.iter().map(|&l| l == label::OCCLUDER).collect());
         let mut rgb = scene.rgb;
         blur(&mut rgb, p.width, p.height, p.blur_passes);
         add_noise(&mut rgb, p.noise, &mut rng);
         SynthFrame {
             rgb,
             mask,
+            occluder,
             depth,
             cam_from_obj: pose,
             occluded,
         }
     }
 
-    /// Writes the sequence to `dir` in the BundleSDF layout, plus
+    /// Writes the sequence to `dir` in the BundleSDF layout (with
+    /// `masks_occluder/` for the presets with a hand), plus
     /// `model_points.txt` (mesh vertices, metres, object frame) and
     /// `synth.json` (the parameters); `progress` is called after each frame.
     pub fn write(
@@ -501,6 +508,9 @@ impl<'a> Synthesizer<'a> {
         for i in 0..p.frames {
             let f = self.frame(i);
             w.write(i, &f.rgb, &f.mask, &f.depth, &f.cam_from_obj)?;
+            if let Some(o) = &f.occluder {
+                w.write_occluder(i, o)?;
+            }
             progress(i, &f);
         }
         let mut pts = String::new();
