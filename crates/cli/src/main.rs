@@ -38,8 +38,7 @@ enum Command {
     /// has the first camera's axes and its origin at the first frame's
     /// object centroid), trajectory_obj_from_cam.tum, results_bop.csv,
     /// model.ply (3DGS), points.ply (fused keyframe depths, confidence > 2,
-    /// 5 mm voxels), renders/ at the ground-truth views when the sequence has
-    /// annotated poses, run.json (per-frame timings, iterations, losses,
+    /// 5 mm voxels), renders/ at the estimated poses, run.json (per-frame timings, iterations, losses,
     /// keyframes, relocalisations, pruner verdicts), and checkpoint.bin
     /// while unfinished (continue with --resume).
     Run(run::Args),
@@ -61,9 +60,12 @@ enum Command {
     /// The prediction folder holds poses/NNNNNN.txt (or BundleSDF's
     /// ob_in_cam/), 4x4 cam_from_obj per frame, named like the ground
     /// truth's frames (a missing frame counts as a failure); optionally
-    /// renders/NNNNNN.png for PSNR/SSIM and points.ply or model.ply (3DGS)
-    /// for the Chamfer distance. Poses are aligned by the first frame, as
-    /// BundleSDF evaluates. The report folder gets metrics.json, index.html
+    /// model.ply (3DGS), rendered at the estimated poses (PSNR, SSIM,
+    /// silhouette IoU) and at the ground-truth poses (psnr_gt, ssim_gt), on
+    /// masked object crops; without it, renders/NNNNNN.png; points.ply or
+    /// model.ply for the Chamfer distance. Poses are aligned by the first
+    /// frame, as BundleSDF evaluates. ADD/ADD-S AUCs are reported on
+    /// [0, --auc-max] and on [0, 0.1 m]. The report folder gets metrics.json, index.html
     /// and recall.png, errors.png, trajectory.png.
     Eval(eval::Args),
     /// Run a TOML suite of (configuration, sequence) pairs and tabulate

@@ -83,32 +83,31 @@ impl RunReport {
     }
 }
 
-/// Renders the model at the ground-truth views of the first `n` frames
-/// (aligned by the first frame's estimate `first`, as the evaluation does)
-/// into `OUT/renders`, when the sequence has poses.
-pub fn render_ground_truth_views<R: Renderer>(
+/// Renders the final model at every frame's estimated pose (the views
+/// the paper's PSNR/SSIM compare with the input) into `OUT/renders`.
+pub fn render_estimated_views<R: Renderer>(
     tracker: &mut Tracker<R>,
     seq: &Sequence,
-    first: Option<SE3<f64>>,
-    n: usize,
     out: &Path,
 ) -> Result<()> {
-    let (Ok(Some(g0)), Some(first)) = (seq.pose(0), first) else {
-        return Ok(());
-    };
     std::fs::create_dir_all(out.join("renders"))?;
-    let fix = g0.inverse() * first;
-    for (i, name) in seq.frames.iter().enumerate().take(n) {
-        if let Some(gi) = seq.pose(i)? {
-            let cam = Camera::new(seq.intrinsics, seq.width, seq.height, (gi * fix).cast())?;
-            let img = tracker.render(&cam)?;
-            write_rgb8(
-                &out.join("renders").join(format!("{name}.png")),
-                seq.width,
-                seq.height,
-                &img.rgb,
-            )?;
-        }
+    let poses: Vec<(usize, SE3<f64>)> = tracker
+        .results()
+        .iter()
+        .map(|r| (r.frame, r.cam_from_obj))
+        .collect();
+    for (i, pose) in poses {
+        let Some(name) = seq.frames.get(i) else {
+            continue;
+        };
+        let cam = Camera::new(seq.intrinsics, seq.width, seq.height, pose.cast())?;
+        let img = tracker.render(&cam)?;
+        write_rgb8(
+            &out.join("renders").join(format!("{name}.png")),
+            seq.width,
+            seq.height,
+            &img.rgb,
+        )?;
     }
     Ok(())
 }

@@ -13,7 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint};
 use crate::error::{Context, Result, bail};
-use crate::outputs::{RUN_JSON, RunReport, render_ground_truth_views, write_reconstruction};
+use crate::outputs::{RUN_JSON, RunReport, render_estimated_views, write_reconstruction};
 use crate::prior::PriorChoice;
 use crate::sequence::{load_frame, validate_sequence};
 
@@ -154,8 +154,7 @@ pub fn track_sequence(
         std::fs::remove_file(&ckpt_path)
             .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
     }
-    let first = tracker.results().first().map(|r| r.cam_from_obj);
-    render_ground_truth_views(&mut tracker, &seq, first, n, out)?;
+    render_estimated_views(&mut tracker, &seq, out)?;
     let rec = tracker.finish();
     write_reconstruction(&rec, out)?;
     let keyframes = rec.results.iter().filter(|r| r.keyframe).count();

@@ -122,6 +122,7 @@ pub fn load_frame(seq: &Sequence, i: usize, want_depth: bool) -> Result<Frame> {
         height: seq.height,
         rgb,
         mask,
+        occluder: seq.occluder_mask(i)?,
         intrinsics: pinhole(&seq.intrinsics),
         depth,
     })

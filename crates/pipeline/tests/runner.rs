@@ -191,11 +191,11 @@ fn checkpoints_round_trip_and_refuse_other_bytes() {
     let err = |b: &[u8]| Checkpoint::from_bytes(b, "ck").unwrap_err().to_string();
     let e = err(b"{\"format\": 1, \"config\": {}}");
     assert!(e.contains("not a gsgtrack checkpoint"), "{e}");
-    let mut v3 = bytes.clone();
-    v3[8..12].copy_from_slice(&3u32.to_le_bytes());
-    let e = err(&v3);
+    let mut v4 = bytes.clone();
+    v4[8..12].copy_from_slice(&4u32.to_le_bytes());
+    let e = err(&v4);
     assert!(
-        e.contains("format 3") && e.contains("reads format 2"),
+        e.contains("format 4") && e.contains("reads format 3"),
         "{e}"
     );
     let e = err(&bytes[..bytes.len() / 2]);

@@ -14,6 +14,7 @@ pub use crate::crop::CropConfig;
 pub use crate::init::{InitConfig, ScaleConfig};
 pub use crate::keyframes::KeyframeConfig;
 pub use crate::mapping::MappingConfig;
+pub use crate::occlusion::OcclusionConfig;
 pub use crate::reloc::RelocConfig;
 pub use crate::structure::{GraphConfig, tracker_chain};
 pub use crate::tracking::{TrackingConfig, TrackingMethod};
@@ -51,6 +52,8 @@ pub struct TrackerConfig {
     pub prior: PriorConfig,
     /// Relocalisation.
     pub reloc: RelocConfig,
+    /// The occlusion rule of every loss (object / background / unknown).
+    pub occlusion: OcclusionConfig,
     /// Write a checkpoint every this many frames (0: never).
     pub checkpoint_every: usize,
     /// Rasterizer: `cpu`, `wgpu` or `auto` (a hardware GPU when wgpu finds
@@ -71,6 +74,7 @@ impl Default for TrackerConfig {
             mapping: MappingConfig::default(),
             scale: ScaleConfig::FirstFrameDepth,
             prior: PriorConfig::default(),
+            occlusion: OcclusionConfig::default(),
             reloc: RelocConfig::default(),
             checkpoint_every: 10,
             renderer: gsgtrack_splat::Backend::Auto,

@@ -21,6 +21,10 @@ pub struct Frame {
     pub rgb: Vec<f32>,
     /// Object mask (visible part).
     pub mask: Vec<bool>,
+    /// Occluder mask (a hand or tool that may hide the object), when the
+    /// sequence has one: where it is set and the object mask is not, the
+    /// object may be hidden, so no loss claims it is absent there.
+    pub occluder: Option<Vec<bool>>,
     /// Intrinsics, continuous pixel coordinates.
     pub intrinsics: Pinhole,
     /// Depth in metres (0 = none), only used as the scale source of the
@@ -48,6 +52,16 @@ impl Frame {
             return Err(bad(format!(
                 "mask has {} pixels, the image {}x{}",
                 self.mask.len(),
+                self.width,
+                self.height
+            )));
+        }
+        if let Some(o) = &self.occluder
+            && o.len() != n
+        {
+            return Err(bad(format!(
+                "occluder mask has {} pixels, the image {}x{}",
+                o.len(),
                 self.width,
                 self.height
             )));
@@ -87,6 +101,8 @@ pub struct View {
     pub rgb: Vec<f32>,
     /// Mask of the crop.
     pub mask: Vec<bool>,
+    /// Occluder mask of the crop, when the frame has one.
+    pub occluder: Option<Vec<bool>>,
 }
 
 impl View {
@@ -98,6 +114,10 @@ impl View {
             intrinsics: crop.intrinsics(&frame.intrinsics),
             rgb: crop.resample_bilinear(&frame.rgb, frame.width, frame.height, 3),
             mask: crop.resample_nearest(&frame.mask, frame.width, frame.height, false),
+            occluder: frame
+                .occluder
+                .as_ref()
+                .map(|o| crop.resample_nearest(o, frame.width, frame.height, false)),
             crop,
         })
     }

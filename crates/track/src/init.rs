@@ -86,22 +86,27 @@ pub fn initialise<R: Renderer>(
         frame.index as u32,
         rng,
     );
+    let density = gsgtrack_splat::density::DensityParams {
+        max_gaussians: Some(first_frame_cap(cfg)),
+        ..cfg.mapping.density
+    };
     let settings = RefineSettings {
         iterations: cfg.init.iterations,
         densify_every: cfg.mapping.densify_every,
-        density: &cfg.mapping.density,
+        density: &density,
         extent: (diameter * 0.5) as f32,
         depth_weight: cfg.init.depth_weight,
-        refine_pose: false,
         pose_lr: (0.0, 0.0),
         photometric_in_mask: false,
         ignore_occluded: false,
+        occlusion: &cfg.occlusion,
     };
     let views = [MapView {
         view,
         depth: &depth,
         confidence: &confidence,
         pose,
+        refine_pose: false,
     }];
     let (loss, _) = refine(renderer, map, &views, &settings, rng)?;
     Ok(Initialisation {
@@ -112,6 +117,14 @@ pub fn initialise<R: Renderer>(
         confidence,
         loss,
     })
+}
+
+/// The model-size cap of the first frame's densification: `init.max_gaussians`
+/// within the global `mapping.density.max_gaussians`. The first view alone
+/// must not spend the budget that the surface seen later needs.
+pub fn first_frame_cap(cfg: &TrackerConfig) -> usize {
+    let global = cfg.mapping.density.max_gaussians.unwrap_or(usize::MAX);
+    cfg.init.max_gaussians.min(global)
 }
 
 /// The factor that makes the first pointmap metric, from the configured
@@ -197,6 +210,10 @@ pub struct InitConfig {
     /// Extra samples behind each inserted point along the negative normal
     /// (ours: 1).
     pub inward_samples: usize,
+    /// Model-size cap of the first frame's densification (ours): the cap
+    /// policy lets the model grow from here by `mapping.cap_per_keyframe`
+    /// per keyframe up to `mapping.density.max_gaussians`.
+    pub max_gaussians: usize,
     /// 3DGS optimisation iterations on the first frame (paper: 325).
     pub iterations: usize,
     /// Weight of the confidence-weighted depth loss (ours).
@@ -209,6 +226,7 @@ impl Default for InitConfig {
             grid: 16,
             gaussians: 3000,
             inward_samples: 1,
+            max_gaussians: 4000,
             iterations: 325,
             depth_weight: 0.5,
         }

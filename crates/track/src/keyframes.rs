@@ -64,6 +64,18 @@ impl KeyframeStore {
     /// Step 6's test for frame `frame` at `cam_from_obj`: a keyframe when
     /// its rotation geodesic distance to every stored keyframe exceeds
     /// `rotation_threshold_deg`, or when `max_interval` (if positive)
+    /// Sets the pose of stored keyframe `frame` (a refinement moved it);
+    /// `false` if it is not stored.
+    pub fn set_pose(&mut self, frame: usize, cam_from_obj: SE3<f64>) -> bool {
+        match self.frames.iter_mut().find(|k| k.view.frame == frame) {
+            Some(k) => {
+                k.cam_from_obj = cam_from_obj;
+                true
+            }
+            None => false,
+        }
+    }
+
     /// frames passed since the newest keyframe.
     pub fn is_keyframe(&self, frame: usize, cam_from_obj: &SE3<f64>, cfg: &KeyframeConfig) -> bool {
         let threshold = cfg.rotation_threshold_deg.to_radians();

@@ -16,7 +16,10 @@ use crate::frame::View;
 use crate::insert::candidates;
 use crate::keyframes::KeyframeStore;
 use crate::map::GaussianMap;
-use crate::occlusion::{gaps_if, masked_target, photometric_weights};
+use crate::occlusion::{
+    OcclusionConfig, PixelClass, alpha_loss, classify, dilate, gaps_if, masked_target,
+    object_weights, photometric_weights,
+};
 use crate::tracking::PoseAdam;
 use gsgtrack_graph::structure::point_f64;
 use serde::{Deserialize, Serialize};
@@ -32,6 +35,8 @@ pub struct MapView<'a> {
     pub confidence: &'a [f32],
     /// Pose.
     pub pose: SE3<f64>,
+    /// Refine this view's pose with the model.
+    pub refine_pose: bool,
 }
 
 /// What a refinement needs besides the views.
@@ -46,59 +51,87 @@ pub struct RefineSettings<'a> {
     pub extent: f32,
     /// Weight of the depth loss.
     pub depth_weight: f64,
-    /// Refine the pose of view 0.
-    pub refine_pose: bool,
     /// Pose learning rates `(translation, rotation)`.
     pub pose_lr: (f64, f64),
     /// L1 photometric loss inside the masks only (else over the whole crop
     /// against the masked image, black outside).
     pub photometric_in_mask: bool,
     /// Leave the masks' hull gaps (likely occluders) out of the whole-crop
-    /// loss (see [`hull_gaps`]).
+    /// loss (see [`crate::occlusion::hull_gaps`]).
     pub ignore_occluded: bool,
+    /// The occlusion rule; when enabled it replaces the two flags above.
+    pub occlusion: &'a OcclusionConfig,
 }
 
-/// Joint refinement: the views take turns (view 0, the current keyframe,
-/// every `views.len()`-th iteration... round robin), each iteration an L1
-/// photometric plus confidence-weighted depth loss; Adam on the model, and
-/// on view 0's pose if asked; density control every `densify_every`
-/// iterations. Returns the mean loss of the last
-/// round and view 0's pose.
+/// Joint refinement: view 0 (the current keyframe) renders at every
+/// other iteration and the other views take turns at the rest; each
+/// iteration an L1 photometric plus confidence-weighted depth loss (plus,
+/// under the occlusion rule, the alpha terms), Adam on the model and on the
+/// pose of every view that asks for it; density control every
+/// `densify_every` iterations. Returns the mean loss of the last round
+/// and every view's (refined) pose.
 pub fn refine<R: Renderer>(
     r: &mut R,
     map: &mut GaussianMap,
     views: &[MapView<'_>],
     s: &RefineSettings<'_>,
     rng: &mut Rng,
-) -> Result<(f64, SE3<f64>), TrackError> {
+) -> Result<(f64, Vec<SE3<f64>>), TrackError> {
     let settings = RenderSettings::default();
+    if views.is_empty() {
+        return Err(TrackError::Input("refinement without views".into()));
+    }
     let targets: Vec<Vec<f32>> = views.iter().map(|v| masked_target(v.view)).collect();
-    let weights: Vec<Option<Vec<f32>>> = views
+    let rule = s.occlusion.enabled;
+    let classes: Vec<Vec<PixelClass>> = views
         .iter()
         .map(|v| {
-            let gaps = gaps_if(v.view, s.ignore_occluded);
-            photometric_weights(v.view, s.photometric_in_mask, gaps.as_deref())
+            if rule {
+                classify(v.view, s.occlusion)
+            } else {
+                Vec::new()
+            }
+        })
+        .collect();
+    let weights: Vec<Option<Vec<f32>>> = views
+        .iter()
+        .zip(&classes)
+        .map(|(v, c)| {
+            if rule {
+                Some(object_weights(c, None))
+            } else {
+                let gaps = gaps_if(v.view, s.ignore_occluded);
+                photometric_weights(v.view, s.photometric_in_mask, gaps.as_deref())
+            }
         })
         .collect();
     let masks: Vec<Vec<f32>> = views.iter().map(|v| v.view.mask_weights()).collect();
-    let mut pose0 = views
-        .first()
-        .map(|v| v.pose)
-        .ok_or_else(|| TrackError::Input("refinement without views".into()))?;
-    let mut pose_adam = PoseAdam::default();
+    let mut poses: Vec<SE3<f64>> = views.iter().map(|v| v.pose).collect();
+    let mut pose_adams = vec![PoseAdam::default(); views.len()];
     let mut stats = DensityStats::default();
     let mut recent = Vec::new();
+    let others = views.len() - 1;
     for it in 0..s.iterations {
         if map.is_empty() {
             break;
         }
-        let k = it % views.len();
+        let k = if others == 0 || it % 2 == 0 {
+            0
+        } else {
+            1 + (it / 2) % others
+        };
         let v = &views[k];
-        let pose = if k == 0 { pose0 } else { v.pose };
-        let cam = v.view.camera(&pose)?;
+        let cam = v.view.camera(&poses[k])?;
         let out = r.render(map.model(), &cam, &settings)?;
         let (l1, g_rgb) = loss::l1_rgb(&out.rgb, &targets[k], weights[k].as_deref())?;
         let mut total = l1;
+        let g_alpha = if rule && s.occlusion.alpha_weight > 0.0 {
+            let (la, g) = alpha_loss(&out.alpha, &classes[k], s.occlusion.alpha_weight);
+            total += la;
+            Some(g)
+        } else {
+            None
+        };
         let g_depth = if s.depth_weight > 0.0 && v.depth.iter().any(|&d| d > 0.0) {
             match loss::depth_l1(&out.depth, v.depth, v.confidence, Some(&masks[k])) {
                 Ok((ld, g)) => {
@@ -119,14 +152,14 @@ pub fn refine<R: Renderer>(
             map.model(),
             &OutputGrads {
                 rgb: Some(&g_rgb),
-                alpha: None,
+                alpha: g_alpha.as_deref(),
                 depth: g_depth.as_deref(),
             },
         )?;
         map.adam_step(&grads)?;
         stats.update(&grads, &out);
-        if k == 0 && s.refine_pose {
-            pose0 = pose_adam.step(&pose0, &grads.pose, s.pose_lr, 1.0).0;
+        if v.refine_pose {
+            poses[k] = pose_adams[k].step(&poses[k], &grads.pose, s.pose_lr, 1.0).0;
         }
         recent.push(total);
         if recent.len() > views.len() {
@@ -137,16 +170,31 @@ pub fn refine<R: Renderer>(
         }
     }
     let mean = recent.iter().sum::<f64>() / recent.len().max(1) as f64;
-    Ok((mean, pose0))
+    Ok((mean, poses))
+}
+
+/// What step 9 made of a keyframe.
+#[derive(Clone, Debug)]
+pub struct MappingOutcome {
+    /// The refinement's mean loss over its last round.
+    pub loss: f64,
+    /// The keyframe's refined pose.
+    pub pose: SE3<f64>,
+    /// Refined poses of the earlier keyframes it rendered
+    /// (`mapping.refine_past_poses`), by frame.
+    pub past_poses: Vec<(usize, SE3<f64>)>,
+    /// Gaussians inserted.
+    pub inserted: usize,
 }
 
 /// Step 9 on a new keyframe `view` at `cam_from_obj` with its depth target
 /// (`depth`, `confidence`): inserts Gaussians where the render leaves the
 /// mask uncovered (from the target's geometry), refines the model and the
 /// keyframe's pose together with the `cfg.mapping.window` newest stored
-/// keyframes, then prunes the new Gaussians that fall outside the masks of
-/// several stored keyframes. Returns the refinement's mean loss and the
-/// refined pose.
+/// keyframes and `cfg.mapping.random_keyframes` drawn from the rest of the
+/// store (so the model does not forget the views it saw first), then
+/// prunes the new Gaussians that fall on the background of several stored
+/// keyframes.
 #[allow(clippy::too_many_arguments)]
 pub fn map_keyframe<R: Renderer>(
     renderer: &mut R,
@@ -159,7 +207,7 @@ pub fn map_keyframe<R: Renderer>(
     cfg: &TrackerConfig,
     diameter: f64,
     rng: &mut Rng,
-) -> Result<(f64, SE3<f64>), TrackError> {
+) -> Result<MappingOutcome, TrackError> {
     let out = map.render(renderer, view, &cam_from_obj)?;
     let uncovered: Vec<bool> = (0..view.pixels())
         .map(|i| view.mask[i] && out.alpha[i] < 0.5)
@@ -173,72 +221,152 @@ pub fn map_keyframe<R: Renderer>(
         })
         .collect();
     let tag = view.frame as u32;
+    let m = &cfg.mapping;
+    let mut inserted = 0;
     if uncovered.iter().filter(|&&u| u).count() > 4 {
         let cands = candidates(view, &cam_from_obj, &points, confidence, Some(&uncovered));
-        map.insert(
+        let room = m
+            .density
+            .max_gaussians
+            .map_or(usize::MAX, |cap| cap.saturating_sub(map.len()));
+        inserted = map.insert(
             view,
             &cands,
             cfg.init.grid,
-            cfg.mapping.insert_gaussians,
+            m.insert_gaussians.min(room / (1 + cfg.init.inward_samples)),
             cfg.init.inward_samples,
             tag,
             rng,
         );
     }
-    let m = &cfg.mapping;
+    // The cap policy: densification may grow the model by
+    // `cap_per_keyframe` per stored keyframe beyond the first frame's cap;
+    // insertion of newly seen surface may use all of the global cap.
+    let global = m.density.max_gaussians.unwrap_or(usize::MAX);
+    let grown = crate::init::first_frame_cap(cfg)
+        .saturating_add(m.cap_per_keyframe.saturating_mul(keyframes.len()));
+    let density = DensityParams {
+        max_gaussians: Some(grown.min(global)),
+        ..m.density
+    };
     let settings = RefineSettings {
         iterations: m.iterations,
         densify_every: m.densify_every,
-        density: &m.density,
+        density: &density,
         extent: (diameter * 0.5) as f32,
         depth_weight: m.depth_weight,
-        refine_pose: m.refine_pose,
         pose_lr: (
             cfg.tracking.lr_translation * 0.2,
             cfg.tracking.lr_rotation * 0.2,
         ),
         photometric_in_mask: m.photometric_in_mask,
         ignore_occluded: m.ignore_occluded,
+        occlusion: &cfg.occlusion,
     };
     let mut views = vec![MapView {
         view,
         depth,
         confidence,
         pose: cam_from_obj,
+        refine_pose: m.refine_pose,
     }];
-    for k in keyframes.as_slice().iter().rev().take(m.window) {
+    let stored = keyframes.as_slice();
+    let mut chosen: Vec<usize> = (0..stored.len()).rev().take(m.window).collect();
+    let mut rest: Vec<usize> = (0..stored.len()).filter(|i| !chosen.contains(i)).collect();
+    for _ in 0..m.random_keyframes.min(rest.len()) {
+        let j = ((rng.uniform() * rest.len() as f64) as usize).min(rest.len() - 1);
+        chosen.push(rest.swap_remove(j));
+    }
+    // The first keyframe fixes the object frame (the gauge).
+    let gauge = stored.first().map(|k| k.view.frame);
+    for &i in &chosen {
+        let k = &stored[i];
         views.push(MapView {
             view: &k.view,
             depth: &k.depth,
             confidence: &k.confidence,
             pose: k.cam_from_obj,
+            refine_pose: m.refine_past_poses && Some(k.view.frame) != gauge,
         });
     }
-    let (loss, refined) = refine(renderer, map, &views, &settings, rng)?;
-    prune_outside_masks(map, keyframes, tag, m.prune_outside_views);
-    Ok((loss, refined))
+    let (loss, poses) = refine(renderer, map, &views, &settings, rng)?;
+    let prune_tag = (!m.prune_whole_model).then_some(tag);
+    prune_outside_masks(
+        map,
+        keyframes,
+        prune_tag,
+        m.prune_outside_views,
+        &cfg.occlusion,
+    );
+    let past_poses = views
+        .iter()
+        .zip(&poses)
+        .skip(1)
+        .filter(|(v, _)| v.refine_pose)
+        .map(|(v, p)| (v.view.frame, *p))
+        .collect();
+    Ok(MappingOutcome {
+        loss,
+        pose: poses[0],
+        past_poses,
+        inserted,
+    })
 }
 
-/// Removes the Gaussians tagged `tag` whose centre projects inside the
-/// crop but outside the (1-pixel dilated) mask of at least `need` stored
-/// keyframes (0: none removed; nothing happens with fewer keyframes).
+/// Removes the Gaussians (those tagged `tag`, or all with `None`) whose
+/// centre projects inside the crop onto the background of at least `need`
+/// stored keyframes: outside the 1-pixel dilated mask and, under the
+/// occlusion rule, not on an unknown pixel (where an occluder may hide
+/// it), and onto the background of more than half of the keyframes whose
+/// crop it falls in. 0: none removed; nothing happens with fewer
+/// keyframes.
 pub fn prune_outside_masks(
     map: &mut GaussianMap,
     keyframes: &KeyframeStore,
-    tag: u32,
+    tag: Option<u32>,
     need: usize,
+    occlusion: &OcclusionConfig,
 ) {
-    if need == 0 || keyframes.len() < need {
+    if need == 0 || keyframes.len() < need || tag.is_some_and(|t| !map.tags().contains(&t)) {
         return;
     }
+    // Per keyframe: background pixels, and whether the region beyond the
+    // crop is background too (the crop holds the whole visible mask with a
+    // margin, so beyond it is not the object unless an unknown region
+    // reaches the crop's border: the object may go on under the occluder).
+    let background: Vec<(Vec<bool>, bool)> = keyframes
+        .as_slice()
+        .iter()
+        .map(|k| {
+            let (w, h) = (k.view.width(), k.view.height());
+            let near = dilate(&k.view.mask, w, h, 1);
+            let classes = occlusion.enabled.then(|| classify(&k.view, occlusion));
+            let bg: Vec<bool> = (0..k.view.pixels())
+                .map(|i| {
+                    !near[i]
+                        && classes
+                            .as_ref()
+                            .is_none_or(|c| c[i] == PixelClass::Background)
+                })
+                .collect();
+            let closed = classes.as_ref().is_some_and(|c| {
+                (0..k.view.pixels()).all(|i| {
+                    let (x, y) = (i % w, i / w);
+                    let border = x == 0 || y == 0 || x + 1 == w || y + 1 == h;
+                    !border || c[i] == PixelClass::Background
+                })
+            });
+            (bg, closed)
+        })
+        .collect();
     let mut keep = vec![true; map.len()];
     for (g, kp) in keep.iter_mut().enumerate() {
-        if map.tags().get(g) != Some(&tag) {
+        if tag.is_some_and(|t| map.tags().get(g) != Some(&t)) {
             continue;
         }
         let p = point_f64(&map.model().means[g]);
-        let mut outside = 0;
-        for k in keyframes.as_slice() {
+        let (mut outside, mut seen) = (0usize, 0usize);
+        for (k, (bg, closed)) in keyframes.as_slice().iter().zip(&background) {
             let q = k.cam_from_obj.act(&p);
             let Some(uv) = k.view.intrinsics.project(&q) else {
                 continue;
@@ -246,19 +374,19 @@ pub fn prune_outside_masks(
             let (w, h) = (k.view.width() as isize, k.view.height() as isize);
             let (x, y) = (uv.x.floor() as isize, uv.y.floor() as isize);
             if x < 0 || y < 0 || x >= w || y >= h {
+                let beyond = usize::from(*closed && q.z > 0.0);
+                (outside, seen) = (outside + beyond, seen + beyond);
                 continue;
             }
-            let near_mask = (-1..=1).any(|dy| {
-                (-1..=1).any(|dx| {
-                    let (xx, yy) = (x + dx, y + dy);
-                    xx >= 0 && yy >= 0 && xx < w && yy < h && k.view.mask[(yy * w + xx) as usize]
-                })
-            });
-            if !near_mask {
+            seen += 1;
+            if bg[(y * w + x) as usize] {
                 outside += 1;
             }
         }
-        if outside >= need {
+        // On the background of `need` keyframes and of most of those that
+        // see it: one view's pose error alone does not remove the object's
+        // edge.
+        if outside >= need && 2 * outside > seen {
             *kp = false;
         }
     }
@@ -282,11 +410,27 @@ pub struct MappingConfig {
     /// Earlier keyframes rendered alongside the current one at each
     /// iteration, round robin (ours), so the model does not forget them.
     pub window: usize,
+    /// Earlier keyframes drawn at random from the rest of the store for
+    /// each new keyframe's refinement, besides the `window` newest (ours,
+    /// as MonoGS adds random past keyframes): without them the model
+    /// forgets the views it saw first.
+    pub random_keyframes: usize,
     /// Refine the keyframe's pose jointly (paper: yes).
     pub refine_pose: bool,
+    /// Also refine the poses of the earlier keyframes it renders (the
+    /// paper optimises poses and model jointly); the first keyframe stays
+    /// fixed as the gauge.
+    pub refine_past_poses: bool,
     /// Gaussians added per new keyframe where the render leaves the mask
     /// uncovered (ours).
     pub insert_gaussians: usize,
+    /// Mask-based pruning tests every Gaussian, not only the keyframe's new
+    /// ones (ours): floaters left in an occluder's region by one view are
+    /// removed once other views see background there.
+    pub prune_whole_model: bool,
+    /// How much the densification cap grows per stored keyframe (ours;
+    /// see `init.max_gaussians`).
+    pub cap_per_keyframe: usize,
     /// New Gaussians projecting outside the mask of at least this many
     /// reference frames are pruned after the refinement (ours: 2).
     pub prune_outside_views: usize,
@@ -327,14 +471,18 @@ impl Default for MappingConfig {
             lr_means: 3.2e-5,
             depth_weight: 0.5,
             window: 2,
+            random_keyframes: 2,
             refine_pose: true,
+            refine_past_poses: true,
             insert_gaussians: 800,
+            cap_per_keyframe: 400,
+            prune_whole_model: true,
             prune_outside_views: 2,
             photometric_in_mask: false,
             ignore_occluded: false,
             insert_from_prior: false,
             density: DensityParams {
-                max_gaussians: Some(8000),
+                max_gaussians: Some(12000),
                 ..DensityParams::default()
             },
         }

@@ -1,13 +1,154 @@
-//! The occlusion rule shared by tracking and mapping: which pixels a
-//! photometric loss compares, and the target image it compares with.
+//! The occlusion rule shared by tracking, mapping and mask-based pruning:
+//! which pixels a loss compares, and what it asks of them.
 //!
-//! A crop pixel is object (inside the mask), background, or a likely
-//! occluder: outside the mask but inside the mask's convex hull, where a
-//! hand across the object most likely hides it (see [`hull_gaps`]). Where
-//! `ignore_occluded` is on, those gaps carry no photometric loss and no
-//! silhouette penalty.
+//! Every crop pixel is one of three classes ([`PixelClass`], made by
+//! [`classify`]):
+//! - **object**: inside the visible mask; photometric and depth loss, and
+//!   the rendered alpha is pulled to 1;
+//! - **unknown**: may hide the object (an occluder in front of it): no loss
+//!   at all, and mask-based pruning does not count it against a Gaussian;
+//! - **background**: certainly not the object and not occluding it: the
+//!   rendered alpha is pulled to 0.
+//!
+//! Unknown pixels are the occluder mask when the sequence ships one
+//! (`masks_occluder/`, as HO3D's hand masks), else the gaps of the mask
+//! inside its convex hull ([`hull_gaps`]: fingers across the object), in
+//! both cases dilated by [`OcclusionConfig::dilate_px`] (the occluder's
+//! edge, where masks disagree by a pixel or two) and never on the mask.
+//!
+//! With the rule off (`occlusion.enabled = false`) the losses are the
+//! earlier whole-crop L1 against the masked image, black outside, which
+//! teaches the model that an occluded part of the object is empty.
+
+use serde::{Deserialize, Serialize};
 
 use crate::frame::View;
+
+/// The class of a crop pixel (see the module doc).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PixelClass {
+    /// Inside the visible mask.
+    Object,
+    /// Neither the object nor in front of it.
+    Background,
+    /// May hide the object: no loss.
+    Unknown,
+}
+
+/// The occlusion rule (ours; see the module doc).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OcclusionConfig {
+    /// Use the three-class rule (else the whole-crop L1 of earlier
+    /// versions, kept for the ablation).
+    pub enabled: bool,
+    /// Use the sequence's occluder masks when it has them.
+    pub occluder_masks: bool,
+    /// Without occluder masks, take the mask's hull gaps as unknown.
+    pub hull_gaps: bool,
+    /// Dilation of the unknown region, pixels of the working crop.
+    pub dilate_px: usize,
+    /// Weight of the alpha terms (object to 1, background to 0) against
+    /// the photometric L1, in mapping.
+    pub alpha_weight: f64,
+}
+
+impl Default for OcclusionConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            occluder_masks: true,
+            hull_gaps: true,
+            dilate_px: 2,
+            alpha_weight: 0.5,
+        }
+    }
+}
+
+/// The three classes of `view`'s pixels under `cfg`.
+pub fn classify(view: &View, cfg: &OcclusionConfig) -> Vec<PixelClass> {
+    let (w, h) = (view.width(), view.height());
+    let seed: Vec<bool> = match (&view.occluder, cfg.occluder_masks, cfg.hull_gaps) {
+        (Some(o), true, _) => o.clone(),
+        (_, _, true) => hull_gaps(&view.mask, w, h),
+        _ => vec![false; view.pixels()],
+    };
+    let unknown = dilate(&seed, w, h, cfg.dilate_px);
+    view.mask
+        .iter()
+        .zip(&unknown)
+        .map(|(&m, &u)| {
+            if m {
+                PixelClass::Object
+            } else if u {
+                PixelClass::Unknown
+            } else {
+                PixelClass::Background
+            }
+        })
+        .collect()
+}
+
+/// `mask` dilated by a `(2r + 1)`-pixel square (separable max filter).
+pub fn dilate(mask: &[bool], width: usize, height: usize, r: usize) -> Vec<bool> {
+    if r == 0 {
+        return mask.to_vec();
+    }
+    let mut rows = vec![false; mask.len()];
+    for y in 0..height {
+        for x in 0..width {
+            let (lo, hi) = (x.saturating_sub(r), (x + r).min(width - 1));
+            rows[y * width + x] = (lo..=hi).any(|xx| mask[y * width + xx]);
+        }
+    }
+    let mut out = vec![false; mask.len()];
+    for y in 0..height {
+        let (lo, hi) = (y.saturating_sub(r), (y + r).min(height - 1));
+        for x in 0..width {
+            out[y * width + x] = (lo..=hi).any(|yy| rows[yy * width + x]);
+        }
+    }
+    out
+}
+
+/// Photometric weights of the three-class rule: 1 on object pixels
+/// (where `covered`, if given, is also true), 0 elsewhere.
+pub fn object_weights(classes: &[PixelClass], covered: Option<&[bool]>) -> Vec<f32> {
+    classes
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let on = *c == PixelClass::Object && covered.is_none_or(|v| v[i]);
+            if on { 1.0 } else { 0.0 }
+        })
+        .collect()
+}
+
+/// The alpha terms of the three-class rule: `weight` times the mean over
+/// all pixels of `1 - alpha` on object pixels and `alpha` on background
+/// pixels (unknown pixels: nothing). Returns the value and its gradient
+/// with respect to alpha.
+pub fn alpha_loss(alpha: &[f32], classes: &[PixelClass], weight: f64) -> (f64, Vec<f32>) {
+    let n = alpha.len().max(1) as f64;
+    let g = (weight / n) as f32;
+    let mut value = 0.0f64;
+    let grad = alpha
+        .iter()
+        .zip(classes)
+        .map(|(&a, c)| match c {
+            PixelClass::Object => {
+                value += f64::from(1.0 - a);
+                -g
+            }
+            PixelClass::Background => {
+                value += f64::from(a);
+                g
+            }
+            PixelClass::Unknown => 0.0,
+        })
+        .collect();
+    (value * weight / n, grad)
+}
 
 /// The view's RGB inside its mask, black outside: the target of a render
 /// over a black background, so that alpha outside the mask costs too.

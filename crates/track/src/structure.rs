@@ -4,10 +4,11 @@
 //! bad edges; the confidence-aware geometric optimisation corrects the
 //! keyframe's pose and gives its depth target.
 
+use gsgtrack_graph::structure::point_f64;
 use gsgtrack_graph::structure::{
     Edge, GeometricReport, Node, StructureGraph, align_edge_to_source, optimize_current,
 };
-use gsgtrack_lie::{LieGroup, SE3, Sim3};
+use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
 use gsgtrack_prune::{EdgeRecord, PrunerChain};
 use serde::{Deserialize, Serialize};
 
@@ -141,6 +142,24 @@ pub fn add_keyframe(
     if cfg.prune && !graph.edges_of(view.frame).is_empty() {
         out.pruning = chain.prune(graph, view.frame, diameter.max(1e-6))?;
     }
+    if cfg.seed_depth_from_edges
+        && seed_missing_depth(graph, view.frame, cfg.geometric.min_confidence) > 0
+        && let Some(n) = graph.node(view.frame)
+    {
+        out.depth = n.depth.clone();
+    }
+    for (u, v) in graph.edges_of(view.frame) {
+        if let Some(e) = graph.edge(u, v) {
+            let c = if v == view.frame {
+                &e.maps.confidence_v
+            } else {
+                &e.maps.confidence_u
+            };
+            for (dst, src) in out.confidence.iter_mut().zip(c) {
+                *dst = dst.max(*src);
+            }
+        }
+    }
     if cfg.optimize && !graph.edges_of(view.frame).is_empty() {
         // Nothing usable (e.g. every pixel below the confidence threshold)
         // is not an error: the tracked pose and the render stay.
@@ -161,21 +180,53 @@ pub fn add_keyframe(
                 out.cam_from_obj =
                     SE3::from_parts(*out.cam_from_obj.rotation(), *tracked.translation());
             }
-            for (u, v) in graph.edges_of(view.frame) {
-                if let Some(e) = graph.edge(u, v) {
-                    let c = if v == view.frame {
-                        &e.maps.confidence_v
-                    } else {
-                        &e.maps.confidence_u
-                    };
-                    for (dst, src) in out.confidence.iter_mut().zip(c) {
-                        *dst = dst.max(*src);
-                    }
-                }
-            }
         }
     }
     Ok(out)
+}
+
+/// Gives the mask pixels of node `frame` that have no depth (the model
+/// does not cover them yet: newly visible surface) the depth of their
+/// point in the surviving edges' pointmaps, placed by each edge's Sim(3)
+/// and seen from the node's pose; where several edges see a pixel, the one
+/// with the highest confidence (at least `min_confidence`) wins. The
+/// geometric optimisation then refines these depths with the rest, and
+/// step 9 inserts Gaussians there. Returns how many pixels were seeded.
+pub fn seed_missing_depth(graph: &mut StructureGraph, frame: usize, min_confidence: f32) -> usize {
+    let Some(n) = graph.node(frame) else {
+        return 0;
+    };
+    let mut best: Vec<(f32, f32)> = vec![(0.0, 0.0); n.depth.len()];
+    for (u, v) in graph.edges_of(frame) {
+        let Some(e) = graph.edge(u, v) else {
+            continue;
+        };
+        let (points, conf) = if v == frame {
+            (&e.maps.points_v, &e.maps.confidence_v)
+        } else {
+            (&e.maps.points_u, &e.maps.confidence_u)
+        };
+        for i in 0..n.depth.len().min(points.len()).min(conf.len()) {
+            if !n.mask[i] || n.depth[i] > 0.0 || conf[i] < min_confidence || conf[i] <= best[i].1 {
+                continue;
+            }
+            let q = n
+                .cam_from_obj
+                .act(&e.world_from_edge.act(&point_f64(&points[i])));
+            if q.z > 0.0 && q.z.is_finite() {
+                best[i] = (q.z as f32, conf[i]);
+            }
+        }
+    }
+    let seeded = best.iter().filter(|b| b.0 > 0.0).count();
+    if let Some(n) = graph.node_mut(frame) {
+        for (d, b) in n.depth.iter_mut().zip(&best) {
+            if b.0 > 0.0 {
+                *d = b.0;
+            }
+        }
+    }
+    seeded
 }
 
 /// The structure graph, its pruners and its optimisation (steps 7, 8).
@@ -195,6 +246,11 @@ pub struct GraphConfig {
     pub optimize: bool,
     /// Its parameters (paper: confidence >= 2, about 300 iterations).
     pub geometric: GeometricParams,
+    /// Seed the depth of mask pixels the model does not cover from the
+    /// surviving edges' pointmaps before the geometric optimisation (ours;
+    /// see [`seed_missing_depth`]): the growth of the model into newly
+    /// visible surface.
+    pub seed_depth_from_edges: bool,
     /// Take only the rotation from the geometric optimisation and keep the
     /// tracked translation (the object centre's position in the camera)
     /// (ours; see the README).
@@ -242,6 +298,7 @@ impl Default for GraphConfig {
             pruners: tracker_chain(),
             optimize: true,
             geometric: GeometricParams::default(),
+            seed_depth_from_edges: true,
             keep_tracked_translation: true,
         }
     }

@@ -318,7 +318,7 @@ impl<R: Renderer> Tracker<R> {
         // Step 5: pose tracking against the frozen model.
         let (model, r) = (self.map.model(), &mut self.renderer);
         let outcome = if cfg.tracking.enabled && !pnp {
-            tracking::track_pose(r, model, &view, &start, &cfg.tracking)?
+            tracking::track_pose(r, model, &view, &start, &cfg.tracking, &cfg.occlusion)?
         } else {
             tracking::hold(r, model, &view, &start)?
         };
@@ -376,7 +376,7 @@ impl<R: Renderer> Tracker<R> {
         timings.graph = t.elapsed().as_secs_f64() - (timings.prior - prior_before);
         // Step 9: insertion, refinement, mask-based pruning.
         let t = Instant::now();
-        let (loss, pose) = mapping::map_keyframe(
+        let mapped = mapping::map_keyframe(
             &mut self.renderer,
             &mut self.map,
             &self.keyframes,
@@ -388,6 +388,13 @@ impl<R: Renderer> Tracker<R> {
             self.diameter,
             &mut self.rng,
         )?;
+        let (loss, pose) = (mapped.loss, mapped.pose);
+        for &(frame, p) in &mapped.past_poses {
+            self.keyframes.set_pose(frame, p);
+            if let Some(n) = self.graph.node_mut(frame) {
+                n.cam_from_obj = p;
+            }
+        }
         if let Some(n) = self.graph.node_mut(view.frame) {
             n.cam_from_obj = pose;
             n.confidence = target.confidence.clone();

@@ -10,7 +10,9 @@ use nalgebra::{Vector3, Vector6};
 use crate::TrackError;
 use crate::frame::View;
 use crate::keyframes::Keyframe;
-use crate::occlusion::{gaps_if, masked_target, photometric_weights};
+use crate::occlusion::{
+    OcclusionConfig, PixelClass, classify, gaps_if, masked_target, photometric_weights,
+};
 use serde::{Deserialize, Serialize};
 
 /// Step 4: where tracking starts. The previous pose (identity before any),
@@ -131,20 +133,40 @@ pub fn silhouette_iou(alpha: &[f32], mask: &[bool]) -> f64 {
     }
 }
 
-/// Pose-only optimisation against the frozen model: L1 on the masked
-/// image plus the distance-transform silhouette loss, Adam on the pose,
-/// stopping when the update norm falls below `stop_update_norm`.
+/// Pose-only optimisation against the frozen model, Adam on the pose,
+/// stopping when the update norm falls below `stop_update_norm`. Under the
+/// occlusion rule (`occlusion.enabled`): L1 on the object pixels the model
+/// covers (rendered alpha above `cover_alpha`), so that object the model
+/// has not seen yet does not pull the pose back to the views it was built
+/// from, plus the distance-transform silhouette loss with no penalty on
+/// unknown pixels. Without it: L1 on the masked image over the whole crop
+/// (hull gaps left out if `ignore_occluded`).
 pub fn track_pose<R: Renderer>(
     r: &mut R,
     model: &GaussianModel,
     view: &View,
     start: &SE3<f64>,
     cfg: &TrackingConfig,
+    occlusion: &OcclusionConfig,
 ) -> Result<TrackOutcome, TrackError> {
     let settings = RenderSettings::default();
     let target = masked_target(view);
-    let gaps = gaps_if(view, cfg.ignore_occluded);
-    let weights = photometric_weights(view, cfg.photometric_in_mask, gaps.as_deref());
+    let rule = occlusion.enabled;
+    let classes = if rule {
+        classify(view, occlusion)
+    } else {
+        Vec::new()
+    };
+    let gaps: Option<Vec<bool>> = if rule {
+        Some(classes.iter().map(|c| *c == PixelClass::Unknown).collect())
+    } else {
+        gaps_if(view, cfg.ignore_occluded)
+    };
+    let weights = if rule {
+        None
+    } else {
+        photometric_weights(view, cfg.photometric_in_mask, gaps.as_deref())
+    };
     let maps = if cfg.silhouette {
         let mut m = SilhouetteMaps::new(&view.mask, view.width(), view.height())?;
         // Rendered alpha in a hull gap is not penalised: the object may well
@@ -157,6 +179,11 @@ pub fn track_pose<R: Renderer>(
         {
             *d = 0.0;
         }
+        if rule && !cfg.silhouette_inside {
+            // The model may not cover all of the object yet: no pull
+            // towards uncovered mask pixels, only away from background.
+            m.inside.iter_mut().for_each(|d| *d = 0.0);
+        }
         Some(m)
     } else {
         None
@@ -168,7 +195,40 @@ pub fn track_pose<R: Renderer>(
     for it in 0..cfg.iterations {
         let cam = view.camera(&pose)?;
         let out = r.render(model, &cam, &settings)?;
-        let (l1, g_rgb) = loss::l1_rgb(&out.rgb, &target, weights.as_deref())?;
+        let (l1, g_rgb) = if rule {
+            // The object pixels the model covers, against the target
+            // premultiplied by the rendered alpha: a half-transparent edge
+            // is not "too dark", so there is no gain in pushing edges off
+            // the mask (which moved the object towards the camera). Object
+            // the model has not seen, unknown and background pixels: none
+            // (the silhouette term places the outline).
+            let mut premul = target.clone();
+            let whole = cfg.photometric == TrackingPhotometric::WholeCrop;
+            let w: Vec<f32> = classes
+                .iter()
+                .zip(&out.alpha)
+                .enumerate()
+                .map(|(i, (c, &a))| {
+                    if whole {
+                        f32::from(u8::from(*c != PixelClass::Unknown))
+                    } else if *c == PixelClass::Object && a > cfg.cover_alpha {
+                        for v in &mut premul[3 * i..3 * i + 3] {
+                            *v *= a;
+                        }
+                        1.0
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            if w.iter().any(|&x| x > 0.0) {
+                loss::l1_rgb(&out.rgb, &premul, Some(&w))?
+            } else {
+                (0.0, vec![0.0; out.rgb.len()])
+            }
+        } else {
+            loss::l1_rgb(&out.rgb, &target, weights.as_deref())?
+        };
         let mut total = l1;
         let g_alpha = match &maps {
             Some(m) => {
@@ -216,6 +276,20 @@ pub fn track_pose<R: Renderer>(
         loss: loss_value,
         iou,
     })
+}
+
+/// Which pixels pose tracking's L1 compares under the occlusion rule.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackingPhotometric {
+    /// The object pixels the model covers, against the target
+    /// premultiplied by the rendered alpha.
+    #[default]
+    Covered,
+    /// Object and background pixels (not unknown ones) against the masked
+    /// image, black outside the mask: the silhouette held by the
+    /// photometric term itself.
+    WholeCrop,
 }
 
 /// How a frame's pose is tracked before the structure graph sees it.
@@ -285,6 +359,17 @@ pub struct TrackingConfig {
     /// On the 100-frame `ho3d` mustard bottle: ADD-S / ADD AUC 92.8 / 85.4
     /// with it, 28.4 / 23.2 without (the depth ran off by 70 cm).
     pub ignore_occluded: bool,
+    /// Under the occlusion rule, the photometric term compares only the
+    /// object pixels where the rendered alpha is above this (ours).
+    pub cover_alpha: f32,
+    /// Under the occlusion rule, which pixels the L1 compares.
+    pub photometric: TrackingPhotometric,
+    /// Under the occlusion rule, the silhouette term also pulls the
+    /// rendered alpha up on mask pixels (the paper's symmetric term); off,
+    /// it only pushes alpha off the background, since mask pixels the
+    /// model does not cover yet are mostly surface it has not seen, and
+    /// pulling towards them moves the object towards the camera (ours).
+    pub silhouette_inside: bool,
 }
 
 impl Default for TrackingConfig {
@@ -301,6 +386,9 @@ impl Default for TrackingConfig {
             silhouette_weight: 0.05,
             photometric_in_mask: false,
             ignore_occluded: true,
+            cover_alpha: 0.5,
+            photometric: TrackingPhotometric::Covered,
+            silhouette_inside: false,
         }
     }
 }

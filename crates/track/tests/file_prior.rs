@@ -37,6 +37,7 @@ fn view(index: usize) -> View {
         height: h,
         rgb: vec![0.5; 3 * w * h],
         mask,
+        occluder: None,
         intrinsics: Pinhole::new(50.0, 50.0, 20.0, 15.0),
         depth: None,
     };
@@ -188,6 +189,7 @@ fn the_pair_script_crops_as_the_tracker_does() {
         height: h,
         rgb,
         mask,
+        occluder: None,
         intrinsics: Pinhole::new(50.0, 50.0, 20.0, 15.0),
         depth: None,
     };

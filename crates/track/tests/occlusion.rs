@@ -50,6 +50,7 @@ fn an_l_shape_gaps_its_concave_corner_and_weights_follow() {
         height: h,
         rgb,
         mask,
+        occluder: None,
         intrinsics: Pinhole::new(20.0, 20.0, 10.0, 10.0),
         depth: None,
     };

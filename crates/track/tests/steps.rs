@@ -39,6 +39,7 @@ fn square_frame(index: usize, w: usize, h: usize) -> Frame {
         height: h,
         rgb: (0..3 * w * h).map(|i| (i % 7) as f32 / 7.0).collect(),
         mask,
+        occluder: None,
         intrinsics: Pinhole::new(60.0, 60.0, w as f64 / 2.0, h as f64 / 2.0),
         depth: None,
     }
@@ -304,6 +305,7 @@ fn a_custom_pruner_chain_reaches_the_tracker() {
             height: params.height,
             rgb: f.rgb.clone(),
             mask: f.mask.clone(),
+            occluder: None,
             intrinsics: Pinhole::new(
                 f64::from(k.fx),
                 f64::from(k.fy),

@@ -1,0 +1,219 @@
+//! The Gaussian model's growth and supervision: the three-class occlusion
+//! rule, depth seeded from the structure graph's edges where the model does
+//! not cover the mask, and insertion there by step 9.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+use gsgtrack_graph::structure::{Edge, Pinhole, Pointmaps, StructureGraph};
+use gsgtrack_lie::rng::Rng;
+use gsgtrack_lie::{SE3, Sim3};
+use gsgtrack_splat::{CpuRenderer, LearningRates};
+use gsgtrack_track::insert::candidates;
+use gsgtrack_track::keyframes::KeyframeStore;
+use gsgtrack_track::map::GaussianMap;
+use gsgtrack_track::mapping::map_keyframe;
+use gsgtrack_track::occlusion::{OcclusionConfig, PixelClass, alpha_loss, classify};
+use gsgtrack_track::structure::{node_of, seed_missing_depth};
+use gsgtrack_track::{Frame, TrackerConfig, View};
+use nalgebra::Vector3;
+
+const W: usize = 32;
+
+/// A 32 x 32 frame whose mask
+/// is the square `[8, 24)^2`, with an optional occluder bar over rows
+/// 14..18 that hides the square's middle.
+fn frame(occluder: bool) -> Frame {
+    let inside = |x: usize, y: usize| (8..24).contains(&x) && (8..24).contains(&y);
+    let bar = |y: usize| (14..18).contains(&y);
+    let mask = (0..W * W)
+        .map(|i| inside(i % W, i / W) && !(occluder && bar(i / W)))
+        .collect();
+    Frame {
+        index: 0,
+        width: W,
+        height: W,
+        rgb: (0..3 * W * W).map(|i| ((i / 3) % 5) as f32 / 5.0).collect(),
+        mask,
+        occluder: occluder.then(|| (0..W * W).map(|i| bar(i / W)).collect()),
+        intrinsics: Pinhole::new(40.0, 40.0, 16.0, 16.0),
+        depth: None,
+    }
+}
+
+/// The crop of `f`: a margin of half the mask's side on each side makes
+/// it the whole frame (checked).
+fn view_of(f: &Frame) -> View {
+    let v = View::of(f, [W, W], 0.5).unwrap();
+    assert_eq!(
+        (v.intrinsics.fx, v.intrinsics.cx),
+        (40.0, 16.0),
+        "the crop is the frame"
+    );
+    v
+}
+
+#[test]
+fn the_rule_takes_the_occluder_mask_then_the_hull_and_asks_nothing_of_unknown_pixels() {
+    let cfg = OcclusionConfig::default();
+    let f = frame(true);
+    let v = view_of(&f);
+    let c = classify(&v, &cfg);
+    let at = |x: usize, y: usize| c[y * W + x];
+    assert_eq!(at(12, 10), PixelClass::Object);
+    // Under the bar, its 2-pixel dilation, and the bar beyond the square:
+    // the occluder mask says "unknown" wherever the hand is.
+    assert_eq!(at(12, 15), PixelClass::Unknown);
+    assert_eq!(at(2, 12), PixelClass::Unknown);
+    assert_eq!(at(2, 15), PixelClass::Unknown);
+    assert_eq!(at(2, 2), PixelClass::Background);
+    // Without occluder masks the hull gaps stand in: only the bar inside
+    // the square's hull (dilated) is unknown; the bar outside it is
+    // background.
+    let no_masks = OcclusionConfig {
+        occluder_masks: false,
+        ..cfg.clone()
+    };
+    let c = classify(&v, &no_masks);
+    assert_eq!(c[15 * W + 12], PixelClass::Unknown);
+    assert_eq!(c[15 * W + 2], PixelClass::Background);
+    // No rule for gaps at all: the bar is background.
+    let none = OcclusionConfig {
+        occluder_masks: false,
+        hull_gaps: false,
+        ..cfg.clone()
+    };
+    assert_eq!(classify(&v, &none)[15 * W + 12], PixelClass::Background);
+    // The alpha terms: pulled up on the object, down on the background,
+    // nothing on unknown pixels.
+    let c = classify(&v, &cfg);
+    let alpha = vec![0.25f32; W * W];
+    let (value, grad) = alpha_loss(&alpha, &c, 2.0);
+    let n = (W * W) as f64;
+    let count = |k: PixelClass| c.iter().filter(|&&x| x == k).count() as f64;
+    let want = 2.0 * (0.75 * count(PixelClass::Object) + 0.25 * count(PixelClass::Background)) / n;
+    assert!((value - want).abs() < 1e-9, "{value} vs {want}");
+    for (g, k) in grad.iter().zip(&c) {
+        let expect = match k {
+            PixelClass::Object => -2.0 / n,
+            PixelClass::Background => 2.0 / n,
+            PixelClass::Unknown => 0.0,
+        };
+        assert!((f64::from(*g) - expect).abs() < 1e-9);
+    }
+}
+
+/// A plane 0.5 m ahead of camera `u` (identity), seen by node `v` from
+/// the same place: the edge's pointmaps hold the plane in u's frame at
+/// half the metric scale (as DUSt3R's are up to scale).
+fn plane_graph(v_depth: Vec<f32>) -> (StructureGraph, View) {
+    let f = frame(false);
+    let v = view_of(&f);
+    let n = v.pixels();
+    let pose = SE3::from_translation(Vector3::new(0.0, 0.0, 0.0));
+    let mut g = StructureGraph::new();
+    let mut u_node = node_of(&v, pose, vec![0.5; n], vec![5.0; n]);
+    u_node.frame = 0;
+    g.add_node(u_node).unwrap();
+    let mut v_node = node_of(&v, pose, v_depth, vec![1.0; n]);
+    v_node.frame = 1;
+    g.add_node(v_node).unwrap();
+    let plane: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            let p = v.intrinsics.unproject_pixel(i, W, 0.25);
+            [p.x as f32, p.y as f32, p.z as f32]
+        })
+        .collect();
+    let maps = Pointmaps {
+        points_u: plane.clone(),
+        points_v: plane,
+        confidence_u: vec![5.0; n],
+        confidence_v: vec![5.0; n],
+    };
+    let s = Sim3::new(*pose.rotation(), *pose.translation(), 2.0).unwrap();
+    g.add_edge(
+        0,
+        1,
+        Edge {
+            maps,
+            world_from_edge: s,
+        },
+    )
+    .unwrap();
+    (g, v)
+}
+
+#[test]
+fn seeding_gives_uncovered_mask_pixels_the_edges_depth_and_keeps_the_rest() {
+    let f = frame(false);
+    let n = W * W;
+    // The model covers the left half of the square (at a slightly wrong
+    // depth the optimisation would correct); the right half has none.
+    let depth: Vec<f32> = (0..n)
+        .map(|i| if f.mask[i] && i % W < 16 { 0.49 } else { 0.0 })
+        .collect();
+    let (mut g, _) = plane_graph(depth.clone());
+    let seeded = seed_missing_depth(&mut g, 1, 2.0);
+    let right = (0..n).filter(|&i| f.mask[i] && i % W >= 16).count();
+    assert_eq!(seeded, right);
+    let d = &g.node(1).unwrap().depth;
+    for (i, &di) in d.iter().enumerate() {
+        if !f.mask[i] {
+            assert_eq!(di, 0.0, "pixel {i} off the mask");
+        } else if i % W < 16 {
+            assert_eq!(di, 0.49, "pixel {i} kept");
+        } else {
+            assert!((di - 0.5).abs() < 1e-5, "pixel {i}: {di}");
+        }
+    }
+    // Below the confidence threshold nothing is seeded.
+    let (mut g, _) = plane_graph(depth);
+    assert_eq!(seed_missing_depth(&mut g, 1, 6.0), 0);
+}
+
+#[test]
+fn step_9_inserts_gaussians_where_the_model_leaves_the_mask_uncovered() {
+    let f = frame(false);
+    let v = view_of(&f);
+    let n = v.pixels();
+    let pose = SE3::from_translation(Vector3::new(0.0, 0.0, 0.5));
+    // A model of the left half of the square only.
+    let mut map = GaussianMap::new(LearningRates::default()).unwrap();
+    let points: Vec<Option<Vector3<f64>>> = (0..n)
+        .map(|i| (v.mask[i] && i % W < 16).then(|| v.intrinsics.unproject_pixel(i, W, 0.5)))
+        .collect();
+    let cands = candidates(&v, &pose, &points, &vec![5.0; n], None);
+    let mut rng = Rng::new(1);
+    map.insert(&v, &cands, 8, 200, 0, 0, &mut rng);
+    let mut r = CpuRenderer::new();
+    let covered = |map: &GaussianMap, r: &mut CpuRenderer| -> usize {
+        let out = map.render(r, &v, &pose).unwrap();
+        (0..n)
+            .filter(|&i| v.mask[i] && i % W >= 20 && out.alpha[i] > 0.5)
+            .count()
+    };
+    let before = covered(&map, &mut r);
+    // The depth target of the whole square (what seeding gives).
+    let depth: Vec<f32> = (0..n).map(|i| if v.mask[i] { 0.5 } else { 0.0 }).collect();
+    let mut cfg = TrackerConfig::default();
+    cfg.mapping.iterations = 10;
+    let out = map_keyframe(
+        &mut r,
+        &mut map,
+        &KeyframeStore::new(),
+        &v,
+        pose,
+        &depth,
+        &vec![5.0; n],
+        &cfg,
+        0.1,
+        &mut rng,
+    )
+    .unwrap();
+    let after = covered(&map, &mut r);
+    let right = (0..n).filter(|&i| v.mask[i] && i % W >= 20).count();
+    assert!(out.inserted > 0, "nothing inserted");
+    assert!(
+        before * 10 < right && after * 10 > 8 * right,
+        "right quarter covered {before} -> {after} of {right} pixels"
+    );
+}
