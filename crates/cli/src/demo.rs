@@ -87,19 +87,23 @@ pub fn run(a: Args) -> Result<()> {
         s.frames
     );
     println!(
-        "  ADD-S AUC {:.2}  ADD AUC {:.2}  (VOCap, [0, {} m])",
-        m.adds_auc, m.add_auc, m.auc_max_m
+        "  ADD-S AUC {:.2}  ADD AUC {:.2}  (VOCap, [0, {} m]); over [0, 0.1 m]: {:.2} / {:.2}",
+        m.adds_auc, m.add_auc, m.auc_max_m, m.adds_auc_10cm, m.add_auc_10cm
     );
     println!(
-        "  mean rotation error {:.2} deg, APE {:.2} cm",
-        m.mean_rotation_error_deg, m.ape_cm
+        "  rotation error mean {:.2} / max {:.2} deg, APE {:.2} cm",
+        m.mean_rotation_error_deg, m.max_rotation_error_deg, m.ape_cm
     );
+    let ssim = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
     println!(
-        "  PSNR {} dB  SSIM {}  Chamfer {} cm",
+        "  model at the estimated poses: PSNR {} dB  SSIM {}; at the true poses: {} dB / {}; silhouette IoU {}",
         opt(m.psnr),
-        m.ssim.map_or("-".into(), |x| format!("{x:.3}")),
-        opt(m.chamfer_cm)
+        ssim(m.ssim),
+        opt(m.psnr_gt),
+        ssim(m.ssim_gt),
+        opt(m.mean_iou)
     );
+    println!("  Chamfer {} cm", opt(m.chamfer_cm));
     println!(
         "  tracking {:.2} fps, {} keyframes; total {:.0} s",
         s.fps,
