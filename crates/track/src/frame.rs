@@ -48,34 +48,16 @@ impl Frame {
                 self.height
             )));
         }
-        if self.mask.len() != n {
-            return Err(bad(format!(
-                "mask has {} pixels, the image {}x{}",
-                self.mask.len(),
-                self.width,
-                self.height
-            )));
-        }
-        if let Some(o) = &self.occluder
-            && o.len() != n
-        {
-            return Err(bad(format!(
-                "occluder mask has {} pixels, the image {}x{}",
-                o.len(),
-                self.width,
-                self.height
-            )));
-        }
-        if let Some(d) = &self.depth
-            && d.len() != n
-        {
-            return Err(bad(format!(
-                "depth has {} pixels, the image {}x{}",
-                d.len(),
-                self.width,
-                self.height
-            )));
-        }
+        let per_pixel = |name: &str, len: Option<usize>| match len {
+            Some(l) if l != n => Err(bad(format!(
+                "{name} has {l} pixels, the image {}x{}",
+                self.width, self.height
+            ))),
+            _ => Ok(()),
+        };
+        per_pixel("mask", Some(self.mask.len()))?;
+        per_pixel("occluder mask", self.occluder.as_ref().map(Vec::len))?;
+        per_pixel("depth", self.depth.as_ref().map(Vec::len))?;
         if !self.rgb.iter().all(|v| v.is_finite()) {
             return Err(bad("RGB holds NaN or infinite values".into()));
         }

@@ -98,7 +98,7 @@ pub fn refine<R: Renderer>(
         .zip(&classes)
         .map(|(v, c)| {
             if rule {
-                Some(object_weights(c, None))
+                Some(object_weights(c))
             } else {
                 let gaps = gaps_if(v.view, s.ignore_occluded);
                 photometric_weights(v.view, s.photometric_in_mask, gaps.as_deref())

@@ -68,12 +68,11 @@ impl Default for OcclusionConfig {
 /// The three classes of `view`'s pixels under `cfg`.
 pub fn classify(view: &View, cfg: &OcclusionConfig) -> Vec<PixelClass> {
     let (w, h) = (view.width(), view.height());
-    let seed: Vec<bool> = match (&view.occluder, cfg.occluder_masks, cfg.hull_gaps) {
-        (Some(o), true, _) => o.clone(),
-        (_, _, true) => hull_gaps(&view.mask, w, h),
+    let unknown = match (&view.occluder, cfg.occluder_masks, cfg.hull_gaps) {
+        (Some(o), true, _) => dilate(o, w, h, cfg.dilate_px),
+        (_, _, true) => dilate(&hull_gaps(&view.mask, w, h), w, h, cfg.dilate_px),
         _ => vec![false; view.pixels()],
     };
-    let unknown = dilate(&seed, w, h, cfg.dilate_px);
     view.mask
         .iter()
         .zip(&unknown)
@@ -111,16 +110,12 @@ pub fn dilate(mask: &[bool], width: usize, height: usize, r: usize) -> Vec<bool>
     out
 }
 
-/// Photometric weights of the three-class rule: 1 on object pixels
-/// (where `covered`, if given, is also true), 0 elsewhere.
-pub fn object_weights(classes: &[PixelClass], covered: Option<&[bool]>) -> Vec<f32> {
+/// Photometric weights of the three-class rule: 1 on object pixels, 0
+/// elsewhere.
+pub fn object_weights(classes: &[PixelClass]) -> Vec<f32> {
     classes
         .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let on = *c == PixelClass::Object && covered.is_none_or(|v| v[i]);
-            if on { 1.0 } else { 0.0 }
-        })
+        .map(|c| f32::from(u8::from(*c == PixelClass::Object)))
         .collect()
 }
 

@@ -140,19 +140,20 @@ impl Sequence {
     /// Mask of frame `i` (any non-zero sample of the first channel is
     /// object); `None` if the file does not exist.
     pub fn mask(&self, i: usize) -> Result<Option<Vec<bool>>, EvalError> {
-        let p = self.path("masks", i, "png");
-        if !p.exists() {
-            return Ok(None);
-        }
-        let img = self.sized(&p, read_png(&p)?)?;
-        Ok(Some(img.first_channel().iter().map(|&v| v > 0).collect()))
+        self.read_mask("masks", i)
     }
 
     /// Occluder mask of frame `i` (`masks_occluder/`, non-zero = an
     /// occluder that may hide the object); `None` if the file does not
     /// exist.
     pub fn occluder_mask(&self, i: usize) -> Result<Option<Vec<bool>>, EvalError> {
-        let p = self.path("masks_occluder", i, "png");
+        self.read_mask("masks_occluder", i)
+    }
+
+    /// A mask of frame `i` from `sub/` (non-zero first channel = set);
+    /// `None` if the file does not exist.
+    fn read_mask(&self, sub: &str, i: usize) -> Result<Option<Vec<bool>>, EvalError> {
+        let p = self.path(sub, i, "png");
         if !p.exists() {
             return Ok(None);
         }

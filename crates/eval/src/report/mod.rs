@@ -479,6 +479,10 @@ impl<'a> ModelImages<'a> {
         gt_pose: &SE3<f64>,
         opts: &EvalOptions,
     ) -> Result<FrameImages, EvalError> {
+        if self.model.is_none() && self.renders[i].is_none() {
+            // Nothing to compare: do not read the frame.
+            return Ok(FrameImages::default());
+        }
         let frame = gt.rgb(i)?;
         let mask = gt.mask(i)?;
         if mask.as_ref().is_some_and(|m| !m.iter().any(|&v| v)) {
