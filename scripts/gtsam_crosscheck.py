@@ -2,10 +2,10 @@
 """Fresh random reference cases for gsgtrack-lie, computed by GTSAM.
 
 Prints one JSON document to stdout in the format of
-crates/lie/tests/fixtures/lie_gtsam.json (Rot3, Pose3, Similarity3) plus
+tests/fixtures/gtsam/lie_gtsam.json (Rot3, Pose3, Similarity3) plus
 Pose2 keys (pose2_xi, pose2_exp, pose2_log, pose2_adjoint,
 pose2_exp_derivative, pose2_log_derivative). The Rust test
-crates/lie/tests/gtsam_live.rs runs it through $GSGTRACK_PYTHON and checks
+tests/gtsam/lie.rs (the cross-check suite) runs it through $GSGTRACK_PYTHON and checks
 every case.
 
 GTSAM's tangent order: Rot3 [w]; Pose3 [w, v]; Similarity3 [w, v, lambda];

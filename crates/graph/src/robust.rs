@@ -13,6 +13,14 @@ pub trait RobustLoss: Debug + Send + Sync {
     fn loss(&self, e: f64) -> f64;
     /// IRLS weight at `e >= 0`.
     fn weight(&self, e: f64) -> f64;
+
+    /// The same M-estimator as a Python expression building GTSAM's
+    /// (`gtsam.noiseModel.mEstimator.Huber.Create(1.5)`), for the
+    /// cross-checks of [`crate::testing::gtsam`]; `None` when GTSAM has no
+    /// equivalent.
+    fn gtsam_estimator(&self) -> Option<String> {
+        None
+    }
 }
 
 /// Huber: quadratic up to `k`, linear beyond.
@@ -20,6 +28,12 @@ pub trait RobustLoss: Debug + Send + Sync {
 pub struct Huber(pub f64);
 
 impl RobustLoss for Huber {
+    fn gtsam_estimator(&self) -> Option<String> {
+        Some(format!(
+            "gtsam.noiseModel.mEstimator.Huber.Create({:?})",
+            self.0
+        ))
+    }
     fn loss(&self, e: f64) -> f64 {
         let k = self.0;
         if e <= k {
@@ -38,6 +52,12 @@ impl RobustLoss for Huber {
 pub struct Cauchy(pub f64);
 
 impl RobustLoss for Cauchy {
+    fn gtsam_estimator(&self) -> Option<String> {
+        Some(format!(
+            "gtsam.noiseModel.mEstimator.Cauchy.Create({:?})",
+            self.0
+        ))
+    }
     fn loss(&self, e: f64) -> f64 {
         let k2 = self.0 * self.0;
         0.5 * k2 * (e * e / k2).ln_1p()
@@ -53,6 +73,12 @@ impl RobustLoss for Cauchy {
 pub struct Tukey(pub f64);
 
 impl RobustLoss for Tukey {
+    fn gtsam_estimator(&self) -> Option<String> {
+        Some(format!(
+            "gtsam.noiseModel.mEstimator.Tukey.Create({:?})",
+            self.0
+        ))
+    }
     fn loss(&self, e: f64) -> f64 {
         let k = self.0;
         let k2_6 = k * k / 6.0;

@@ -1,5 +1,8 @@
-//! Test helpers: numerical Jacobians of any factor, and the check that a
-//! factor's analytic Jacobians match them.
+//! Test helpers: numerical Jacobians of any factor, the check that a
+//! factor's analytic Jacobians match them, the check against GTSAM
+//! ([`gtsam`]) and synthetic structure-graph scenes ([`scene`]).
+
+pub mod gtsam;
 
 use nalgebra::DMatrix;
 

@@ -160,3 +160,46 @@ pub(crate) fn check_convergence(
 pub(crate) fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
+
+/// The Gauss-Newton system of a graph at one linearisation point, dense:
+/// what the optimisers assemble and solve, for inspection and for checks
+/// against other solvers (GTSAM's `GaussianFactorGraph::hessian`).
+///
+/// With `J` the whitened Jacobian (right perturbations `x <- x exp(d)`,
+/// each robust factor's rows scaled by `sqrt(w)`) and `r` the whitened
+/// residual, `hessian = J^T J` and `gradient = J^T r`; the Gauss-Newton
+/// step solves `hessian * d = -gradient`. GTSAM's `(H, eta)` is
+/// `(hessian, -gradient)` in its own tangent order.
+#[derive(Clone, Debug)]
+pub struct LinearSystem {
+    /// The free variables, in the order of the [`Values`] (fixed keys and
+    /// variables no factor touches are left out).
+    pub keys: Vec<crate::Key>,
+    /// First row of each key's block, plus the total at the end.
+    pub offsets: Vec<usize>,
+    /// `J^T J`, symmetric.
+    pub hessian: nalgebra::DMatrix<f64>,
+    /// `J^T r`.
+    pub gradient: nalgebra::DVector<f64>,
+    /// The linear model's error at a zero step, `sum_f 0.5 w_f |r_f|^2`
+    /// (equal to the graph's error without robust losses).
+    pub linear_error: f64,
+}
+
+impl FactorGraph {
+    /// Linearises the graph at `values` exactly as the optimisers do (the
+    /// same parallel assembly), with the blocks in values order.
+    pub fn linearize(&self, values: &Values) -> Result<LinearSystem, GraphError> {
+        let mut solver = crate::linear::DenseCholesky;
+        let mut problem = problem::Problem::new(self, values, &mut solver)?;
+        let linear_error = problem.linearize(self, values)?;
+        let st = problem.h.structure();
+        Ok(LinearSystem {
+            keys: st.keys.clone(),
+            offsets: st.offsets.clone(),
+            hessian: problem.h.to_dense(),
+            gradient: nalgebra::DVector::from_column_slice(&problem.g),
+            linear_error,
+        })
+    }
+}

@@ -1,10 +1,9 @@
-//! Live cross-check against the Python `gtsam` package: runs
-//! `scripts/gtsam_g2o.py --per-factor` on the g2o fixtures, for LM and GN
-//! and with a Huber loss, and compares the initial, per-factor and final
-//! errors and the iteration counts. Skipped without `GSGTRACK_PYTHON`,
-//! unless `CI=true`.
-
-#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+//! The g2o sets of `crates/graph/tests/fixtures` against GTSAM 4.3: the
+//! frozen initial and final errors and iteration counts (LM and GN,
+//! default parameters) of `tests/fixtures/gtsam/g2o_reference.json`, and a
+//! live run of `scripts/gtsam_g2o.py --per-factor` comparing the initial,
+//! per-factor and final errors and the iteration counts, for LM and GN and
+//! with Huber losses.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -17,18 +16,90 @@ use gsgtrack_graph::{FactorGraph, Key, NoiseModel, Values};
 use gsgtrack_lie::{SE2, SE3};
 use serde_json::Value;
 
+fn fixture(name: &str) -> PathBuf {
+    gsgtrack_tests::repo()
+        .join("crates/graph/tests/fixtures")
+        .join(name)
+}
+
+fn load(file: &str) -> (G2oGraph, FactorGraph, Values) {
+    let path = fixture(file);
+    let g2o = G2oGraph::read(&path).unwrap();
+    let (mut graph, values) = g2o.to_factor_graph().unwrap();
+    g2o.add_gtsam_prior(&mut graph, &values).unwrap();
+    (g2o, graph, values)
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs()
+}
+
+#[test]
+fn errors_match_gtsam() {
+    let reference: Value =
+        serde_json::from_str(include_str!("../fixtures/gtsam/g2o_reference.json")).unwrap();
+    for case in reference["cases"].as_array().unwrap() {
+        let file = case["file"].as_str().unwrap();
+        let (g2o, graph, values) = load(file);
+        assert_eq!(
+            g2o.vertices.len() as u64,
+            case["poses"].as_u64().unwrap(),
+            "{file}"
+        );
+        assert_eq!(
+            graph.len() as u64,
+            case["factors"].as_u64().unwrap(),
+            "{file}"
+        );
+        let e0 = graph.error(&values).unwrap();
+        let want0 = case["initial_error"].as_f64().unwrap();
+        // The table prints the initial error to 6 significant digits.
+        assert!(
+            rel(e0, want0) < 5e-6,
+            "{file}: initial error {e0} vs GTSAM {want0}"
+        );
+
+        let (_, lm) = LevenbergMarquardt::new()
+            .optimize(&graph, values.clone())
+            .unwrap();
+        let want = case["lm_final"].as_f64().unwrap();
+        // The LM figures are printed to 9 significant digits.
+        assert!(
+            rel(lm.final_error, want) < 1e-6,
+            "{file}: LM final {} vs GTSAM {want}",
+            lm.final_error
+        );
+        assert_eq!(
+            lm.iterations as u64,
+            case["lm_iterations"].as_u64().unwrap(),
+            "{file}: LM iterations"
+        );
+
+        let (_, gn) = GaussNewton::new().optimize(&graph, values).unwrap();
+        let want = case["gn_final"].as_f64().unwrap();
+        assert!(
+            rel(gn.final_error, want) < 1e-6,
+            "{file}: GN final {} vs GTSAM {want}",
+            gn.final_error
+        );
+        assert_eq!(
+            gn.iterations as u64,
+            case["gn_iterations"].as_u64().unwrap(),
+            "{file}: GN iterations"
+        );
+        eprintln!(
+            "{file}: initial {e0:.6} LM {:.9} ({} it) GN {:.12} ({} it)",
+            lm.final_error, lm.iterations, gn.final_error, gn.iterations
+        );
+    }
+}
+
 fn python() -> Option<std::ffi::OsString> {
     gsgtrack_lie::testing::python_or_skip("gtsam")
 }
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name)
-}
-
 fn gtsam(python: &std::ffi::OsStr, file: &Path, extra: &[&str]) -> Value {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/gtsam_g2o.py");
+    let script = gsgtrack_tests::repo().join("scripts/gtsam_g2o.py");
     let out = Command::new(python)
         .arg(&script)
         .arg(file)
