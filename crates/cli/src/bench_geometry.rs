@@ -43,7 +43,7 @@ pub struct PnpArgs {
     /// A PnP case in the oracle format (points_obj, pixels, K).
     #[arg(
         long,
-        default_value = "crates/prune/tests/fixtures/geometry/pnp_case3.json"
+        default_value = "tests/fixtures/geometry/pnp_case3.json"
     )]
     case: PathBuf,
     /// Timed repetitions (the median is reported).

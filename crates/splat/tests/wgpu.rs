@@ -1,7 +1,8 @@
 //! The wgpu backend: against the same gsplat oracles as the CPU backend
-//! (images 1e-4 absolute, gradients 1e-3 relative L2, pose included), and
-//! against the CPU backend on a 10k-Gaussian scene at 320x240, every
-//! output and every gradient.
+//! (`tests/fixtures/splat/`, through the helper of the top-level `oracles`
+//! suite, `tests/oracles/splat_common.rs`; images 1e-4 absolute, gradients
+//! 1e-3 relative L2, pose included), and against the CPU backend on a
+//! 10k-Gaussian scene at 320x240, every output and every gradient.
 //!
 //! They need an adapter: on a machine without a GPU, Mesa's lavapipe
 //! (`apt-get install -y mesa-vulkan-drivers libvulkan1`). Without one they
@@ -10,6 +11,8 @@
 #![cfg(feature = "wgpu")]
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
+// The oracle scenes and their check, shared with the top-level suite.
+#[path = "../../../tests/oracles/splat_common.rs"]
 mod common;
 
 use gsgtrack_lie::testing::extra_oracle_files;

@@ -1,5 +1,6 @@
-//! Metrics, each reproducing a reference implementation (the oracles in
-//! `tests/fixtures/metrics`): ADD/ADD-S and their AUCs (BundleSDF /
+//! Metrics, each reproducing a reference implementation (the oracles of
+//! the top-level `tests/oracles/metrics.rs`, values in
+//! `tests/fixtures/metrics/`): ADD/ADD-S and their AUCs (BundleSDF /
 //! PoseCNN), PSNR and SSIM (scikit-image), Chamfer (scipy cKDTree), APE and
 //! RPE (evo).
 

@@ -1,7 +1,6 @@
 //! Every figure of the metric oracles (scikit-image, evo, scipy, BundleSDF's
-//! AUC) reproduced to 1e-6 relative; plus `$GSGTRACK_ORACLE_DIR/metrics/`.
-
-#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+//! AUC; `tests/fixtures/metrics/`) reproduced to 1e-6 relative; plus
+//! `$GSGTRACK_ORACLE_DIR/metrics/`.
 
 use gsgtrack_eval::metrics::{self, Alignment};
 use gsgtrack_lie::SE3;
@@ -150,11 +149,11 @@ fn check(text: &str, origin: &str) {
 #[test]
 fn fixtures_match_the_reference_tools() {
     check(
-        include_str!("fixtures/metrics/metrics_seed1.json"),
+        include_str!("../fixtures/metrics/metrics_seed1.json"),
         "metrics_seed1",
     );
     check(
-        include_str!("fixtures/metrics/metrics_seed2.json"),
+        include_str!("../fixtures/metrics/metrics_seed2.json"),
         "metrics_seed2",
     );
     for p in extra_oracle_files("metrics").unwrap_or_else(|e| panic!("{e}")) {
@@ -165,46 +164,15 @@ fn fixtures_match_the_reference_tools() {
     }
 }
 
-#[test]
-fn metric_properties() {
-    // Identical poses: zero errors, perfect AUC.
-    let t = SE3::from_translation(Vector3::new(0.1, 0.0, 0.5));
-    let pts = vec![
-        Vector3::new(0.01, 0.0, 0.0),
-        Vector3::new(0.0, 0.02, 0.0),
-        Vector3::new(0.0, 0.0, 0.03),
-    ];
-    assert_eq!(metrics::add(&t, &t, &pts), 0.0);
-    assert_eq!(metrics::adds(&t, &t, &pts), 0.0);
-    assert!((metrics::auc_vocap(&[0.0; 10], 0.1) - 100.0).abs() < 1e-12);
-    assert_eq!(metrics::auc_vocap(&[0.5; 3], 0.1), 0.0);
-    // ADD-S <= ADD always.
-    let e = SE3::from_translation(Vector3::new(0.11, 0.01, 0.49));
-    assert!(metrics::adds(&t, &e, &pts) <= metrics::add(&t, &e, &pts));
-    // First-frame alignment makes frame 0 exact.
-    let est = vec![e, e * SE3::from_translation(Vector3::new(0.0, 0.0, 0.01))];
-    let al = metrics::align_first_frame(&est, &[t, t]);
-    assert!((al[0].to_matrix4() - t.to_matrix4()).amax() < 1e-12);
-    // Voxel downsampling keeps one centroid per voxel.
-    let cloud = vec![
-        [0.001, 0.001, 0.001],
-        [0.002, 0.002, 0.002],
-        [0.011, 0.0, 0.0],
-    ];
-    let ds = metrics::voxel_downsample(&cloud, 0.005);
-    assert_eq!(ds.len(), 2);
-    assert!((ds[0][0] - 0.0015).abs() < 1e-12);
-    assert!(metrics::chamfer(&[], &cloud).is_infinite());
-}
-
 /// The masked object-crop PSNR/SSIM against scikit-image on the same crop
-/// (`fixtures/metrics/gen_masked.py`): a disc, a small mask in a corner
-/// (the crop grows inwards to the 11-pixel window), a ring with a gap;
-/// outside each mask the two images differ at random, which the protocol
-/// must not see.
+/// (`tests/fixtures/metrics/gen_masked.py`): a disc, a small mask in a
+/// corner (the crop grows inwards to the 11-pixel window), a ring with a
+/// gap; outside each mask the two images differ at random, which the
+/// protocol must not see.
 #[test]
 fn masked_crop_metrics_match_scikit_image() {
-    let d: Value = serde_json::from_str(include_str!("fixtures/metrics/masked_crop.json")).unwrap();
+    let d: Value =
+        serde_json::from_str(include_str!("../fixtures/metrics/masked_crop.json")).unwrap();
     let mut f = Vec::new();
     for c in d["cases"].as_array().unwrap() {
         let (w, h) = (
@@ -247,19 +215,4 @@ fn masked_crop_metrics_match_scikit_image() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("empty mask"), "{err}");
-}
-
-/// The silhouette IoU leaves occluder pixels out of the union, not out of
-/// the intersection.
-#[test]
-fn silhouette_iou_ignores_occluders_outside_the_mask() {
-    let alpha = [0.9f32, 0.9, 0.9, 0.1];
-    let mask = [true, true, false, false];
-    assert!((metrics::silhouette_iou(&alpha, &mask, None) - 2.0 / 3.0).abs() < 1e-12);
-    let occ = [false, false, true, true];
-    assert_eq!(metrics::silhouette_iou(&alpha, &mask, Some(&occ)), 1.0);
-    // An occluder flag on a mask pixel is ignored (the mask wins).
-    let occ = [true, false, false, false];
-    let alpha = [0.1f32, 0.9, 0.1, 0.1];
-    assert!((metrics::silhouette_iou(&alpha, &mask, Some(&occ)) - 0.5).abs() < 1e-12);
 }

@@ -1,4 +1,9 @@
-//! Loading the oracle scenes.
+//! Loading the gsplat oracle scenes and checking a renderer against them.
+//!
+//! Shared by this suite (`splat.rs`, the CPU backend) and by the wgpu
+//! backend's tests, `crates/splat/tests/wgpu.rs`, which include this file
+//! with `#[path]` (so both read the same frozen cases of
+//! `tests/fixtures/splat/`).
 
 #![allow(dead_code)]
 
@@ -97,23 +102,23 @@ pub fn max_abs(a: &[f32], b: &[f64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The gsplat oracle fixtures shipped with the crate.
+/// The gsplat oracle fixtures (`tests/fixtures/splat/`).
 pub const FIXTURES: [(&str, &str); 4] = [
     (
         "splat_case1.json",
-        include_str!("../fixtures/splat_case1.json"),
+        include_str!("../fixtures/splat/splat_case1.json"),
     ),
     (
         "splat_case2.json",
-        include_str!("../fixtures/splat_case2.json"),
+        include_str!("../fixtures/splat/splat_case2.json"),
     ),
     (
         "splat_case3.json",
-        include_str!("../fixtures/splat_case3.json"),
+        include_str!("../fixtures/splat/splat_case3.json"),
     ),
     (
         "splat_case4.json",
-        include_str!("../fixtures/splat_case4.json"),
+        include_str!("../fixtures/splat/splat_case4.json"),
     ),
 ];
 

@@ -1,14 +1,12 @@
 //! The CPU rasterizer against gsplat's reference renders and autograd
-//! gradients: images to 1e-4 absolute, every gradient group to 1e-3
-//! relative L2, pose included. Also every file in
-//! `$GSGTRACK_ORACLE_DIR/splat/` when that variable is set.
-
-#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
-
-mod common;
+//! gradients (`tests/fixtures/splat/splat_case*.json`): images to 1e-4
+//! absolute, every gradient group to 1e-3 relative L2, pose included. Also
+//! every file in `$GSGTRACK_ORACLE_DIR/splat/` when that variable is set.
 
 use gsgtrack_lie::testing::extra_oracle_files;
 use gsgtrack_splat::CpuRenderer;
+
+use crate::splat_common as common;
 
 fn check(text: &str, origin: &str) -> Result<String, String> {
     common::check_oracle(&mut CpuRenderer::new(), text, origin)
