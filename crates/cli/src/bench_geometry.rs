@@ -41,10 +41,7 @@ pub struct StructureArgs {
 #[derive(clap::Args, Debug)]
 pub struct PnpArgs {
     /// A PnP case in the oracle format (points_obj, pixels, K).
-    #[arg(
-        long,
-        default_value = "tests/fixtures/geometry/pnp_case3.json"
-    )]
+    #[arg(long, default_value = "tests/fixtures/geometry/pnp_case3.json")]
     case: PathBuf,
     /// Timed repetitions (the median is reported).
     #[arg(long, default_value_t = 11)]

@@ -103,7 +103,11 @@ pub fn run(a: Args) -> Result<()> {
         ssim(m.ssim_gt),
         opt(m.mean_iou)
     );
-    println!("  Chamfer {} cm", opt(m.chamfer_cm));
+    println!(
+        "  Chamfer {} cm; floaters {} % of the opaque Gaussians",
+        opt(m.chamfer_cm),
+        opt(m.floater_pct)
+    );
     println!(
         "  tracking {:.2} fps, {} keyframes; total {:.0} s",
         s.fps,

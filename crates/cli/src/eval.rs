@@ -112,6 +112,10 @@ pub fn run(a: Args) -> Result<()> {
         println!("RPE              {} cm", opt(s.rpe_cm));
         println!("PSNR / SSIM      {} dB / {}", opt(s.psnr), opt(s.ssim));
         println!("Chamfer          {} cm", opt(s.chamfer_cm));
+        println!(
+            "floaters         {} % of the opaque Gaussians outside the visual hull",
+            opt(s.floater_pct)
+        );
     }
     eprintln!("report: {}", a.out.join("index.html").display());
     Ok(())

@@ -337,3 +337,56 @@ fn bad_prediction_folders_give_clear_errors() {
         .to_string();
     assert!(err.contains("000001.txt:3"), "{err}");
 }
+
+#[test]
+fn floaters_are_the_opaque_gaussians_outside_the_visual_hull() {
+    let dir = tmp("floaters");
+    let m = mesh();
+    let gt = sequence(&dir, &m, 3);
+    let zero = vec![Vector3::zeros(); 3];
+    let pred_dir = write_prediction(&dir, &gt, &zero, &[]);
+    let model = model_from_mesh(&m, 20_000);
+    let pred = Prediction::open(&pred_dir, &gt.frames).unwrap();
+    let e = evaluate(&gt, &pred, &model, &EvalOptions::default()).unwrap();
+    assert_eq!(e.summary.floater_pct, None, "no model.ply, no figure");
+
+    // In the estimate's object frame: 80 opaque Gaussians on the surface,
+    // 20 opaque ones 12 cm beside the object's centre (the can is at most
+    // 5 cm from it), 10 faint ones there (not counted).
+    let est_from_gt = offset_frame().inverse();
+    let surface = m.sample_surface(80, 3);
+    let centre = surface
+        .iter()
+        .fold(Vector3::zeros(), |a, p| a + Vector3::new(p[0], p[1], p[2]))
+        / surface.len() as f64;
+    let mut g = gsgtrack_splat::GaussianModel::new(0).unwrap();
+    let mut add = |p: Vector3<f64>, opacity: f32| {
+        let q = est_from_gt.act(&p);
+        g.push(
+            [q.x as f32, q.y as f32, q.z as f32],
+            [1.0, 0.0, 0.0, 0.0],
+            [0.002; 3],
+            opacity,
+            [0.5; 3],
+        );
+    };
+    for p in &surface {
+        add(Vector3::new(p[0], p[1], p[2]), 0.9);
+    }
+    for i in 0..30 {
+        let side = Vector3::new(0.12, 0.002 * i as f64, 0.0);
+        add(centre + side, if i < 20 { 0.9 } else { 0.1 });
+    }
+    gsgtrack_splat::ply::write(&g, pred_dir.join("model.ply")).unwrap();
+    let pred = Prediction::open(&pred_dir, &gt.frames).unwrap();
+    let e = evaluate(&gt, &pred, &model, &EvalOptions::default()).unwrap();
+    let f = e.summary.floater_pct.unwrap();
+    assert!((f - 20.0).abs() < 1e-9, "floaters {f}%");
+    // A margin wider than the image counts none.
+    let wide = EvalOptions {
+        floater_margin_px: 1000,
+        ..Default::default()
+    };
+    let e = evaluate(&gt, &pred, &model, &wide).unwrap();
+    assert_eq!(e.summary.floater_pct, Some(0.0));
+}

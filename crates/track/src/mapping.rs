@@ -295,7 +295,13 @@ pub fn map_keyframe<R: Renderer>(
         map,
         keyframes,
         prune_tag,
-        m.prune_outside_views,
+        &PruneRule {
+            need: m.prune_outside_views,
+            margin_px: m.prune_margin_px,
+            majority: m.prune_majority,
+            unsupported: m.prune_unsupported,
+            beyond_crop_by_border: m.prune_beyond_crop_by_border,
+        },
         &cfg.occlusion,
     );
     let past_poses = views
@@ -313,33 +319,58 @@ pub fn map_keyframe<R: Renderer>(
     })
 }
 
+/// When mask-based pruning removes a Gaussian.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PruneRule {
+    /// On the background of at least this many keyframes (0: no pruning).
+    pub need: usize,
+    /// Background means outside the mask dilated by this many pixels.
+    pub margin_px: usize,
+    /// And on the background of more than half of the keyframes whose crop
+    /// it falls in.
+    pub majority: bool,
+    /// Also remove Gaussians seen by at least `need` keyframes that fall on
+    /// none of their (dilated) masks.
+    pub unsupported: bool,
+    /// Beyond a crop is background unless the crop-border pixel nearest to
+    /// the projection is unknown; otherwise beyond a crop is background
+    /// only when no unknown pixel reaches the crop's border.
+    pub beyond_crop_by_border: bool,
+}
+
 /// Removes the Gaussians (those tagged `tag`, or all with `None`) whose
-/// centre projects inside the crop onto the background of at least `need`
-/// stored keyframes: outside the 1-pixel dilated mask and, under the
+/// centre projects onto the background of at least `rule.need` stored
+/// keyframes: outside the mask dilated by `rule.margin_px` and, under the
 /// occlusion rule, not on an unknown pixel (where an occluder may hide
-/// it), and onto the background of more than half of the keyframes whose
-/// crop it falls in. 0: none removed; nothing happens with fewer
-/// keyframes.
+/// it), and (with `rule.majority`) onto the background of more than half
+/// of the keyframes whose crop it falls in. Beyond a crop counts as
+/// background when no unknown region (an occluder, under which the object
+/// may go on) reaches the crop's border, or with
+/// `rule.beyond_crop_by_border` unless the border pixel nearest to the
+/// projection is unknown. With `rule.unsupported`, Gaussians seen by
+/// `rule.need` keyframes and on none of their masks go too. Nothing
+/// happens with fewer keyframes than `rule.need`.
 pub fn prune_outside_masks(
     map: &mut GaussianMap,
     keyframes: &KeyframeStore,
     tag: Option<u32>,
-    need: usize,
+    rule: &PruneRule,
     occlusion: &OcclusionConfig,
 ) {
+    let need = rule.need;
     if need == 0 || keyframes.len() < need || tag.is_some_and(|t| !map.tags().contains(&t)) {
         return;
     }
-    // Per keyframe: background pixels, and whether the region beyond the
-    // crop is background too (the crop holds the whole visible mask with a
-    // margin, so beyond it is not the object unless an unknown region
-    // reaches the crop's border: the object may go on under the occluder).
-    let background: Vec<(Vec<bool>, bool)> = keyframes
+    // Per keyframe: background pixels, and which crop-border pixels may
+    // continue beyond the crop as object (the crop holds the whole visible
+    // mask with a margin, so beyond it is not the object unless an unknown
+    // region reaching the border, an occluder, goes on there).
+    let background: Vec<(Vec<bool>, Vec<bool>)> = keyframes
         .as_slice()
         .iter()
         .map(|k| {
             let (w, h) = (k.view.width(), k.view.height());
-            let near = dilate(&k.view.mask, w, h, 1);
+            let near = dilate(&k.view.mask, w, h, rule.margin_px);
             let classes = occlusion.enabled.then(|| classify(&k.view, occlusion));
             let bg: Vec<bool> = (0..k.view.pixels())
                 .map(|i| {
@@ -349,14 +380,38 @@ pub fn prune_outside_masks(
                             .is_none_or(|c| c[i] == PixelClass::Background)
                 })
                 .collect();
-            let closed = classes.as_ref().is_some_and(|c| {
-                (0..k.view.pixels()).all(|i| {
-                    let (x, y) = (i % w, i / w);
-                    let border = x == 0 || y == 0 || x + 1 == w || y + 1 == h;
-                    !border || c[i] == PixelClass::Background
-                })
-            });
-            (bg, closed)
+            // Which border pixels may go on beyond the crop as object:
+            // without the rule all of them; with `beyond_crop_by_border`
+            // the unknown ones; else all when any unknown pixel reaches
+            // the border, none otherwise.
+            let open: Vec<bool> = match &classes {
+                None => vec![true; k.view.pixels()],
+                Some(c) if rule.beyond_crop_by_border => {
+                    c.iter().map(|&x| x != PixelClass::Background).collect()
+                }
+                Some(c) => {
+                    let touches = (0..k.view.pixels()).any(|i| {
+                        let (x, y) = (i % w, i / w);
+                        let border = x == 0 || y == 0 || x + 1 == w || y + 1 == h;
+                        border && c[i] != PixelClass::Background
+                    });
+                    vec![touches; k.view.pixels()]
+                }
+            };
+            (bg, open)
+        })
+        .collect();
+    // Per keyframe: the (dilated) mask, where a Gaussian has support.
+    let objects: Vec<Vec<bool>> = keyframes
+        .as_slice()
+        .iter()
+        .map(|k| {
+            dilate(
+                &k.view.mask,
+                k.view.width(),
+                k.view.height(),
+                rule.margin_px,
+            )
         })
         .collect();
     let mut keep = vec![true; map.len()];
@@ -365,8 +420,8 @@ pub fn prune_outside_masks(
             continue;
         }
         let p = point_f64(&map.model().means[g]);
-        let (mut outside, mut seen) = (0usize, 0usize);
-        for (k, (bg, closed)) in keyframes.as_slice().iter().zip(&background) {
+        let (mut outside, mut seen, mut on_object) = (0usize, 0usize, 0usize);
+        for ((k, (bg, open)), obj) in keyframes.as_slice().iter().zip(&background).zip(&objects) {
             let q = k.cam_from_obj.act(&p);
             let Some(uv) = k.view.intrinsics.project(&q) else {
                 continue;
@@ -374,19 +429,33 @@ pub fn prune_outside_masks(
             let (w, h) = (k.view.width() as isize, k.view.height() as isize);
             let (x, y) = (uv.x.floor() as isize, uv.y.floor() as isize);
             if x < 0 || y < 0 || x >= w || y >= h {
-                let beyond = usize::from(*closed && q.z > 0.0);
+                // Beyond the crop: background unless the border pixel
+                // nearest to it is unknown (an occluder leaving the crop).
+                let (bx, by) = (x.clamp(0, w - 1), y.clamp(0, h - 1));
+                let beyond = usize::from(q.z > 0.0 && !open[(by * w + bx) as usize]);
                 (outside, seen) = (outside + beyond, seen + beyond);
                 continue;
             }
             seen += 1;
-            if bg[(y * w + x) as usize] {
+            let i = (y * w + x) as usize;
+            if bg[i] {
                 outside += 1;
             }
+            if obj[i] {
+                on_object += 1;
+            }
+        }
+        // Never on the object in any keyframe that sees it: nothing
+        // supports it (a Gaussian grown into an occluder's volume, which
+        // every view sees as unknown).
+        if rule.unsupported && seen >= need && on_object == 0 {
+            *kp = false;
+            continue;
         }
         // On the background of `need` keyframes and of most of those that
         // see it: one view's pose error alone does not remove the object's
         // edge.
-        if outside >= need && 2 * outside > seen {
+        if outside >= need && (!rule.majority || 2 * outside > seen) {
             *kp = false;
         }
     }
@@ -434,6 +503,22 @@ pub struct MappingConfig {
     /// New Gaussians projecting outside the mask of at least this many
     /// reference frames are pruned after the refinement (ours: 2).
     pub prune_outside_views: usize,
+    /// Mask-based pruning's tolerance: a Gaussian is on a keyframe's
+    /// background only beyond this many pixels from its mask (ours), so
+    /// that a keyframe's pose error does not erase the object's edge.
+    pub prune_margin_px: usize,
+    /// Mask-based pruning also needs the background of more than half of
+    /// the keyframes that see the Gaussian (ours).
+    pub prune_majority: bool,
+    /// Mask-based pruning also removes the Gaussians that no keyframe sees
+    /// on its mask (ours): grown into an occluder's volume, which every
+    /// view sees as unknown, they would stay for ever.
+    pub prune_unsupported: bool,
+    /// Mask-based pruning counts a projection beyond a keyframe's crop as
+    /// background unless the crop-border pixel nearest to it is unknown
+    /// (ours); off, only keyframes whose crop border no unknown region
+    /// reaches count it.
+    pub prune_beyond_crop_by_border: bool,
     /// Keyframe refinement's L1 photometric loss inside the mask only
     /// (ours; default off). Outside the visible mask is background *or an
     /// occluder*: a black target there teaches the model that the part of
@@ -478,6 +563,10 @@ impl Default for MappingConfig {
             cap_per_keyframe: 400,
             prune_whole_model: true,
             prune_outside_views: 2,
+            prune_margin_px: 1,
+            prune_majority: true,
+            prune_unsupported: false,
+            prune_beyond_crop_by_border: false,
             photometric_in_mask: false,
             ignore_occluded: false,
             insert_from_prior: false,

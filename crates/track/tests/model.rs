@@ -217,3 +217,88 @@ fn step_9_inserts_gaussians_where_the_model_leaves_the_mask_uncovered() {
         "right quarter covered {before} -> {after} of {right} pixels"
     );
 }
+
+/// Mask-based pruning, rule by rule, on two keyframes of the occluded
+/// square (the occluder bar crosses the whole crop, so it reaches the
+/// crop's border on both sides).
+#[test]
+fn mask_based_pruning_removes_background_and_by_its_switches_more() {
+    use gsgtrack_splat::{Adam, GaussianModel};
+    use gsgtrack_track::keyframes::Keyframe;
+    use gsgtrack_track::mapping::{PruneRule, prune_outside_masks};
+    let f = frame(true);
+    let v = view_of(&f);
+    let n = v.pixels();
+    let pose = SE3::from_translation(Vector3::new(0.0, 0.0, 0.5));
+    let kf = || Keyframe {
+        view: v.clone(),
+        cam_from_obj: pose,
+        depth: vec![0.0; n],
+        confidence: vec![1.0; n],
+    };
+    let store = KeyframeStore::from_vec(vec![kf(), kf()]);
+    // Object-frame points (camera depth 0.5) seen at pixel (u, v).
+    let at = |u: f64, y: f64| [((u - 16.0) / 80.0) as f32, ((y - 16.0) / 80.0) as f32, 0.0];
+    let named = [
+        ("object", at(12.5, 10.5)),
+        ("background", at(2.5, 2.5)),
+        ("under the occluder only", at(20.5, 15.5)),
+        ("beyond the crop, next to background", at(-4.5, 4.5)),
+        ("beyond the crop, next to the occluder", at(-4.5, 15.5)),
+    ];
+    let kept = |rule: PruneRule| -> Vec<&str> {
+        let mut model = GaussianModel::new(0).unwrap();
+        for (_, p) in &named {
+            model.push(*p, [1.0, 0.0, 0.0, 0.0], [0.01; 3], 0.9, [0.5; 3]);
+        }
+        let mut map =
+            GaussianMap::from_parts(model, Adam::new(LearningRates::default()), vec![0; 5])
+                .unwrap();
+        prune_outside_masks(&mut map, &store, None, &rule, &OcclusionConfig::default());
+        named
+            .iter()
+            .filter(|(_, p)| map.model().means.contains(p))
+            .map(|(name, _)| *name)
+            .collect()
+    };
+    let base = PruneRule {
+        need: 2,
+        margin_px: 1,
+        majority: true,
+        unsupported: false,
+        beyond_crop_by_border: false,
+    };
+    assert_eq!(
+        kept(base),
+        [
+            "object",
+            "under the occluder only",
+            "beyond the crop, next to background",
+            "beyond the crop, next to the occluder"
+        ]
+    );
+    assert_eq!(
+        kept(PruneRule {
+            beyond_crop_by_border: true,
+            ..base
+        }),
+        [
+            "object",
+            "under the occluder only",
+            "beyond the crop, next to the occluder"
+        ]
+    );
+    assert_eq!(
+        kept(PruneRule {
+            unsupported: true,
+            ..base
+        }),
+        [
+            "object",
+            "beyond the crop, next to background",
+            "beyond the crop, next to the occluder"
+        ]
+    );
+    // One keyframe is not enough for any rule.
+    assert_eq!(kept(PruneRule { need: 3, ..base }).len(), 5);
+}

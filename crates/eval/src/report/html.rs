@@ -63,6 +63,10 @@ pub fn write_report(out: &Path, title: &str, e: &Evaluation) -> Result<(), EvalE
         ("PSNR [dB]", fmt_opt(s.psnr, 2)),
         ("SSIM", fmt_opt(s.ssim, 4)),
         ("Chamfer [cm]", fmt_opt(s.chamfer_cm, 2)),
+        (
+            "Floaters [% of opaque Gaussians]",
+            fmt_opt(s.floater_pct, 1),
+        ),
     ];
     let table: String = rows
         .iter()

@@ -66,6 +66,9 @@ pub struct EvalOptions {
     /// Render `model.ply` for the image metrics when the prediction has
     /// one (else only `renders/` are read).
     pub render_model: bool,
+    /// How far outside a frame's mask, in pixels, an opaque Gaussian of
+    /// `model.ply` must project to count as a floater (ours: 2).
+    pub floater_margin_px: usize,
 }
 
 impl Default for EvalOptions {
@@ -78,6 +81,7 @@ impl Default for EvalOptions {
             chamfer_voxel_m: 0.005,
             masked_image_metrics: true,
             render_model: true,
+            floater_margin_px: 2,
         }
     }
 }
@@ -227,6 +231,14 @@ pub struct Summary {
     pub min_iou: Option<f64>,
     /// Chamfer distance of the reconstruction, cm.
     pub chamfer_cm: Option<f64>,
+    /// Floaters: of the 3DGS model's opaque Gaussians (opacity above 0.5),
+    /// the percentage outside the object's visual hull: whose centre,
+    /// after the first-frame alignment, projects onto the background of at
+    /// least one frame at its ground-truth pose (beyond
+    /// `floater_margin_px` of the mask, not on `masks_occluder/`). They
+    /// are what spills past the silhouette in views the model was not
+    /// fitted to; `None` without `model.ply` or masks.
+    pub floater_pct: Option<f64>,
 }
 
 /// An evaluation: the summary, the per-frame figures and what the plots
@@ -367,6 +379,10 @@ pub fn evaluate(
         Some(path) => Some(chamfer_cm(path, &fix, model, opts)?),
         None => None,
     };
+    let floaters = match &pred.model {
+        Some(path) => floater_pct(path, &fix, gt, &gt_poses, opts)?,
+        None => None,
+    };
     let frame_mean = |f: fn(&FrameMetrics) -> Option<f64>| mean(per_frame.iter().filter_map(f));
     let mut rot: Vec<f64> = per_frame
         .iter()
@@ -406,6 +422,7 @@ pub fn evaluate(
         mean_iou: frame_mean(|m| m.iou),
         min_iou: per_frame.iter().filter_map(|m| m.iou).reduce(f64::min),
         chamfer_cm: chamfer,
+        floater_pct: floaters,
     };
     Ok(Evaluation {
         summary,
@@ -549,6 +566,92 @@ impl<'a> ModelImages<'a> {
     }
 }
 
+/// The ground-truth surface points (the mesh's samples, else its vertices).
+fn gt_surface(model: &GroundTruthModel) -> Vec<[f64; 3]> {
+    if model.surface.is_empty() {
+        model.points.iter().map(xyz).collect()
+    } else {
+        model.surface.clone()
+    }
+}
+
+/// [`Summary::floater_pct`] of the model at `path`: the opaque Gaussians
+/// whose centre, moved into the ground-truth object frame, projects onto
+/// the background of some frame at its ground-truth pose (outside the mask
+/// dilated by `floater_margin_px` and outside `masks_occluder/`); `None`
+/// when the model has no opaque Gaussian or the sequence no masks.
+fn floater_pct(
+    path: &Path,
+    fix: &SE3<f64>,
+    gt: &Sequence,
+    gt_poses: &[SE3<f64>],
+    opts: &EvalOptions,
+) -> Result<Option<f64>, EvalError> {
+    let gaussians = gsgtrack_splat::ply::read(path).map_err(|e| EvalError::io(path, e))?;
+    let to_gt = fix.inverse();
+    let centres: Vec<Vector3<f64>> = (0..gaussians.len())
+        .filter(|&i| gaussians.opacity(i) > 0.5)
+        .map(|i| {
+            let m = gaussians.means[i];
+            to_gt.act(&Vector3::new(
+                f64::from(m[0]),
+                f64::from(m[1]),
+                f64::from(m[2]),
+            ))
+        })
+        .collect();
+    if centres.is_empty() {
+        return Ok(None);
+    }
+    let (w, h) = (gt.width, gt.height);
+    let k = gt.intrinsics;
+    let mut floating = vec![false; centres.len()];
+    let mut any_mask = false;
+    for (i, pose) in gt_poses.iter().enumerate() {
+        let Some(mask) = gt.mask(i)? else { continue };
+        any_mask = true;
+        let near = dilate(&mask, w, h, opts.floater_margin_px);
+        let occluder = gt.occluder_mask(i)?;
+        for (c, f) in centres.iter().zip(floating.iter_mut()) {
+            if *f {
+                continue;
+            }
+            let q = pose.act(c);
+            if q.z <= 0.0 {
+                continue;
+            }
+            let u = f64::from(k.fx) * q.x / q.z + f64::from(k.cx);
+            let v = f64::from(k.fy) * q.y / q.z + f64::from(k.cy);
+            if !(u >= 0.0 && v >= 0.0 && u < w as f64 && v < h as f64) {
+                continue;
+            }
+            let p = v as usize * w + u as usize;
+            *f = !near[p] && occluder.as_ref().is_none_or(|o| !o[p]);
+        }
+    }
+    let far = floating.iter().filter(|&&f| f).count();
+    Ok(any_mask.then(|| 100.0 * far as f64 / centres.len() as f64))
+}
+
+/// `mask` dilated by `r` pixels (a square neighbourhood), separably.
+fn dilate(mask: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
+    let mut rows = vec![false; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (a, b) = (x.saturating_sub(r), (x + r).min(w - 1));
+            rows[y * w + x] = (a..=b).any(|xx| mask[y * w + xx]);
+        }
+    }
+    let mut out = vec![false; w * h];
+    for y in 0..h {
+        let (a, b) = (y.saturating_sub(r), (y + r).min(h - 1));
+        for x in 0..w {
+            out[y * w + x] = (a..=b).any(|yy| rows[yy * w + x]);
+        }
+    }
+    out
+}
+
 fn chamfer_cm(
     path: &Path,
     fix: &SE3<f64>,
@@ -573,11 +676,7 @@ fn chamfer_cm(
             )))
         })
         .collect();
-    let surface: Vec<[f64; 3]> = if model.surface.is_empty() {
-        model.points.iter().map(xyz).collect()
-    } else {
-        model.surface.clone()
-    };
+    let surface = gt_surface(model);
     let (a, b) = if opts.chamfer_voxel_m > 0.0 {
         (
             metrics::voxel_downsample(&pred, opts.chamfer_voxel_m),
