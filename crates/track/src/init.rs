@@ -53,7 +53,9 @@ pub fn initialise<R: Renderer>(
 ) -> Result<Initialisation, TrackError> {
     let (w, h) = (view.width(), view.height());
     let usable_at = |i: usize| {
-        view.mask[i] && pred.confidence_u[i] >= MIN_CONFIDENCE && pred.points_u[i][2] > 0.0
+        view.mask[i]
+            && pred.confidence_u[i] >= MIN_CONFIDENCE.max(cfg.init.min_confidence)
+            && pred.points_u[i][2] > 0.0
     };
     let usable: Vec<usize> = (0..w * h).filter(|&i| usable_at(i)).collect();
     if usable.len() < 20 {
@@ -218,6 +220,9 @@ pub struct InitConfig {
     pub iterations: usize,
     /// Weight of the confidence-weighted depth loss (ours).
     pub depth_weight: f64,
+    /// Prior confidence a first-frame pixel needs to seed geometry (at
+    /// least [`MIN_CONFIDENCE`], the paper's 2; ours).
+    pub min_confidence: f32,
 }
 
 impl Default for InitConfig {
@@ -229,6 +234,7 @@ impl Default for InitConfig {
             max_gaussians: 4000,
             iterations: 325,
             depth_weight: 0.5,
+            min_confidence: 2.0,
         }
     }
 }
