@@ -365,7 +365,8 @@ pub fn prune_outside_masks(
     // continue beyond the crop as object (the crop holds the whole visible
     // mask with a margin, so beyond it is not the object unless an unknown
     // region reaching the border, an occluder, goes on there).
-    let background: Vec<(Vec<bool>, Vec<bool>)> = keyframes
+    // The dilated mask is also where a Gaussian has support.
+    let background: Vec<(Vec<bool>, Vec<bool>, Vec<bool>)> = keyframes
         .as_slice()
         .iter()
         .map(|k| {
@@ -398,20 +399,7 @@ pub fn prune_outside_masks(
                     vec![touches; k.view.pixels()]
                 }
             };
-            (bg, open)
-        })
-        .collect();
-    // Per keyframe: the (dilated) mask, where a Gaussian has support.
-    let objects: Vec<Vec<bool>> = keyframes
-        .as_slice()
-        .iter()
-        .map(|k| {
-            dilate(
-                &k.view.mask,
-                k.view.width(),
-                k.view.height(),
-                rule.margin_px,
-            )
+            (bg, open, near)
         })
         .collect();
     let mut keep = vec![true; map.len()];
@@ -421,7 +409,7 @@ pub fn prune_outside_masks(
         }
         let p = point_f64(&map.model().means[g]);
         let (mut outside, mut seen, mut on_object) = (0usize, 0usize, 0usize);
-        for ((k, (bg, open)), obj) in keyframes.as_slice().iter().zip(&background).zip(&objects) {
+        for (k, (bg, open, obj)) in keyframes.as_slice().iter().zip(&background) {
             let q = k.cam_from_obj.act(&p);
             let Some(uv) = k.view.intrinsics.project(&q) else {
                 continue;

@@ -20,6 +20,8 @@
 //! earlier whole-crop L1 against the masked image, black outside, which
 //! teaches the model that an occluded part of the object is empty.
 
+/// The mask dilation the rule uses (shared with the evaluation).
+pub use gsgtrack_splat::loss::edt::dilate;
 use serde::{Deserialize, Serialize};
 
 use crate::frame::View;
@@ -86,28 +88,6 @@ pub fn classify(view: &View, cfg: &OcclusionConfig) -> Vec<PixelClass> {
             }
         })
         .collect()
-}
-
-/// `mask` dilated by a `(2r + 1)`-pixel square (separable max filter).
-pub fn dilate(mask: &[bool], width: usize, height: usize, r: usize) -> Vec<bool> {
-    if r == 0 {
-        return mask.to_vec();
-    }
-    let mut rows = vec![false; mask.len()];
-    for y in 0..height {
-        for x in 0..width {
-            let (lo, hi) = (x.saturating_sub(r), (x + r).min(width - 1));
-            rows[y * width + x] = (lo..=hi).any(|xx| mask[y * width + xx]);
-        }
-    }
-    let mut out = vec![false; mask.len()];
-    for y in 0..height {
-        let (lo, hi) = (y.saturating_sub(r), (y + r).min(height - 1));
-        for x in 0..width {
-            out[y * width + x] = (lo..=hi).any(|yy| rows[yy * width + x]);
-        }
-    }
-    out
 }
 
 /// Photometric weights of the three-class rule: 1 on object pixels, 0

@@ -610,7 +610,7 @@ fn floater_pct(
     for (i, pose) in gt_poses.iter().enumerate() {
         let Some(mask) = gt.mask(i)? else { continue };
         any_mask = true;
-        let near = dilate(&mask, w, h, opts.floater_margin_px);
+        let near = gsgtrack_splat::loss::edt::dilate(&mask, w, h, opts.floater_margin_px);
         let occluder = gt.occluder_mask(i)?;
         for (c, f) in centres.iter().zip(floating.iter_mut()) {
             if *f {
@@ -631,25 +631,6 @@ fn floater_pct(
     }
     let far = floating.iter().filter(|&&f| f).count();
     Ok(any_mask.then(|| 100.0 * far as f64 / centres.len() as f64))
-}
-
-/// `mask` dilated by `r` pixels (a square neighbourhood), separably.
-fn dilate(mask: &[bool], w: usize, h: usize, r: usize) -> Vec<bool> {
-    let mut rows = vec![false; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let (a, b) = (x.saturating_sub(r), (x + r).min(w - 1));
-            rows[y * w + x] = (a..=b).any(|xx| mask[y * w + xx]);
-        }
-    }
-    let mut out = vec![false; w * h];
-    for y in 0..h {
-        let (a, b) = (y.saturating_sub(r), (y + r).min(h - 1));
-        for x in 0..w {
-            out[y * w + x] = (a..=b).any(|yy| rows[yy * w + x]);
-        }
-    }
-    out
 }
 
 fn chamfer_cm(

@@ -2,7 +2,9 @@
 //! "Distance Transforms of Sampled Functions", 2012): the squared 1D
 //! transform by the lower envelope of parabolas, applied to every column
 //! and then every row. Distances are between pixel centres, as
-//! `scipy.ndimage.distance_transform_edt`.
+//! `scipy.ndimage.distance_transform_edt`. Also the square dilation of a
+//! mask ([`dilate`]), which the tracker's occlusion rule and the
+//! evaluation share.
 
 /// Squared 1D distance transform of `f` in place (`f[q] = 0` at sites,
 /// `INF` elsewhere); `v`, `z`, `d` are scratch of length `n`, `n + 1`, `n`.
@@ -94,4 +96,26 @@ pub fn inside_outside(mask: &[bool], width: usize, height: usize) -> (Vec<f32>, 
         distance_to(&outside_sites, width, height),
         distance_to(mask, width, height),
     )
+}
+
+/// `mask` dilated by a `(2r + 1)`-pixel square (separable max filter).
+pub fn dilate(mask: &[bool], width: usize, height: usize, r: usize) -> Vec<bool> {
+    if r == 0 {
+        return mask.to_vec();
+    }
+    let mut rows = vec![false; mask.len()];
+    for y in 0..height {
+        for x in 0..width {
+            let (lo, hi) = (x.saturating_sub(r), (x + r).min(width - 1));
+            rows[y * width + x] = (lo..=hi).any(|xx| mask[y * width + xx]);
+        }
+    }
+    let mut out = vec![false; mask.len()];
+    for y in 0..height {
+        let (lo, hi) = (y.saturating_sub(r), (y + r).min(height - 1));
+        for x in 0..width {
+            out[y * width + x] = (lo..=hi).any(|yy| rows[yy * width + x]);
+        }
+    }
+    out
 }
