@@ -17,6 +17,11 @@ pub struct Args {
     /// ho3d (in-hand with a hand occluder) or onepose (table, orbiting camera).
     #[arg(long, default_value = "ho3d")]
     preset: String,
+    /// The object's motion in the ho3d preset: smooth (a steady turn of
+    /// about 3 degrees per frame) or stop_go (stops, reversals and speed
+    /// changes, which defeat a constant-velocity model).
+    #[arg(long, default_value = "smooth")]
+    motion: String,
     /// Number of frames.
     #[arg(long, default_value_t = 60)]
     frames: usize,
@@ -48,6 +53,7 @@ pub fn run(a: Args) -> Result<()> {
     params.height = a.height;
     params.focal = a.focal.unwrap_or(614.0 * a.width as f32 / 640.0);
     params.noise = a.noise;
+    params.motion = a.motion.parse()?;
     let synth = Synthesizer::new(&mesh, params)?;
     let name = a
         .object

@@ -237,6 +237,56 @@ fn renders_and_reconstruction_are_scored() {
     let e = evaluate(&gt, &pred, &model, &EvalOptions::default()).unwrap();
     assert_eq!(e.per_frame[0].psnr, Some(f64::INFINITY));
     assert!((e.per_frame[0].ssim.unwrap() - 1.0).abs() < 1e-12);
+    // Panels of the first, middle and last frame where there is a render:
+    // the frame, the render and 3 |render - frame| on the mask, side by side.
+    let ids: Vec<&str> = e.panels.iter().map(|p| p.frame.as_str()).collect();
+    assert_eq!(ids, ["000000", "000001"]);
+    for (k, p) in e.panels.iter().enumerate() {
+        let tw = (p.width - 8) / 3;
+        assert_eq!(p.width, 3 * tw + 8);
+        assert_eq!(p.rgb.len(), 3 * p.width * p.height);
+        let px = |t: usize, x: usize, y: usize| {
+            let o = 3 * (y * p.width + t * (tw + 4) + x);
+            [p.rgb[o], p.rgb[o + 1], p.rgb[o + 2]]
+        };
+        let (mut on, mut diff_sum) = (0usize, 0.0f64);
+        for y in 0..p.height {
+            for x in 0..tw {
+                let (f, r, d) = (px(0, x, y), px(1, x, y), px(2, x, y));
+                for c in 0..3 {
+                    let want = if k == 0 {
+                        0.0
+                    } else {
+                        (3.0 * (r[c] - f[c]).abs()).min(1.0)
+                    };
+                    // Off the mask the difference tile is black.
+                    assert!(
+                        d[c] == 0.0 || (d[c] - want).abs() < 1e-6,
+                        "panel {k} ({x}, {y})"
+                    );
+                    diff_sum += f64::from(d[c]);
+                }
+                if k == 0 {
+                    assert_eq!(f, r, "frame 0's render is the frame");
+                }
+                on += usize::from(d.iter().any(|&v| v > 0.0));
+            }
+        }
+        if k == 0 {
+            assert_eq!(diff_sum, 0.0);
+        } else {
+            // The brightened render differs by 0.3 on most mask pixels.
+            assert!(on > tw * p.height / 10, "{on} differing pixels");
+        }
+    }
+    let out = dir.join("report");
+    write_report(&out, "renders", &e).unwrap();
+    let html = std::fs::read_to_string(out.join("index.html")).unwrap();
+    for p in &e.panels {
+        let img = read_png(&out.join(format!("panel_{}.png", p.frame))).unwrap();
+        assert_eq!((img.width, img.height), (p.width, p.height));
+        assert!(html.contains(&format!("src=\"panel_{}.png\"", p.frame)));
+    }
     let mask = gt.mask(1).unwrap().unwrap();
     let rendered1 = read_png(&pred_dir.join("renders/000001.png"))
         .unwrap()
@@ -284,6 +334,7 @@ fn report_files_are_written_and_decode() {
     .unwrap();
     let out = dir.join("report");
     write_report(&out, "ho3d <test>", &e).unwrap();
+    assert!(e.panels.is_empty(), "no model, no renders: no panels");
     for name in ["recall.png", "errors.png", "trajectory.png"] {
         let img = read_png(&out.join(name)).unwrap();
         assert_eq!(

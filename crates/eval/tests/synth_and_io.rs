@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use gsgtrack_eval::io::{self, BopFrame, BopResult, Sequence};
 use gsgtrack_eval::synth::mesh::Mesh;
-use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer, read_model_points};
+use gsgtrack_eval::synth::{Motion, Preset, SynthParams, Synthesizer, read_model_points};
 use gsgtrack_lie::{Action, LieGroup, SE3};
 use gsgtrack_splat::Intrinsics;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -224,6 +224,53 @@ fn ho3d_motion_matches_the_preset() {
     }
     let f = synth.frame(10);
     assert!((0.1..=0.4).contains(&f.occluded), "{}", f.occluded);
+}
+
+#[test]
+fn stop_go_motion_stops_reverses_and_changes_speed() {
+    let mesh = Mesh::read_gltf(&asset("006_mustard_bottle_textured.gltf")).unwrap();
+    for seed in 0..4 {
+        let params = SynthParams {
+            motion: Motion::StopGo,
+            ..SynthParams::new(Preset::Ho3d, 100, seed)
+        };
+        let synth = Synthesizer::new(&mesh, params).unwrap();
+        let poses = synth.poses();
+        // The rotation of each step, in the object frame of the step's start
+        // (the rotation vector of R_{i-1}^T R_i), so that a reversal shows
+        // as a step against the previous one.
+        let steps: Vec<Vector3<f64>> = poses
+            .windows(2)
+            .map(|w| (w[0].rotation().inverse() * *w[1].rotation()).log())
+            .collect();
+        let deg: Vec<f64> = steps.iter().map(|v| v.norm().to_degrees()).collect();
+        let stops = deg.iter().filter(|&&d| d < 0.05).count();
+        let fast = deg.iter().filter(|&&d| d > 3.5).count();
+        // A reversal: a step against the previous moving step (across
+        // any stop between them).
+        let moving: Vec<&Vector3<f64>> = steps.iter().filter(|v| v.norm() > 1e-3).collect();
+        let reversals = moving.windows(2).filter(|w| w[0].dot(w[1]) < 0.0).count();
+        assert!(stops >= 3, "seed {seed}: {stops} still frames");
+        assert!(fast >= 3, "seed {seed}: {fast} frames above 3.5 deg");
+        assert!(
+            reversals >= 2,
+            "seed {seed}: {reversals} reversals: {deg:?}"
+        );
+        // Stays in the preset's range of depths.
+        let c = mesh.center();
+        let c = Vector3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]));
+        for p in poses {
+            let z = p.act(&c).z;
+            assert!((0.4..=0.7).contains(&z), "object at {z:.3} m");
+        }
+    }
+    assert!(
+        "stop-go"
+            .parse::<Motion>()
+            .unwrap_err()
+            .to_string()
+            .contains("stop_go")
+    );
 }
 
 #[test]

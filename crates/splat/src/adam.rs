@@ -175,6 +175,22 @@ impl Adam {
         }
     }
 
+    /// Follows [`GaussianModel::set_sh_degree`] on a model of `n`
+    /// Gaussians whose per-Gaussian SH block went from `old` to `new`
+    /// values: the moments of the kept coefficients stay, the new bands'
+    /// start at zero.
+    pub fn relayout_sh(&mut self, n: usize, old: usize, new: usize) {
+        let g = &mut self.groups[5];
+        if g.m.len() == n * old && old > 0 {
+            g.m = crate::model::relayout(&g.m, n, old, new);
+            g.v = crate::model::relayout(&g.v, n, old, new);
+        } else {
+            // No step taken on this group yet: the next step sizes it.
+            g.m.clear();
+            g.v.clear();
+        }
+    }
+
     /// Zeroes the moments of the opacity group (after an opacity reset).
     pub fn reset_opacity_moments(&mut self) {
         let g = &mut self.groups[3];

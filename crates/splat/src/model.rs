@@ -35,6 +35,19 @@ pub struct GaussianModel {
     pub sh_rest: Vec<f32>,
 }
 
+/// Per-Gaussian blocks of `old` values re-laid as blocks of `new`: the
+/// first `min(old, new)` values of each kept, the rest zero.
+pub(crate) fn relayout(values: &[f32], n: usize, old: usize, new: usize) -> Vec<f32> {
+    let mut out = vec![0.0; n * new];
+    if old > 0 && new > 0 {
+        let k = old.min(new);
+        for (dst, src) in out.chunks_exact_mut(new).zip(values.chunks_exact(old)) {
+            dst[..k].copy_from_slice(&src[..k]);
+        }
+    }
+    out
+}
+
 /// `1 / (1 + exp(-x))`.
 #[inline]
 pub fn sigmoid(x: f32) -> f32 {
@@ -156,6 +169,20 @@ impl GaussianModel {
                 "Gaussian {i} has a zero quaternion"
             )));
         }
+        Ok(())
+    }
+
+    /// Changes the SH degree to `degree` (0 to 3). The coefficients are
+    /// band-major, so raising the degree appends zero coefficients of the
+    /// new bands to each Gaussian (the colours do not change) and lowering
+    /// it drops the highest bands.
+    pub fn set_sh_degree(&mut self, degree: usize) -> Result<(), SplatError> {
+        if degree > 3 {
+            return Err(SplatError::Model(format!("SH degree {degree} is above 3")));
+        }
+        let (old, new) = (self.sh_rest_len(), (sh_coeffs(degree) - 1) * 3);
+        self.sh_rest = relayout(&self.sh_rest, self.len(), old, new);
+        self.sh_degree = degree;
         Ok(())
     }
 

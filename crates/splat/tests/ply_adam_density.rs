@@ -290,3 +290,76 @@ fn density_cap_densifies_the_largest_gradients_first() {
     );
     assert_eq!((rep.cloned, m.len()), (7, 14));
 }
+
+#[test]
+fn raising_the_sh_degree_keeps_the_colours_and_the_optimiser_in_step() {
+    use gsgtrack_lie::{LieGroup, SE3};
+    use gsgtrack_splat::{Camera, CpuRenderer, Intrinsics, OutputGrads, RenderSettings, Renderer};
+    let mut m = model(40, 1, 5);
+    let cam = Camera::new(
+        Intrinsics {
+            fx: 40.0,
+            fy: 40.0,
+            cx: 16.0,
+            cy: 16.0,
+        },
+        32,
+        32,
+        SE3::exp(&nalgebra::Vector6::new(0.0, 0.0, 1.5, 0.1, 0.2, 0.0)),
+    )
+    .unwrap();
+    let mut r = CpuRenderer::new();
+    let mut adam = Adam::new(LearningRates::default());
+    let step = |m: &mut GaussianModel, r: &mut CpuRenderer, adam: &mut Adam| {
+        let out = r.render(m, &cam, &RenderSettings::default()).unwrap();
+        let g: Vec<f32> = out.rgb.iter().map(|v| v - 0.3).collect();
+        let grads = r
+            .backward(
+                &out.tape,
+                m,
+                &OutputGrads {
+                    rgb: Some(&g),
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        adam.step(m, &grads).unwrap();
+    };
+    step(&mut m, &mut r, &mut adam);
+    let before = r.render(&m, &cam, &RenderSettings::default()).unwrap().rgb;
+    let old = m.clone();
+    let (k1, n) = (m.sh_rest_len(), m.len());
+    m.set_sh_degree(3).unwrap();
+    adam.relayout_sh(n, k1, m.sh_rest_len());
+    m.validate().unwrap();
+    let k3 = m.sh_rest_len();
+    assert_eq!((k1, k3), (9, 45));
+    for i in 0..n {
+        assert_eq!(
+            &m.sh_rest[i * k3..i * k3 + k1],
+            &old.sh_rest[i * k1..(i + 1) * k1]
+        );
+        assert!(
+            m.sh_rest[i * k3 + k1..(i + 1) * k3]
+                .iter()
+                .all(|&v| v == 0.0)
+        );
+    }
+    let after = r.render(&m, &cam, &RenderSettings::default()).unwrap().rgb;
+    assert_eq!(
+        before, after,
+        "new bands start at zero: the render is unchanged"
+    );
+    // The optimiser steps the re-laid model (the new bands move too).
+    step(&mut m, &mut r, &mut adam);
+    assert!(m.sh_rest[k1..k3].iter().any(|&v| v != 0.0));
+    // Lowering drops the highest bands; above 3 is refused.
+    m.set_sh_degree(1).unwrap();
+    assert_eq!(m.sh_rest.len(), n * 9);
+    assert!(
+        m.set_sh_degree(4)
+            .unwrap_err()
+            .to_string()
+            .contains("above 3")
+    );
+}

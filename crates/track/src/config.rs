@@ -191,6 +191,16 @@ impl TrackerConfig {
         }
         pos("mapping.lr_means", f64::from(self.mapping.lr_means))?;
         nonneg("mapping.depth_weight", self.mapping.depth_weight)?;
+        if self.mapping.sh_degree > 3 {
+            return Err(format!(
+                "mapping.sh_degree must be 0 to 3, got {}",
+                self.mapping.sh_degree
+            ));
+        }
+        if self.mapping.sh_raise_every == 0 {
+            return Err("mapping.sh_raise_every must be positive".into());
+        }
+        nonneg("mapping.lr_sh", f64::from(self.mapping.lr_sh))?;
         if let ScaleConfig::ObjectDiameter { diameter } = self.scale {
             pos("scale.diameter", diameter)?;
         }

@@ -114,6 +114,20 @@ impl GaussianMap {
         added
     }
 
+    /// Raises the model's SH degree to `degree` (never lowers it), with
+    /// Adam's moments of the SH coefficients following. Returns whether it
+    /// changed.
+    pub fn raise_sh_degree(&mut self, degree: usize) -> Result<bool, TrackError> {
+        if degree <= self.model.sh_degree {
+            return Ok(false);
+        }
+        let old = self.model.sh_rest_len();
+        self.model.set_sh_degree(degree)?;
+        self.adam
+            .relayout_sh(self.model.len(), old, self.model.sh_rest_len());
+        Ok(true)
+    }
+
     /// One Adam step of the model on `grads`.
     pub fn adam_step(&mut self, grads: &Gradients) -> Result<(), TrackError> {
         Ok(self.adam.step(&mut self.model, grads)?)

@@ -222,6 +222,11 @@ pub fn map_keyframe<R: Renderer>(
         .collect();
     let tag = view.frame as u32;
     let m = &cfg.mapping;
+    // 3DGS's schedule: one more SH band every `sh_raise_every` keyframes.
+    map.raise_sh_degree(
+        m.sh_degree
+            .min((keyframes.len() + 1) / m.sh_raise_every.max(1)),
+    )?;
     let mut inserted = 0;
     if uncovered.iter().filter(|&&u| u).count() > 4 {
         let cands = candidates(view, &cam_from_obj, &points, confidence, Some(&uncovered));
@@ -529,6 +534,17 @@ pub struct MappingConfig {
     /// GS-SLAM-like baseline of `configs/ablation/baselines.toml` (graph
     /// off, this on).
     pub insert_from_prior: bool,
+    /// Highest spherical-harmonics degree of the model's colour (0 to 3;
+    /// 3DGS: 3). Above 0 the colour depends on the viewing direction, so
+    /// shading under a light that moves with the camera is not baked into
+    /// the colours.
+    pub sh_degree: usize,
+    /// The degree rises by one every this many keyframes, up to
+    /// `sh_degree` (3DGS raises it every 1000 iterations, so that the
+    /// view-independent colour settles first).
+    pub sh_raise_every: usize,
+    /// Learning rate of the higher SH coefficients (3DGS: 2.5e-3 / 20).
+    pub lr_sh: f32,
     /// Density-control thresholds (3DGS's defaults; the paper's "size
     /// threshold 3" is not specific enough to map onto them, so 3DGS's
     /// screen-radius limit of 20 pixels is kept), with a model-size cap of
@@ -558,6 +574,9 @@ impl Default for MappingConfig {
             photometric_in_mask: false,
             ignore_occluded: false,
             insert_from_prior: false,
+            sh_degree: 0,
+            sh_raise_every: 3,
+            lr_sh: 1.25e-4,
             density: DensityParams {
                 max_gaussians: Some(12000),
                 ..DensityParams::default()

@@ -67,6 +67,7 @@ impl<R: Renderer> TrackerBuilder<R> {
         cfg.validate().map_err(TrackError::Config)?;
         let lr = LearningRates {
             means: cfg.mapping.lr_means,
+            sh_rest: cfg.mapping.lr_sh,
             ..Default::default()
         };
         let chain = self

@@ -5,10 +5,8 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use std::collections::BTreeMap;
+mod common;
 
-use gsgtrack_eval::synth::mesh::Mesh;
-use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
 use gsgtrack_graph::structure::Pinhole;
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{Action, LieGroup, SE3, SO3};
@@ -19,7 +17,6 @@ use gsgtrack_track::init::robust_extent;
 use gsgtrack_track::insert::Candidate;
 use gsgtrack_track::keyframes::{Keyframe, KeyframeStore};
 use gsgtrack_track::map::GaussianMap;
-use gsgtrack_track::prior::{GroundTruthFrame, SimulatedPrior};
 use gsgtrack_track::reloc::{Placed, pnp_placed};
 use gsgtrack_track::tracking::predict_start;
 use gsgtrack_track::{Frame, FrameStatus, Tracker, TrackerConfig, View};
@@ -256,35 +253,6 @@ impl Pruner for DropAll {
 
 #[test]
 fn a_custom_pruner_chain_reaches_the_tracker() {
-    let mesh = Mesh::read_gltf(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../assets/ycb/006_mustard_bottle_textured.gltf"),
-    )
-    .unwrap();
-    let params = SynthParams {
-        width: 160,
-        height: 120,
-        focal: 154.0,
-        ..SynthParams::new(Preset::Ho3d, 8, 3)
-    };
-    let synth = Synthesizer::new(&mesh, params.clone()).unwrap();
-    let frames: Vec<_> = (0..8).map(|i| synth.frame(i)).collect();
-    let truth: BTreeMap<usize, GroundTruthFrame> = frames
-        .iter()
-        .enumerate()
-        .map(|(i, f)| {
-            (
-                i,
-                GroundTruthFrame {
-                    cam_from_obj: f.cam_from_obj,
-                    depth: f.depth.clone(),
-                    width: params.width,
-                    height: params.height,
-                },
-            )
-        })
-        .collect();
-    let source = Box::new(move |i: usize| Ok(truth[&i].clone()));
     let mut cfg = TrackerConfig::default();
     cfg.crop.size = [48, 48];
     cfg.init.iterations = 20;
@@ -292,29 +260,13 @@ fn a_custom_pruner_chain_reaches_the_tracker() {
     cfg.tracking.iterations = 5;
     cfg.mapping.iterations = 6;
     cfg.keyframe.max_interval = 2;
-    let prior = SimulatedPrior::new(source, cfg.prior.simulated.clone(), 1).unwrap();
-    let k = params.intrinsics();
+    let (frames, prior) = common::mustard(8, 3, false, &cfg);
     let mut tracker = Tracker::builder(cfg, Box::new(prior), CpuRenderer::new())
         .pruners(PrunerChain::new(vec![Box::new(DropAll)], true))
         .build()
         .unwrap();
-    for (i, f) in frames.iter().enumerate() {
-        let frame = Frame {
-            index: i,
-            width: params.width,
-            height: params.height,
-            rgb: f.rgb.clone(),
-            mask: f.mask.clone(),
-            occluder: None,
-            intrinsics: Pinhole::new(
-                f64::from(k.fx),
-                f64::from(k.fy),
-                f64::from(k.cx),
-                f64::from(k.cy),
-            ),
-            depth: Some(f.depth.clone()),
-        };
-        tracker.step(&frame).unwrap();
+    for frame in &frames {
+        tracker.step(frame).unwrap();
     }
     let results = tracker.results();
     assert_eq!(results[0].status, FrameStatus::Initialised);

@@ -25,14 +25,35 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 /// Writes the report into `out`: `metrics.json` (summary, options, per
 /// frame), `recall.png` (ADD/ADD-S recall against the threshold),
 /// `errors.png` (per-frame ADD, ADD-S and rotation error), `trajectory.png`
-/// (top and side views of the camera in the object frame) and
-/// `index.html`, which shows them with the metrics table. `title` heads
+/// (top and side views of the camera in the object frame),
+/// `panel_<frame>.png` for the first, middle and last frame (the frame,
+/// the model at the estimated pose and the difference; see
+/// [`Panel`](super::Panel)) and `index.html`, which shows them with the
+/// metrics table. `title` heads
 /// the page (e.g. the sequence name).
 pub fn write_report(out: &Path, title: &str, e: &Evaluation) -> Result<(), EvalError> {
     std::fs::create_dir_all(out).map_err(|err| EvalError::io(out, err))?;
     let json = serde_json::json!({ "summary": summary_json(e), "options": e.options, "per_frame": e.per_frame });
     write_atomic(&out.join("metrics.json"), &format!("{json:#}\n"))?;
     write_plots(out, e)?;
+    let mut panels = String::new();
+    for p in &e.panels {
+        let name = format!("panel_{}.png", p.frame);
+        crate::io::image::write_rgb8(&out.join(&name), p.width, p.height, &p.rgb)?;
+        panels.push_str(&format!(
+            "<figure><img src=\"{n}\" alt=\"frame {f}: the frame, the model at the estimated pose, the difference\"><figcaption>frame {f}: PSNR {psnr} dB</figcaption></figure>\n",
+            n = html_escape(&name),
+            f = html_escape(&p.frame),
+            psnr = fmt_opt(p.psnr, 2)
+        ));
+    }
+    let panels = if panels.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "<h2>The model at the estimated poses</h2>\n<p>Left to right: the frame, the model rendered at the estimated pose, and three times their absolute difference on the visible mask.</p>\n{panels}"
+        )
+    };
     let s = &e.summary;
     let rows: Vec<(&str, String)> = vec![
         (
@@ -50,11 +71,27 @@ pub fn write_report(out: &Path, title: &str, e: &Evaluation) -> Result<(), EvalE
             format!("{:.2}", s.add_auc_trapezoid),
         ),
         ("AUC range [m]", format!("[0, {}]", s.auc_max_m)),
+        (
+            "ADD-S AUC on [0, 0.1 m] [%]",
+            format!("{:.2}", s.adds_auc_10cm),
+        ),
+        (
+            "ADD AUC on [0, 0.1 m] [%]",
+            format!("{:.2}", s.add_auc_10cm),
+        ),
         ("Mean ADD-S [cm]", fmt_opt(Some(s.mean_adds_cm), 2)),
         ("Mean ADD [cm]", fmt_opt(Some(s.mean_add_cm), 2)),
         (
             "Mean rotation error [deg]",
             fmt_opt(Some(s.mean_rotation_error_deg), 2),
+        ),
+        (
+            "Median / max rotation error [deg]",
+            format!(
+                "{} / {}",
+                fmt_opt(Some(s.median_rotation_error_deg), 2),
+                fmt_opt(Some(s.max_rotation_error_deg), 2)
+            ),
         ),
         ("APE, first-frame aligned [cm]", fmt_opt(Some(s.ape_cm), 2)),
         ("APE, SE(3)-aligned [cm]", fmt_opt(Some(s.ape_se3_cm), 2)),
@@ -62,6 +99,12 @@ pub fn write_report(out: &Path, title: &str, e: &Evaluation) -> Result<(), EvalE
         ("RPE [cm]", fmt_opt(s.rpe_cm, 2)),
         ("PSNR [dB]", fmt_opt(s.psnr, 2)),
         ("SSIM", fmt_opt(s.ssim, 4)),
+        ("PSNR at the true poses [dB]", fmt_opt(s.psnr_gt, 2)),
+        ("SSIM at the true poses", fmt_opt(s.ssim_gt, 4)),
+        (
+            "Silhouette IoU mean / min",
+            format!("{} / {}", fmt_opt(s.mean_iou, 3), fmt_opt(s.min_iou, 3)),
+        ),
         ("Chamfer [cm]", fmt_opt(s.chamfer_cm, 2)),
         (
             "Floaters [% of opaque Gaussians]",
@@ -93,7 +136,7 @@ AUCs integrate recall over the threshold range; APE/RPE are on the camera trajec
 <h2>Recall</h2><img src="recall.png" alt="ADD and ADD-S recall against the threshold">
 <h2>Per-frame errors</h2><img src="errors.png" alt="per-frame ADD, ADD-S and rotation error">
 <h2>Trajectory</h2><img src="trajectory.png" alt="camera trajectory in the object frame">
-<h2>Options</h2><pre>{opts}</pre>
+{panels}<h2>Options</h2><pre>{opts}</pre>
 <p>Per-frame figures: <a href="metrics.json">metrics.json</a>.</p>
 </body></html>
 "#,

@@ -256,6 +256,84 @@ pub struct Evaluation {
     /// Estimated (aligned) camera positions in the object frame; `None`
     /// where not tracked.
     pub est_trajectory: Vec<Option<[f64; 3]>>,
+    /// Side-by-side views of the first, the middle and the last frame
+    /// (where there is a model or a render to show), for the report.
+    #[serde(skip)]
+    pub panels: Vec<Panel>,
+}
+
+/// One frame beside the model: the frame, the render at the estimated
+/// pose and their absolute difference on the visible mask (tripled, as
+/// the masked metrics compare them), each cut to the mask's bounding box
+/// with a margin, side by side on one RGB image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Panel {
+    /// Frame id.
+    pub frame: String,
+    /// The frame's PSNR at the estimated pose, dB.
+    pub psnr: Option<f64>,
+    /// Image width (three tiles and two 4-pixel gaps).
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+    /// RGB in `[0, 1]`, row-major.
+    pub rgb: Vec<f32>,
+}
+
+impl Panel {
+    /// The panel of `frame` (RGB) and `render` (RGB), both `width x
+    /// height`, cut around `mask` (the whole image without one).
+    pub fn new(
+        id: &str,
+        psnr: Option<f64>,
+        frame: &[f32],
+        render: &[f32],
+        mask: Option<&[bool]>,
+        width: usize,
+        height: usize,
+    ) -> Self {
+        let (mut x0, mut y0, mut x1, mut y1) = (width, height, 0, 0);
+        for y in 0..height {
+            for x in 0..width {
+                if mask.is_none_or(|m| m[y * width + x]) {
+                    (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+                }
+            }
+        }
+        if x0 >= x1 {
+            (x0, y0, x1, y1) = (0, 0, width, height);
+        }
+        let pad = ((x1 - x0).max(y1 - y0) / 8).max(4);
+        let (x0, y0) = (x0.saturating_sub(pad), y0.saturating_sub(pad));
+        let (x1, y1) = ((x1 + pad).min(width), (y1 + pad).min(height));
+        let (tw, th, gap) = (x1 - x0, y1 - y0, 4);
+        let pw = 3 * tw + 2 * gap;
+        let mut rgb = vec![1.0; pw * th * 3];
+        for y in 0..th {
+            for x in 0..tw {
+                let i = (y0 + y) * width + x0 + x;
+                let on = mask.is_none_or(|m| m[i]);
+                for c in 0..3 {
+                    let (f, r) = (frame[3 * i + c], render[3 * i + c]);
+                    let d = if on {
+                        (3.0 * (r - f).abs()).min(1.0)
+                    } else {
+                        0.0
+                    };
+                    for (t, v) in [f, r, d].into_iter().enumerate() {
+                        rgb[3 * (y * pw + t * (tw + gap) + x) + c] = v.clamp(0.0, 1.0);
+                    }
+                }
+            }
+        }
+        Self {
+            frame: id.to_string(),
+            psnr,
+            width: pw,
+            height: th,
+            rgb,
+        }
+    }
 }
 
 /// The ground-truth object: points for ADD/ADD-S (the model's vertices,
@@ -319,11 +397,16 @@ pub fn evaluate(
 
     let mut images = ModelImages::open(pred, opts)?;
     let mut per_frame = Vec::with_capacity(gt.len());
+    let mut panels = Vec::new();
+    let shown = [0, gt.len() / 2, gt.len().saturating_sub(1)];
     for (i, (g, e)) in gt_poses.iter().zip(&est).enumerate() {
-        let im = match (pred.poses[i], e) {
-            (Some(raw), Some(_)) => images.frame(gt, i, &raw, &(*g * fix.inverse()), opts)?,
+        let mut im = match (pred.poses[i], e) {
+            (Some(raw), Some(_)) => {
+                images.frame(gt, i, &raw, &(*g * fix.inverse()), opts, shown.contains(&i))?
+            }
             _ => FrameImages::default(),
         };
+        panels.extend(im.panel.take());
         per_frame.push(FrameMetrics {
             frame: gt.frames[i].clone(),
             add_m: e.map(|e| metrics::add(g, &e, &model.points)),
@@ -430,6 +513,7 @@ pub fn evaluate(
         per_frame,
         gt_trajectory: gt_traj,
         est_trajectory: est_traj,
+        panels,
     })
 }
 
@@ -456,6 +540,7 @@ fn rpe_with_gaps(gt: &[SE3<f64>], est: &[Option<SE3<f64>>], delta: usize) -> Opt
 /// The image figures of one frame.
 #[derive(Default)]
 struct FrameImages {
+    panel: Option<Panel>,
     psnr: Option<f64>,
     ssim: Option<f64>,
     psnr_gt: Option<f64>,
@@ -495,6 +580,7 @@ impl<'a> ModelImages<'a> {
         est: &SE3<f64>,
         gt_pose: &SE3<f64>,
         opts: &EvalOptions,
+        panel: bool,
     ) -> Result<FrameImages, EvalError> {
         if self.model.is_none() && self.renders[i].is_none() {
             // Nothing to compare: do not read the frame.
@@ -529,8 +615,21 @@ impl<'a> ModelImages<'a> {
                     ),
                 ));
             }
-            let (p, s) = compare(&img.to_rgb_f32())?;
+            let rendered = img.to_rgb_f32();
+            let (p, s) = compare(&rendered)?;
+            let panel = panel.then(|| {
+                Panel::new(
+                    &gt.frames[i],
+                    Some(p),
+                    &frame,
+                    &rendered,
+                    mask.as_deref(),
+                    gt.width,
+                    gt.height,
+                )
+            });
             return Ok(FrameImages {
+                panel,
                 psnr: Some(p),
                 ssim: Some(s),
                 ..FrameImages::default()
@@ -556,7 +655,19 @@ impl<'a> ModelImages<'a> {
             )),
             None => None,
         };
+        let panel = panel.then(|| {
+            Panel::new(
+                &gt.frames[i],
+                Some(p),
+                &frame,
+                &at_est.rgb,
+                mask.as_deref(),
+                gt.width,
+                gt.height,
+            )
+        });
         Ok(FrameImages {
+            panel,
             psnr: Some(p),
             ssim: Some(s),
             psnr_gt: Some(pg),

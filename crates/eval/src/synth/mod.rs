@@ -6,7 +6,8 @@
 //!   frames), with translation jitter, and a hand of skin-coloured
 //!   capsules that covers 10-40% of the object (its reach is solved per
 //!   frame to a smoothly varying target coverage). Masks are of the
-//!   visible object only.
+//!   visible object only. [`Motion::StopGo`] replaces the steady turn by
+//!   stops, reversals and speed changes.
 //! * [`Preset::OnePose`]: the object resting on a textured table (glTF's
 //!   +Y up), the
 //!   camera orbiting it at 1.8 degrees per frame (a 20 fps hand-held
@@ -58,6 +59,38 @@ impl std::str::FromStr for Preset {
     }
 }
 
+/// How the object moves in the `ho3d` preset.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Motion {
+    /// A steady turn: 3.1 degrees per frame on average (plus or minus
+    /// 30 %, slowly varying) about an axis that drifts, with a smooth
+    /// translation.
+    #[default]
+    Smooth,
+    /// Segments of 5 to 14 frames, each a turn at 1 to 6 degrees per frame,
+    /// a stop (the object held still) or a reversal (back along the axis
+    /// at 1 to 4 degrees per frame; every 4 segments hold two turns, a stop
+    /// and a reversal, in random order),
+    /// eased over 2 frames at each change: a constant-velocity model is
+    /// wrong at every change. The translation follows the motion's
+    /// progress, so it too stops and reverses.
+    StopGo,
+}
+
+impl std::str::FromStr for Motion {
+    type Err = EvalError;
+    fn from_str(s: &str) -> Result<Self, EvalError> {
+        match s {
+            "smooth" => Ok(Motion::Smooth),
+            "stop_go" => Ok(Motion::StopGo),
+            other => Err(EvalError::Invalid(format!(
+                "unknown motion '{other}' (expected smooth or stop_go)"
+            ))),
+        }
+    }
+}
+
 /// Parameters of a synthetic sequence.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SynthParams {
@@ -77,6 +110,9 @@ pub struct SynthParams {
     pub noise: f32,
     /// 3x3 blur passes (1).
     pub blur_passes: usize,
+    /// The object's motion (`ho3d`; the `onepose` orbit ignores it).
+    #[serde(default)]
+    pub motion: Motion,
 }
 
 impl SynthParams {
@@ -91,6 +127,7 @@ impl SynthParams {
             focal: 614.0,
             noise: 0.01,
             blur_passes: 1,
+            motion: Motion::Smooth,
         }
     }
 
@@ -260,6 +297,7 @@ fn trajectory(mesh: &Mesh, p: &SynthParams, rng: &mut Rng) -> Vec<SE3<f64>> {
     let center = Vector3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]));
     let n = p.frames;
     match p.preset {
+        Preset::Ho3d if p.motion == Motion::StopGo => stop_go(center, n, rng),
         Preset::Ho3d => {
             // Rotation: 3 deg/frame on average about an axis that drifts.
             let mut axis = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
@@ -307,6 +345,62 @@ fn trajectory(mesh: &Mesh, p: &SynthParams, rng: &mut Rng) -> Vec<SE3<f64>> {
                 .collect()
         }
     }
+}
+
+/// The `stop_go` motion of the `ho3d` preset (see [`Motion::StopGo`]).
+fn stop_go(center: Vector3<f64>, n: usize, rng: &mut Rng) -> Vec<SE3<f64>> {
+    // The speed per frame (degrees, signed: negative turns back).
+    let mut speeds = Vec::with_capacity(n);
+    let mut last = 3.0;
+    // Segments drawn from shuffled bags of two turns, a stop and a
+    // reversal, so every 4 segments hold each kind.
+    let mut bag: Vec<u8> = Vec::new();
+    while speeds.len() < n {
+        if bag.is_empty() {
+            bag = vec![0, 0, 1, 2];
+            for i in (1..bag.len()).rev() {
+                let j = ((rng.uniform() * (i + 1) as f64) as usize).min(i);
+                bag.swap(i, j);
+            }
+        }
+        let len = 5 + (rng.uniform() * 10.0) as usize;
+        let next = match bag.pop() {
+            Some(1) => 0.0,
+            Some(2) => -(1.0 + 3.0 * rng.uniform()),
+            _ => 1.0 + 5.0 * rng.uniform(),
+        };
+        for k in 0..len {
+            // Eased over the first two frames of a segment.
+            let w = ((k + 1) as f64 / 3.0).min(1.0);
+            speeds.push(last + (next - last) * w);
+        }
+        last = next;
+    }
+    speeds.truncate(n);
+    let mut axis = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+    let mut rot = SO3::exp(&(Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.5));
+    let phase = rng.uniform() * std::f64::consts::TAU;
+    let (jx, jy) = (rng.uniform() * 6.0, rng.uniform() * 6.0);
+    // Progress: the sum of the speeds relative to the mean 3.1 deg/frame,
+    // so the translation stops and reverses with the rotation.
+    let mut tau = 0.0;
+    (0..n)
+        .map(|i| {
+            if i > 0 {
+                let s: f64 = speeds[i];
+                if s != 0.0 {
+                    let drift = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.1;
+                    axis = (axis + drift).normalize();
+                }
+                rot = SO3::exp(&(axis * s.to_radians())) * rot;
+                tau += s / 3.1;
+            }
+            let z = 0.55 + 0.12 * (0.05 * tau + phase).sin();
+            let x = 0.03 * (0.13 * tau + jx).sin() + 0.001 * rng.normal();
+            let y = 0.02 * (0.11 * tau + jy).sin() + 0.001 * rng.normal();
+            SE3::from_parts(rot, Vector3::new(x, y, z) - rot.act(&center))
+        })
+        .collect()
 }
 
 /// The hand: a palm and four fingers reaching over the object from

@@ -1,0 +1,75 @@
+//! A small synthetic `ho3d` sequence as tracker input, shared by the
+//! tracker-level tests.
+
+#![allow(dead_code, clippy::unwrap_used)] // each test binary uses a part
+
+use std::collections::BTreeMap;
+
+use gsgtrack_eval::synth::mesh::Mesh;
+use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
+use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_track::Frame;
+use gsgtrack_track::TrackerConfig;
+use gsgtrack_track::prior::{GroundTruthFrame, SimulatedPrior};
+
+/// `frames` frames of the mustard bottle's `ho3d` sequence `seed` at
+/// 160 x 120, as tracker frames (with the hand's mask when `occluder`),
+/// and the simulated prior of `cfg` on their ground truth.
+pub fn mustard(
+    frames: usize,
+    seed: u64,
+    occluder: bool,
+    cfg: &TrackerConfig,
+) -> (Vec<Frame>, SimulatedPrior) {
+    let mesh = Mesh::read_gltf(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../assets/ycb/006_mustard_bottle_textured.gltf"),
+    )
+    .unwrap();
+    let params = SynthParams {
+        width: 160,
+        height: 120,
+        focal: 154.0,
+        ..SynthParams::new(Preset::Ho3d, frames, seed)
+    };
+    let synth = Synthesizer::new(&mesh, params.clone()).unwrap();
+    let rendered: Vec<_> = (0..frames).map(|i| synth.frame(i)).collect();
+    let truth: BTreeMap<usize, GroundTruthFrame> = rendered
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            (
+                i,
+                GroundTruthFrame {
+                    cam_from_obj: f.cam_from_obj,
+                    depth: f.depth.clone(),
+                    width: params.width,
+                    height: params.height,
+                },
+            )
+        })
+        .collect();
+    let source = Box::new(move |i: usize| Ok(truth[&i].clone()));
+    let prior = SimulatedPrior::new(source, cfg.prior.simulated.clone(), 1).unwrap();
+    let k = params.intrinsics();
+    let frames = rendered
+        .into_iter()
+        .enumerate()
+        .map(|(i, f)| Frame {
+            index: i,
+            width: params.width,
+            height: params.height,
+            rgb: f.rgb,
+            mask: f.mask,
+            occluder: if occluder { f.occluder } else { None },
+            intrinsics: Pinhole::new(
+                f64::from(k.fx),
+                f64::from(k.fy),
+                f64::from(k.cx),
+                f64::from(k.cy),
+            ),
+            depth: Some(f.depth),
+        })
+        .collect();
+    (frames, prior)
+}

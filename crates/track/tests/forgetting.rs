@@ -1,0 +1,71 @@
+//! No forgetting: the model keeps explaining the first view while 30 later
+//! keyframes are mapped, because every keyframe's refinement also renders
+//! keyframes drawn from the whole store (`mapping.random_keyframes`).
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+mod common;
+
+use gsgtrack_splat::CpuRenderer;
+use gsgtrack_track::{Tracker, TrackerConfig};
+
+/// PSNR of the model on the first keyframe's visible mask, at its stored
+/// pose (the gauge: it never moves).
+fn first_view_psnr(tracker: &Tracker<CpuRenderer>) -> f64 {
+    let k = &tracker.keyframes().as_slice()[0];
+    let out = tracker
+        .map()
+        .render(&mut CpuRenderer::new(), &k.view, &k.cam_from_obj)
+        .unwrap();
+    let (mut se, mut n) = (0.0, 0usize);
+    for (i, &m) in k.view.mask.iter().enumerate() {
+        if m {
+            for c in 0..3 {
+                se += f64::from(out.rgb[3 * i + c] - k.view.rgb[3 * i + c]).powi(2);
+            }
+            n += 3;
+        }
+    }
+    -10.0 * (se / n as f64).log10()
+}
+
+/// Tracks 31 frames, each a keyframe, and returns the first view's PSNR
+/// after the first frame and after the last.
+fn run(random_keyframes: usize) -> (f64, f64, usize) {
+    let mut cfg = TrackerConfig::default();
+    cfg.crop.size = [48, 48];
+    cfg.init.iterations = 60;
+    cfg.init.max_gaussians = 1500;
+    cfg.tracking.iterations = 10;
+    cfg.mapping.iterations = 30;
+    cfg.mapping.density.max_gaussians = Some(3000);
+    cfg.mapping.random_keyframes = random_keyframes;
+    cfg.keyframe.max_interval = 1;
+    let (frames, prior) = common::mustard(31, 2, true, &cfg);
+    let mut tracker = Tracker::new(cfg, Box::new(prior), CpuRenderer::new()).unwrap();
+    tracker.step(&frames[0]).unwrap();
+    let before = first_view_psnr(&tracker);
+    for f in &frames[1..] {
+        tracker.step(f).unwrap();
+    }
+    let after = first_view_psnr(&tracker);
+    (before, after, tracker.keyframes().len())
+}
+
+#[test]
+fn the_first_view_stays_within_1_db_after_30_keyframes() {
+    let (before, after, keyframes) = run(TrackerConfig::default().mapping.random_keyframes);
+    let (_, forgot, _) = run(0);
+    eprintln!(
+        "first view: {before:.2} dB after frame 0, {after:.2} dB after {keyframes} keyframes ({forgot:.2} dB without random past keyframes)"
+    );
+    assert_eq!(keyframes, 31);
+    assert!(before > 15.0, "the first frame's model: {before:.2} dB");
+    assert!(after > before - 1.0, "{before:.2} dB -> {after:.2} dB");
+    // Measured 22.8 -> 23.2 dB, and 16.4 dB with only the newest keyframes
+    // revisited: the test sees forgetting when there is some.
+    assert!(
+        forgot < before - 1.0,
+        "without random past keyframes: {before:.2} dB -> {forgot:.2} dB"
+    );
+}
