@@ -27,7 +27,7 @@ pub const CHECKPOINT_MAGIC: &[u8; 8] = b"GSGTCKPT";
 /// The checkpoint layout's version: bumped whenever `TrackerState` or the
 /// body changes shape, so an old checkpoint is refused by name instead of
 /// misread. Format 1 was JSON (`checkpoint.json`).
-pub const CHECKPOINT_FORMAT: u32 = 3;
+pub const CHECKPOINT_FORMAT: u32 = 4;
 
 /// The checkpoint: the whole tracker state (3DGS model, optimiser moments,
 /// structure graph, keyframes, random generator, per-frame results) plus

@@ -3,7 +3,7 @@
 use gsgtrack_graph::structure::{
     Node, StructureGraph, align_edge, align_edge_to_source, pixel_centre, point_f64,
 };
-use gsgtrack_lie::{Action, LieGroup, Sim3};
+use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
 
@@ -202,6 +202,13 @@ impl Pruner for ChamferPruner {
 /// centre, world point); PnP-RANSAC turns them into a pose, and the
 /// relative pose reference -> target is compared with the tracked one.
 /// Translation errors are relative to the object diameter.
+///
+/// With `consensus`, the pose an edge is compared with is not always the
+/// tracked one: the tracked pose and every edge's implied pose of the
+/// current frame each count the candidates within both tolerances, and the
+/// one with the most (the tracked pose on a tie) is the reference. Two or
+/// more edges that agree with each other then outvote a tracked pose that
+/// has lost the rotation, instead of being dropped for disagreeing with it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PoseConsistencyPruner {
@@ -214,6 +221,9 @@ pub struct PoseConsistencyPruner {
     pub min_confidence: f32,
     /// At most this many matches (an even subsample of the pixels).
     pub max_matches: usize,
+    /// Compare with the consensus of the tracked pose and the edges'
+    /// implied poses instead of the tracked pose alone (ours).
+    pub consensus: bool,
     /// The RANSAC.
     pub pnp: PnpParams,
 }
@@ -225,46 +235,51 @@ impl Default for PoseConsistencyPruner {
             max_translation_relative: 0.25,
             min_confidence: 2.0,
             max_matches: 2000,
+            consensus: false,
             pnp: PnpParams::default(),
         }
     }
 }
 
-impl Pruner for PoseConsistencyPruner {
-    fn name(&self) -> &'static str {
-        "pose_consistency"
-    }
-    fn judge(&self, ctx: &EdgeContext<'_>) -> Result<Verdict, PruneError> {
-        let (target, reference) = ctx.target_and_reference();
-        let g = ctx.graph;
+/// An edge's implied pose of its target frame.
+struct Implied {
+    cam_from_obj: SE3<f64>,
+    inliers: usize,
+    matches: usize,
+}
+
+impl PoseConsistencyPruner {
+    /// The pose of `target` that edge `(u, v)` implies by PnP-RANSAC, or why
+    /// there is none (the edge then fails the test).
+    fn implied(
+        &self,
+        g: &StructureGraph,
+        u: usize,
+        v: usize,
+        target: usize,
+    ) -> Result<Result<Implied, String>, PruneError> {
+        let reference = if target == u { v } else { u };
         let e = g
-            .edge(ctx.u, ctx.v)
-            .ok_or_else(|| PruneError::Invalid(format!("no edge {} -> {}", ctx.u, ctx.v)))?;
-        let (nt, nr) = (node(g, target)?, node(g, reference)?);
-        let (points, conf) = if target == ctx.u {
+            .edge(u, v)
+            .ok_or_else(|| PruneError::Invalid(format!("no edge {u} -> {v}")))?;
+        let nt = node(g, target)?;
+        let (points, conf) = if target == u {
             (&e.maps.points_u, &e.maps.confidence_u)
         } else {
             (&e.maps.points_v, &e.maps.confidence_v)
         };
-        let fail = |reason: String| Verdict {
-            pruner: "pose_consistency".into(),
-            keep: false,
-            score: f64::INFINITY,
-            threshold: self.max_rotation_deg,
-            reason,
-        };
         // The edge frame is the source camera's (DUSt3R's convention): place
         // it by that camera's pose and a fitted scale when the reference is
         // the source, by a free Sim(3) otherwise.
-        let placed = if reference == ctx.u {
-            align_edge_to_source(g, ctx.u, ctx.v, self.min_confidence)
+        let placed = if reference == u {
+            align_edge_to_source(g, u, v, self.min_confidence)
         } else {
-            align_edge(g, ctx.u, ctx.v, self.min_confidence, Some(target))
+            align_edge(g, u, v, self.min_confidence, Some(target))
         };
         let s = match placed {
             Ok(s) => s,
             Err(err) => {
-                return Ok(fail(format!(
+                return Ok(Err(format!(
                     "cannot place the edge by frame {reference}: {err}"
                 )));
             }
@@ -279,26 +294,126 @@ impl Pruner for PoseConsistencyPruner {
             pix.push(pixel_centre(i, nt.width));
         }
         if obj.len() < 6 {
-            return Ok(fail(format!(
+            return Ok(Err(format!(
                 "only {} confident pixels on frame {target}",
                 obj.len()
             )));
         }
-        let res = match pnp_ransac(&obj, &pix, &nt.intrinsics, &self.pnp) {
-            Ok(r) => r,
+        match pnp_ransac(&obj, &pix, &nt.intrinsics, &self.pnp) {
+            Ok(r) => Ok(Ok(Implied {
+                cam_from_obj: r.cam_from_obj,
+                inliers: r.num_inliers,
+                matches: obj.len(),
+            })),
             Err(PruneError::NoSolution(m)) => {
-                return Ok(fail(format!("PnP-RANSAC on {} matches: {m}", obj.len())));
+                Ok(Err(format!("PnP-RANSAC on {} matches: {m}", obj.len())))
             }
-            Err(err) => return Err(err),
+            Err(err) => Err(err),
+        }
+    }
+
+    /// Rotation (degrees) and object-position (fraction of the diameter)
+    /// disagreement of two poses of one frame.
+    fn disagreement(a: &SE3<f64>, b: &SE3<f64>, diameter: f64) -> (f64, f64) {
+        (
+            a.rotation_distance(b).to_degrees(),
+            (a.translation() - b.translation()).norm() / diameter,
+        )
+    }
+
+    /// The pose edges of `target` are compared with, and what it is: the
+    /// tracked pose, or (with `consensus`) the candidate that most others
+    /// agree with.
+    fn reference_pose(
+        &self,
+        g: &StructureGraph,
+        target: usize,
+        this: (usize, usize, &SE3<f64>),
+        diameter: f64,
+    ) -> Result<(SE3<f64>, String), PruneError> {
+        let tracked = node(g, target)?.cam_from_obj;
+        if !self.consensus {
+            return Ok((tracked, "tracked".into()));
+        }
+        let mut cands = vec![(tracked, "tracked".to_string())];
+        for (a, b) in g.edges_of(target) {
+            let pose = if (a, b) == (this.0, this.1) {
+                Some(*this.2)
+            } else {
+                self.implied(g, a, b, target)?.ok().map(|x| x.cam_from_obj)
+            };
+            if let Some(p) = pose {
+                let other = if a == target { b } else { a };
+                cands.push((p, format!("edge {other}'s")));
+            }
+        }
+        let support = |i: usize| {
+            cands
+                .iter()
+                .filter(|(q, _)| {
+                    let (r, t) = Self::disagreement(&cands[i].0, q, diameter);
+                    r <= self.max_rotation_deg && t <= self.max_translation_relative
+                })
+                .count()
         };
-        let rel_pnp = res.cam_from_obj * nr.cam_from_obj.inverse();
-        let rel_tracked = nt.cam_from_obj * nr.cam_from_obj.inverse();
-        let rot = rel_pnp.rotation_distance(&rel_tracked).to_degrees();
-        // The object's position in the target camera: what an object-size
-        // tolerance means. (The relative pose's own translation would mix in
-        // the rotation error times the camera distance.)
-        let trans = (res.cam_from_obj.translation() - nt.cam_from_obj.translation()).norm()
-            / ctx.object_diameter;
+        // The most supported; the first (the tracked pose) on a tie.
+        let mut best = (0, support(0));
+        for i in 1..cands.len() {
+            let s = support(i);
+            if s > best.1 {
+                best = (i, s);
+            }
+        }
+        let (pose, name) = cands.swap_remove(best.0);
+        Ok((
+            pose,
+            format!(
+                "consensus ({name} pose, {} of {} agree)",
+                best.1,
+                cands.len() + 1
+            ),
+        ))
+    }
+}
+
+impl Pruner for PoseConsistencyPruner {
+    fn name(&self) -> &'static str {
+        "pose_consistency"
+    }
+    fn judge(&self, ctx: &EdgeContext<'_>) -> Result<Verdict, PruneError> {
+        let (target, reference) = ctx.target_and_reference();
+        let g = ctx.graph;
+        let fail = |reason: String| Verdict {
+            pruner: "pose_consistency".into(),
+            keep: false,
+            score: f64::INFINITY,
+            threshold: self.max_rotation_deg,
+            reason,
+        };
+        let res = match self.implied(g, ctx.u, ctx.v, target)? {
+            Ok(r) => r,
+            Err(reason) => return Ok(fail(reason)),
+        };
+        let (against, what) = if target == ctx.current {
+            self.reference_pose(
+                g,
+                target,
+                (ctx.u, ctx.v, &res.cam_from_obj),
+                ctx.object_diameter,
+            )?
+        } else {
+            (node(g, target)?.cam_from_obj, "tracked".into())
+        };
+        // The object's position in the target camera is what an object-size
+        // tolerance means (the relative pose's own translation would mix in
+        // the rotation error times the camera distance); the rotation
+        // disagreement is the relative pose's, reference -> target.
+        let nr = node(g, reference)?.cam_from_obj;
+        let rel_pnp = res.cam_from_obj * nr.inverse();
+        let rel_against = against * nr.inverse();
+        let rot = rel_pnp.rotation_distance(&rel_against).to_degrees();
+        let trans =
+            (res.cam_from_obj.translation() - against.translation()).norm() / ctx.object_diameter;
         let keep = rot <= self.max_rotation_deg && trans <= self.max_translation_relative;
         Ok(Verdict {
             pruner: self.name().into(),
@@ -306,11 +421,8 @@ impl Pruner for PoseConsistencyPruner {
             score: rot,
             threshold: self.max_rotation_deg,
             reason: format!(
-                "PnP ({} of {} inliers) vs tracked relative pose {reference} -> {target}: {rot:.2} deg (max {}), translation {trans:.3} x diameter (max {})",
-                res.num_inliers,
-                obj.len(),
-                self.max_rotation_deg,
-                self.max_translation_relative
+                "PnP ({} of {} inliers) vs {what} relative pose {reference} -> {target}: {rot:.2} deg (max {}), translation {trans:.3} x diameter (max {})",
+                res.inliers, res.matches, self.max_rotation_deg, self.max_translation_relative
             ),
         })
     }

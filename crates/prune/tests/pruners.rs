@@ -240,3 +240,112 @@ fn chain_from_toml_prunes_and_records() {
     let err = chain.prune(&mut g, 1, 0.0).unwrap_err().to_string();
     assert!(err.contains("diameter"), "{err}");
 }
+
+/// Current frame 1 (truth at 20 degrees) tracked 25 degrees off, with
+/// good edges from references at 0 and 40 degrees (frames 0 and 2) and,
+/// if `flip`, a confident symmetry flip from a reference at 5 degrees
+/// (frame 3).
+fn lost_rotation_graph(good: &[usize], flip: bool) -> StructureGraph {
+    let e = ellipsoid();
+    let k = Pinhole::new(280.0, 280.0, 64.0, 48.0);
+    let mut c = make_node(1, view(20.0), k, W, H, &e);
+    let truth = c.cam_from_obj;
+    c.cam_from_obj = truth
+        * SE3::from_parts(
+            SO3::exp(&Vector3::new(0.0, 25f64.to_radians(), 0.0)),
+            Vector3::zeros(),
+        );
+    let noise = PredictionNoise {
+        sigma: 0.0005,
+        outlier_fraction: 0.05,
+        ..Default::default()
+    };
+    let mut g = StructureGraph::new();
+    g.add_node(c.clone()).unwrap();
+    for (frame, deg) in [(0usize, 0.0), (2, 40.0)] {
+        if good.contains(&frame) {
+            let r = make_node(frame, view(deg), k, W, H, &e);
+            let edge = make_edge(&r, &c, &truth, &noise);
+            g.add_node(r).unwrap();
+            g.add_edge(frame, 1, edge).unwrap();
+        }
+    }
+    if flip {
+        let r = make_node(3, view(5.0), k, W, H, &e);
+        let turn = SE3::from_parts(
+            SO3::exp(&Vector3::new(0.0, 0.0, std::f64::consts::PI)),
+            Vector3::zeros(),
+        );
+        let edge = make_edge(&r, &c, &(truth * turn), &noise);
+        g.add_node(r).unwrap();
+        g.add_edge(3, 1, edge).unwrap();
+    }
+    g
+}
+
+fn verdicts(
+    p: &PoseConsistencyPruner,
+    g: &StructureGraph,
+) -> Vec<(usize, gsgtrack_prune::Verdict)> {
+    g.edges_of(1)
+        .into_iter()
+        .map(|(u, v)| {
+            let verdict = p
+                .judge(&EdgeContext {
+                    graph: g,
+                    u,
+                    v,
+                    current: 1,
+                    object_diameter: ellipsoid().diameter(),
+                })
+                .unwrap();
+            eprintln!("edge {u}: {}", verdict.reason);
+            (u, verdict)
+        })
+        .collect()
+}
+
+#[test]
+fn pose_consistency_by_consensus_keeps_agreeing_edges_when_tracking_lost_the_rotation() {
+    let plain = PoseConsistencyPruner::default();
+    let consensus = PoseConsistencyPruner {
+        consensus: true,
+        ..PoseConsistencyPruner::default()
+    };
+    let g = lost_rotation_graph(&[0, 2], true);
+    // Against the tracked pose, every edge disagrees by about 25 degrees
+    // (the flip by far more): all are dropped, and the graph cannot
+    // correct the rotation.
+    for (u, v) in verdicts(&plain, &g) {
+        assert!(!v.keep, "edge {u}: {}", v.reason);
+        assert!(v.score > 20.0, "edge {u}: {}", v.score);
+    }
+    // The two good edges agree with each other and outvote the tracked
+    // pose; the flip agrees with neither and is still dropped.
+    for (u, v) in verdicts(&consensus, &g) {
+        if u == 3 {
+            assert!(!v.keep && v.score > 150.0, "flip: {}", v.reason);
+        } else {
+            assert!(v.keep && v.score < 3.0, "edge {u}: {}", v.reason);
+            assert!(v.reason.contains("consensus (edge"), "{}", v.reason);
+            assert!(v.reason.contains("2 of 4 agree"), "{}", v.reason);
+        }
+    }
+    // One edge against the tracked pose is a tie, which the tracked pose
+    // wins: a single edge cannot overrule tracking.
+    let single = lost_rotation_graph(&[0], false);
+    let v = verdicts(&consensus, &single);
+    assert!(!v[0].1.keep, "{}", v[0].1.reason);
+    assert!(
+        v[0].1
+            .reason
+            .contains("consensus (tracked pose, 1 of 2 agree)"),
+        "{}",
+        v[0].1.reason
+    );
+    // With the tracked pose right, consensus changes nothing.
+    assert_eq!(
+        judge(&consensus, good_edge()).keep,
+        judge(&plain, good_edge()).keep
+    );
+}

@@ -50,8 +50,15 @@ pub struct FrameResult {
     /// The estimate (object frame: the first camera's axes, origin at the
     /// first frame's object centroid).
     pub cam_from_obj: SE3<f64>,
+    /// The pose tracking started from (step 4: the previous pose, turned
+    /// by the constant-velocity prediction when it is on).
+    pub start_cam_from_obj: SE3<f64>,
     /// The pose after tracking, before the structure graph and mapping.
     pub tracked_cam_from_obj: SE3<f64>,
+    /// The rotation tracking alone contributed: the angle from the
+    /// starting pose to the tracked one, degrees (the rest of the frame's
+    /// rotation came from the prediction, the graph or the mapping).
+    pub tracking_rotation_deg: f64,
     /// How it was obtained.
     pub status: FrameStatus,
     /// Became a keyframe.
@@ -86,7 +93,9 @@ impl FrameResult {
         Self {
             frame,
             cam_from_obj,
+            start_cam_from_obj: cam_from_obj,
             tracked_cam_from_obj: cam_from_obj,
+            tracking_rotation_deg: 0.0,
             status,
             keyframe: false,
             tracking_iterations: 0,

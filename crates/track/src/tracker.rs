@@ -333,6 +333,8 @@ impl<R: Renderer> Tracker<R> {
             tracking_iterations: outcome.iterations,
             tracking_loss: outcome.loss,
             iou: outcome.iou,
+            start_cam_from_obj: start,
+            tracking_rotation_deg: start.rotation_distance(&outcome.pose).to_degrees(),
             ..FrameResult::new(view.frame, outcome.pose, status, self.map.len())
         };
         if !keyframe {

@@ -270,6 +270,20 @@ fn a_custom_pruner_chain_reaches_the_tracker() {
     }
     let results = tracker.results();
     assert_eq!(results[0].status, FrameStatus::Initialised);
+    // The rotation tracking contributed is logged per frame: the angle
+    // from where it started to where it ended.
+    for r in &results[1..] {
+        let d = r
+            .start_cam_from_obj
+            .rotation_distance(&r.tracked_cam_from_obj)
+            .to_degrees();
+        assert!(
+            (r.tracking_rotation_deg - d).abs() < 1e-9,
+            "frame {}",
+            r.frame
+        );
+    }
+    assert!(results[1..].iter().any(|r| r.tracking_rotation_deg > 0.01));
     let keyframes: Vec<_> = results[1..].iter().filter(|r| r.keyframe).collect();
     assert!(keyframes.len() >= 3, "{} keyframes", keyframes.len());
     for r in &keyframes {
