@@ -244,7 +244,11 @@ fn relocalises_after_the_mask_is_missing_for_ten_frames() {
     assert!(status[23..].iter().all(|s| s == "tracked"), "{status:?}");
     assert_eq!(runj["lost"], 10);
     // After recovery the pose is back near the truth (the object rotated
-    // some 30 degrees while it was not seen).
+    // some 30 degrees while it was not seen). Relocalisation places the
+    // frame against the stored keyframes, so it inherits their errors
+    // (on this sequence 10-15 degrees and 2 cm before the mask went
+    // missing, with the 2026-12-16 tracking domain): the bounds are 20
+    // degrees and 8 cm, and the stale pose's errors must shrink.
     let m = eval(&out, &seq, &dir.join("report"));
     let per = read_json(&dir.join("report/metrics.json"));
     let per = per["per_frame"].as_array().unwrap();
@@ -252,7 +256,7 @@ fn relocalises_after_the_mask_is_missing_for_ten_frames() {
         let r = f["rotation_error_deg"].as_f64().unwrap();
         let t = f["translation_error_m"].as_f64().unwrap();
         assert!(
-            r < 20.0 && t < 0.05,
+            r < 20.0 && t < 0.08,
             "frame {}: {r:.1} deg, {:.1} cm after relocalisation ({m})",
             f["frame"],
             100.0 * t
@@ -263,6 +267,14 @@ fn relocalises_after_the_mask_is_missing_for_ten_frames() {
     assert!(
         back < 0.5 * lost_err,
         "relocalised {back:.1} deg, the stale pose {lost_err:.1} deg"
+    );
+    let lost_t = per[21]["translation_error_m"].as_f64().unwrap();
+    let back_t = per[22]["translation_error_m"].as_f64().unwrap();
+    assert!(
+        back_t < 0.75 * lost_t,
+        "relocalised {:.1} cm, the stale pose {:.1} cm",
+        100.0 * back_t,
+        100.0 * lost_t
     );
     eprintln!("rotation error: {lost_err:.1} deg while lost, {back:.1} deg relocalised");
 }

@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 
 use gsgtrack_eval::report::model_from_mesh;
 use gsgtrack_eval::synth::{Preset, SynthParams};
-use gsgtrack_pipeline::checkpoint::{CHECKPOINT_FILE, CHECKPOINT_MAGIC, Checkpoint, resumable};
+use gsgtrack_pipeline::checkpoint::{
+    CHECKPOINT_FILE, CHECKPOINT_FORMAT, CHECKPOINT_MAGIC, Checkpoint, resumable,
+};
 use gsgtrack_pipeline::flow::{asset, standing_still, synthesise, track_and_evaluate};
 use gsgtrack_pipeline::outputs::{RUN_JSON, RunReport};
 use gsgtrack_pipeline::{PriorChoice, RunOptions, track_sequence};
@@ -191,11 +193,15 @@ fn checkpoints_round_trip_and_refuse_other_bytes() {
     let err = |b: &[u8]| Checkpoint::from_bytes(b, "ck").unwrap_err().to_string();
     let e = err(b"{\"format\": 1, \"config\": {}}");
     assert!(e.contains("not a gsgtrack checkpoint"), "{e}");
-    let mut v4 = bytes.clone();
-    v4[8..12].copy_from_slice(&4u32.to_le_bytes());
-    let e = err(&v4);
+    // The version this build writes, then a newer one it refuses by name.
+    assert_eq!(bytes[8..12], CHECKPOINT_FORMAT.to_le_bytes());
+    let newer = CHECKPOINT_FORMAT + 1;
+    let mut other = bytes.clone();
+    other[8..12].copy_from_slice(&newer.to_le_bytes());
+    let e = err(&other);
     assert!(
-        e.contains("format 4") && e.contains("reads format 3"),
+        e.contains(&format!("format {newer}"))
+            && e.contains(&format!("reads format {CHECKPOINT_FORMAT}")),
         "{e}"
     );
     let e = err(&bytes[..bytes.len() / 2]);

@@ -7,6 +7,7 @@
 mod common;
 
 use gsgtrack_splat::CpuRenderer;
+use gsgtrack_track::tracking::TrackingPhotometric;
 use gsgtrack_track::{Tracker, TrackerConfig};
 
 /// PSNR of the model on the first keyframe's visible mask, at its stored
@@ -41,6 +42,11 @@ fn run(random_keyframes: usize) -> (f64, f64, usize) {
     cfg.mapping.density.max_gaussians = Some(3000);
     cfg.mapping.random_keyframes = random_keyframes;
     cfg.keyframe.max_interval = 1;
+    // This test is about mapping: it keeps the tracking domain it was
+    // measured with. With the 2026-12-16 default (`covered_at_start`) the
+    // poses of this small sequence differ and the first view ends at
+    // 19.1 dB (17.9 without random past keyframes): see the README.
+    cfg.tracking.photometric = TrackingPhotometric::Covered;
     let (frames, prior) = common::mustard(31, 2, true, &cfg);
     let mut tracker = Tracker::new(cfg, Box::new(prior), CpuRenderer::new()).unwrap();
     tracker.step(&frames[0]).unwrap();
