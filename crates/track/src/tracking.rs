@@ -140,8 +140,9 @@ pub fn silhouette_iou(alpha: &[f32], mask: &[bool]) -> f64 {
 /// starting pose, fixed for the whole optimisation, see
 /// [`TrackingPhotometric`]), so that object the model has not seen yet
 /// does not pull the pose back to the views it was built from, plus the
-/// distance-transform silhouette loss with no penalty on unknown pixels. Without it: L1 on the masked image over the whole crop
-/// (hull gaps left out if `ignore_occluded`).
+/// distance-transform silhouette loss with no penalty on unknown pixels.
+/// Without it: L1 on the masked image over the whole crop (hull gaps left
+/// out if `ignore_occluded`).
 pub fn track_pose<R: Renderer>(
     r: &mut R,
     model: &GaussianModel,
@@ -189,15 +190,16 @@ pub fn track_pose<R: Renderer>(
     } else {
         None
     };
-    // `covered_at_start`: the pixels and targets of the start pose's
-    // render, fixed for the whole optimisation.
-    let fixed = if rule && cfg.photometric == TrackingPhotometric::CoveredAtStart {
-        let out = r.render(model, &view.camera(start)?, &settings)?;
-        let (w, premul) = covered_pixels(&classes, &out.alpha, &target, cfg.cover_alpha);
-        Some((w, premul))
-    } else {
-        None
-    };
+    // The L1's weights and targets when they do not change with the pose:
+    // `whole_crop`'s from the start, `covered_at_start`'s from the first
+    // iteration's render (at the starting pose).
+    let mut fixed = (rule && cfg.photometric == TrackingPhotometric::WholeCrop).then(|| {
+        let w = classes
+            .iter()
+            .map(|c| f32::from(u8::from(*c != PixelClass::Unknown)))
+            .collect::<Vec<f32>>();
+        (w, target.clone())
+    });
     let mut pose = *start;
     let mut adam = PoseAdam::default();
     let mut loss_value = 0.0;
@@ -212,19 +214,24 @@ pub fn track_pose<R: Renderer>(
             // the mask (which moved the object towards the camera). Object
             // the model has not seen, unknown and background pixels: none
             // (the silhouette term places the outline).
-            let (w, premul) = match (&fixed, cfg.photometric) {
-                (Some((w, premul)), _) => (w.clone(), premul.clone()),
-                (None, TrackingPhotometric::WholeCrop) => (
-                    classes
-                        .iter()
-                        .map(|c| f32::from(u8::from(*c != PixelClass::Unknown)))
-                        .collect(),
-                    target.clone(),
-                ),
-                (None, _) => covered_pixels(&classes, &out.alpha, &target, cfg.cover_alpha),
+            if fixed.is_none() && cfg.photometric == TrackingPhotometric::CoveredAtStart {
+                fixed = Some(covered_pixels(
+                    &classes,
+                    &out.alpha,
+                    &target,
+                    cfg.cover_alpha,
+                ));
+            }
+            let per_iteration;
+            let (w, premul) = match &fixed {
+                Some((w, premul)) => (w, premul),
+                None => {
+                    per_iteration = covered_pixels(&classes, &out.alpha, &target, cfg.cover_alpha);
+                    (&per_iteration.0, &per_iteration.1)
+                }
             };
             if w.iter().any(|&x| x > 0.0) {
-                loss::l1_rgb(&out.rgb, &premul, Some(&w))?
+                loss::l1_rgb(&out.rgb, premul, Some(w))?
             } else {
                 (0.0, vec![0.0; out.rgb.len()])
             }

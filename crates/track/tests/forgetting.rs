@@ -18,16 +18,7 @@ fn first_view_psnr(tracker: &Tracker<CpuRenderer>) -> f64 {
         .map()
         .render(&mut CpuRenderer::new(), &k.view, &k.cam_from_obj)
         .unwrap();
-    let (mut se, mut n) = (0.0, 0usize);
-    for (i, &m) in k.view.mask.iter().enumerate() {
-        if m {
-            for c in 0..3 {
-                se += f64::from(out.rgb[3 * i + c] - k.view.rgb[3 * i + c]).powi(2);
-            }
-            n += 3;
-        }
-    }
-    -10.0 * (se / n as f64).log10()
+    gsgtrack_eval::metrics::psnr(&out.rgb, &k.view.rgb, 3, Some(&k.view.mask)).unwrap()
 }
 
 /// Tracks 31 frames, each a keyframe, and returns the first view's PSNR

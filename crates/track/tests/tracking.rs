@@ -65,6 +65,37 @@ fn frame(model: &GaussianModel, truth: &SE3<f64>) -> Frame {
     }
 }
 
+/// Tracks `view` against `model` from `start` (100 iterations, no
+/// constant-velocity prediction) and returns the rotation error (degrees)
+/// and translation error (metres) against `truth`.
+fn track(
+    model: &GaussianModel,
+    view: &View,
+    start: &SE3<f64>,
+    truth: &SE3<f64>,
+    photometric: TrackingPhotometric,
+) -> (f64, f64) {
+    let cfg = TrackingConfig {
+        photometric,
+        iterations: 100,
+        constant_velocity: false,
+        ..TrackingConfig::default()
+    };
+    let out = track_pose(
+        &mut CpuRenderer::new(),
+        model,
+        view,
+        start,
+        &cfg,
+        &OcclusionConfig::default(),
+    )
+    .unwrap();
+    (
+        out.pose.rotation_distance(truth).to_degrees(),
+        (out.pose.translation() - truth.translation()).norm(),
+    )
+}
+
 #[test]
 fn tracking_from_a_turned_start_recovers_the_rotation() {
     let m = model();
@@ -76,29 +107,14 @@ fn tracking_from_a_turned_start_recovers_the_rotation() {
     let turn = SO3::exp(&Vector3::new(0.05, 0.08, -0.03)); // 5.6 degrees
     let start = SE3::from_parts(turn * *truth.rotation(), *truth.translation());
     let start_err = start.rotation_distance(&truth).to_degrees();
-    let err = |photometric| {
-        let cfg = TrackingConfig {
-            photometric,
-            iterations: 100,
-            constant_velocity: false,
-            ..TrackingConfig::default()
-        };
-        let out = track_pose(
-            &mut CpuRenderer::new(),
-            &m,
-            &view,
-            &start,
-            &cfg,
-            &OcclusionConfig::default(),
-        )
-        .unwrap();
-        (
-            out.pose.rotation_distance(&truth).to_degrees(),
-            (out.pose.translation() - truth.translation()).norm(),
-        )
-    };
-    let (fixed_rot, fixed_t) = err(TrackingPhotometric::CoveredAtStart);
-    let (moving_rot, moving_t) = err(TrackingPhotometric::Covered);
+    let (fixed_rot, fixed_t) = track(
+        &m,
+        &view,
+        &start,
+        &truth,
+        TrackingPhotometric::CoveredAtStart,
+    );
+    let (moving_rot, moving_t) = track(&m, &view, &start, &truth, TrackingPhotometric::Covered);
     eprintln!(
         "start {start_err:.2} deg; covered_at_start {fixed_rot:.2} deg {:.1} mm; covered {moving_rot:.2} deg {:.1} mm",
         fixed_t * 1000.0,
@@ -115,27 +131,16 @@ fn tracking_from_a_turned_start_recovers_the_rotation() {
     let mut half = m.clone();
     let keep: Vec<bool> = half.means.iter().map(|p| p[0] > -0.01).collect();
     half.retain(&keep);
-    let err_half = |photometric| {
-        let cfg = TrackingConfig {
-            photometric,
-            iterations: 100,
-            constant_velocity: false,
-            ..TrackingConfig::default()
-        };
-        let out = track_pose(
-            &mut CpuRenderer::new(),
+    let (h_fixed, h_moving) = (
+        track(
             &half,
             &view,
             &start,
-            &cfg,
-            &OcclusionConfig::default(),
+            &truth,
+            TrackingPhotometric::CoveredAtStart,
         )
-        .unwrap();
-        out.pose.rotation_distance(&truth).to_degrees()
-    };
-    let (h_fixed, h_moving) = (
-        err_half(TrackingPhotometric::CoveredAtStart),
-        err_half(TrackingPhotometric::Covered),
+        .0,
+        track(&half, &view, &start, &truth, TrackingPhotometric::Covered).0,
     );
     eprintln!("half model: covered_at_start {h_fixed:.2} deg, covered {h_moving:.2} deg");
     assert!(
