@@ -5,10 +5,10 @@
 //! 0.2 mm), outlier flags wrong no more often than OpenCV's plus 0.5% of
 //! the matches.
 
-use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_geom::pnp::{PnpParams, pnp_ransac};
 use gsgtrack_lie::SE3;
 use gsgtrack_lie::testing::extra_oracle_files;
-use gsgtrack_prune::pnp::{PnpParams, pnp_ransac};
+use gsgtrack_structure::Pinhole;
 use nalgebra::{Matrix4, Vector2, Vector3};
 use serde_json::Value;
 

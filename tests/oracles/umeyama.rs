@@ -2,7 +2,7 @@
 //! without scale (`tests/fixtures/geometry/umeyama_case*.json`); every
 //! `umeyama_case*.json` in `$GSGTRACK_ORACLE_DIR/geometry/` too.
 
-use gsgtrack_lie::align::{umeyama, umeyama_se3};
+use gsgtrack_geom::align::{umeyama, umeyama_se3};
 use gsgtrack_lie::testing::extra_oracle_files;
 use nalgebra::{Matrix4, Vector3};
 use serde_json::Value;

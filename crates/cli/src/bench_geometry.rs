@@ -8,12 +8,12 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use gsgtrack_graph::structure::{
+use gsgtrack_geom::pnp::{PnpParams, pnp_ransac};
+use gsgtrack_lie::{SE3, SO3};
+use gsgtrack_structure::testing::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
+use gsgtrack_structure::{
     GeometricParams, GeometricSolver, Pinhole, StructureGraph, align_edge, optimize_current,
 };
-use gsgtrack_graph::testing::scene::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
-use gsgtrack_lie::{SE3, SO3};
-use gsgtrack_prune::pnp::{PnpParams, pnp_ransac};
 use nalgebra::{Matrix4, Vector2, Vector3};
 
 use crate::bench::{median, parse_size};

@@ -336,9 +336,7 @@ impl G2oGraph {
             path: path.display().to_string(),
             source,
         };
-        let tmp = path.with_extension("g2o.tmp");
-        std::fs::write(&tmp, self.to_g2o_string()).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        gsgtrack_geom::io::write_atomic(path, self.to_g2o_string().as_bytes()).map_err(io)
     }
 
     /// The same graph with vertex poses taken from `values` (edges and

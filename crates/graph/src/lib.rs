@@ -50,7 +50,6 @@ pub mod linear;
 mod noise;
 pub mod optimizer;
 pub mod robust;
-pub mod structure;
 pub mod testing;
 mod values;
 mod variable;

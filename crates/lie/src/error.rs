@@ -37,9 +37,6 @@ pub enum LieError {
         /// What it should be.
         expected: &'static str,
     },
-    /// Points that do not determine an alignment.
-    #[error("cannot align point sets: {0}")]
-    Alignment(String),
     /// A similarity scale that is not positive and finite.
     #[error("similarity scale must be positive and finite, got {0}")]
     InvalidScale(f64),

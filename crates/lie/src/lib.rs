@@ -47,7 +47,6 @@
 
 #![deny(missing_docs)]
 
-pub mod align;
 mod error;
 pub mod gtsam;
 pub mod matfun;

@@ -4,23 +4,11 @@
 use std::path::Path;
 
 use gsgtrack_eval::io::Sequence;
-use gsgtrack_graph::structure::Pinhole;
-use gsgtrack_splat::Intrinsics;
 use gsgtrack_track::config::ScaleConfig;
 use gsgtrack_track::{Frame, TrackerConfig};
 
 use crate::error::{Context, Result, bail};
 use crate::prior::PriorChoice;
-
-/// The tracker's (f64) camera of a sequence's intrinsics.
-pub fn pinhole(k: &Intrinsics) -> Pinhole {
-    Pinhole::new(
-        f64::from(k.fx),
-        f64::from(k.fy),
-        f64::from(k.cx),
-        f64::from(k.cy),
-    )
-}
 
 /// Checks every input file of the first `n` frames before anything is
 /// tracked or written, so that a bad sequence stops at once with the file
@@ -123,7 +111,7 @@ pub fn load_frame(seq: &Sequence, i: usize, want_depth: bool) -> Result<Frame> {
         rgb,
         mask,
         occluder: seq.occluder_mask(i)?,
-        intrinsics: pinhole(&seq.intrinsics),
+        intrinsics: seq.intrinsics.to_f64(),
         depth,
     })
 }

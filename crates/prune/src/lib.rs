@@ -18,10 +18,9 @@
 
 #![deny(missing_docs)]
 
-pub mod pnp;
 mod pruners;
 
-use gsgtrack_graph::structure::{StructureError, StructureGraph};
+use gsgtrack_structure::{StructureError, StructureGraph};
 use serde::{Deserialize, Serialize};
 
 pub use pruners::{
@@ -35,9 +34,9 @@ pub enum PruneError {
     /// Inputs that do not fit together or are not finite.
     #[error("{0}")]
     Invalid(String),
-    /// A solver found no solution.
-    #[error("{0}")]
-    NoSolution(String),
+    /// A geometric computation (PnP) refused its input.
+    #[error(transparent)]
+    Geom(#[from] gsgtrack_geom::GeomError),
     /// The structure graph refused an operation.
     #[error(transparent)]
     Structure(#[from] StructureError),

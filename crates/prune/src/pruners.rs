@@ -1,14 +1,14 @@
 //! The three pruners of the paper.
 
-use gsgtrack_graph::structure::{
+use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
+use gsgtrack_structure::{
     Node, StructureGraph, align_edge, align_edge_to_source, pixel_centre, point_f64,
 };
-use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
 
-use crate::pnp::{PnpParams, pnp_ransac};
 use crate::{EdgeContext, PruneError, Pruner, Verdict};
+use gsgtrack_geom::pnp::{PnpParams, pnp_ransac};
 
 fn node(g: &StructureGraph, f: usize) -> Result<&Node, PruneError> {
     g.node(f)
@@ -305,10 +305,10 @@ impl PoseConsistencyPruner {
                 inliers: r.num_inliers,
                 matches: obj.len(),
             })),
-            Err(PruneError::NoSolution(m)) => {
+            Err(gsgtrack_geom::GeomError::NoSolution(m)) => {
                 Ok(Err(format!("PnP-RANSAC on {} matches: {m}", obj.len())))
             }
-            Err(err) => Err(err),
+            Err(err) => Err(err.into()),
         }
     }
 

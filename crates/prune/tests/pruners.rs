@@ -3,14 +3,14 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_graph::structure::{Edge, Node, Pinhole, StructureGraph};
-use gsgtrack_graph::testing::scene::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{SE3, SO3};
 use gsgtrack_prune::{
     ChainConfig, ChamferPruner, ConfidencePruner, EdgeContext, PoseConsistencyPruner, Pruner,
     PrunerChain,
 };
+use gsgtrack_structure::testing::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
+use gsgtrack_structure::{Edge, Node, Pinhole, StructureGraph};
 use nalgebra::Vector3;
 
 const W: usize = 128;

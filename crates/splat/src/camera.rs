@@ -4,41 +4,13 @@ use gsgtrack_lie::SE3;
 
 use crate::SplatError;
 
-/// Pinhole intrinsics in **continuous** pixel coordinates: the centre of
-/// pixel `(i, j)` is at `(i + 0.5, j + 0.5)` (gsplat's convention). An
-/// OpenCV calibration (centre of pixel 0 at 0) converts with
-/// [`from_opencv`](Self::from_opencv).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Intrinsics {
-    /// Focal length in pixels along x.
-    pub fx: f32,
-    /// Focal length in pixels along y.
-    pub fy: f32,
-    /// Principal point x.
-    pub cx: f32,
-    /// Principal point y.
-    pub cy: f32,
-}
-
-impl Intrinsics {
-    /// From OpenCV-style values (pixel centres at integers): `c += 0.5`.
-    pub fn from_opencv(fx: f32, fy: f32, cx: f32, cy: f32) -> Self {
-        Self {
-            fx,
-            fy,
-            cx: cx + 0.5,
-            cy: cy + 0.5,
-        }
-    }
-
-    /// Projects a camera-frame point to continuous pixel coordinates.
-    pub fn project(&self, p: [f32; 3]) -> [f32; 2] {
-        [
-            self.fx * p[0] / p[2] + self.cx,
-            self.fy * p[1] / p[2] + self.cy,
-        ]
-    }
-}
+/// Pinhole intrinsics in **continuous** pixel coordinates (the centre of
+/// pixel `(i, j)` is at `(i + 0.5, j + 0.5)`, gsplat's convention): the
+/// workspace's one camera type, `gsgtrack_geom::Pinhole`, in the
+/// renderer's `f32`. An OpenCV calibration converts with
+/// `Intrinsics::from_opencv`; the tracker's `f64` camera with
+/// `Pinhole::to_f32`.
+pub type Intrinsics = gsgtrack_geom::Pinhole<f32>;
 
 /// A camera: intrinsics, image size, pose and near plane.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -84,9 +84,7 @@ pub fn write(model: &GaussianModel, path: impl AsRef<Path>) -> Result<(), SplatE
     let path = path.as_ref();
     let p = path.display().to_string();
     model.validate()?;
-    let tmp = path.with_extension("ply.tmp");
-    std::fs::write(&tmp, to_bytes(model)).map_err(|e| err(&p, e.to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(&p, e.to_string()))
+    gsgtrack_geom::io::write_atomic(path, &to_bytes(model)).map_err(|e| err(&p, e.to_string()))
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -429,9 +427,7 @@ pub fn write_points(
             out.extend(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
         }
     }
-    let tmp = path.with_extension("ply.tmp");
-    std::fs::write(&tmp, out).map_err(|e| err(&p, e.to_string()))?;
-    std::fs::rename(&tmp, path).map_err(|e| err(&p, e.to_string()))
+    gsgtrack_geom::io::write_atomic(path, &out).map_err(|e| err(&p, e.to_string()))
 }
 
 fn read_u32(b: &[u8], le: bool) -> u32 {

@@ -11,7 +11,7 @@
 //! image at `x0 + (i + 0.5) / s`. Intrinsics map as `K' = M K`:
 //! `fx' = s fx`, `cx' = s (cx - x0)`.
 
-use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_structure::Pinhole;
 use serde::{Deserialize, Serialize};
 
 /// A crop-and-scale transform.

@@ -17,7 +17,7 @@ pub enum TrackError {
     Splat(#[from] gsgtrack_splat::SplatError),
     /// The structure graph refused an operation.
     #[error(transparent)]
-    Structure(#[from] gsgtrack_graph::structure::StructureError),
+    Structure(#[from] gsgtrack_structure::StructureError),
     /// A pruner failed.
     #[error(transparent)]
     Prune(#[from] gsgtrack_prune::PruneError),

@@ -1,8 +1,8 @@
 //! Input frames and their working-size crops.
 
-use gsgtrack_graph::structure::Pinhole;
 use gsgtrack_lie::SE3;
-use gsgtrack_splat::{Camera, Intrinsics};
+use gsgtrack_splat::Camera;
+use gsgtrack_structure::Pinhole;
 use serde::{Deserialize, Serialize};
 
 use crate::TrackError;
@@ -61,7 +61,7 @@ impl Frame {
         if !self.rgb.iter().all(|v| v.is_finite()) {
             return Err(bad("RGB holds NaN or infinite values".into()));
         }
-        self.intrinsics.validate().map_err(bad)
+        self.intrinsics.validate().map_err(|e| bad(e.to_string()))
     }
 
     /// Whether the mask is empty (the object is not visible).
@@ -129,15 +129,8 @@ impl View {
 
     /// The renderer's camera for this crop at `cam_from_obj`.
     pub fn camera(&self, cam_from_obj: &SE3<f64>) -> Result<Camera, TrackError> {
-        let k = &self.intrinsics;
-        let intr = Intrinsics {
-            fx: k.fx as f32,
-            fy: k.fy as f32,
-            cx: k.cx as f32,
-            cy: k.cy as f32,
-        };
         Ok(Camera::new(
-            intr,
+            self.intrinsics.to_f32(),
             self.width(),
             self.height(),
             cam_from_obj.cast(),

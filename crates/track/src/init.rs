@@ -15,7 +15,7 @@ use crate::insert::candidates;
 use crate::map::GaussianMap;
 use crate::mapping::{MapView, RefineSettings, refine};
 use crate::prior::PairPrediction;
-use gsgtrack_graph::structure::point_f64;
+use gsgtrack_structure::point_f64;
 use serde::{Deserialize, Serialize};
 
 /// Pixels below this prior confidence are not used for geometry (the

@@ -21,7 +21,7 @@ use crate::occlusion::{
     object_weights, photometric_weights,
 };
 use crate::tracking::PoseAdam;
-use gsgtrack_graph::structure::point_f64;
+use gsgtrack_structure::point_f64;
 use serde::{Deserialize, Serialize};
 
 /// One view of a refinement: the crop, its masked target, a depth target

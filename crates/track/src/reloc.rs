@@ -4,9 +4,9 @@
 //! pointmap scaled to its depth and placed by its pose, then PnP-RANSAC of
 //! the placed points against the current view's pixels.
 
-use gsgtrack_graph::structure::{pixel_centre, point_f64, source_frame_scale};
+use gsgtrack_geom::pnp::pnp_ransac;
 use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
-use gsgtrack_prune::pnp::pnp_ransac;
+use gsgtrack_structure::{pixel_centre, point_f64, source_frame_scale};
 use nalgebra::Vector3;
 
 use crate::TrackError;
@@ -138,7 +138,7 @@ pub struct RelocConfig {
     /// Fewest PnP inliers for an accepted pose.
     pub min_inliers: usize,
     /// PnP-RANSAC settings.
-    pub pnp: gsgtrack_prune::pnp::PnpParams,
+    pub pnp: gsgtrack_geom::pnp::PnpParams,
 }
 
 impl Default for RelocConfig {
@@ -146,7 +146,7 @@ impl Default for RelocConfig {
         Self {
             max_keyframes: 4,
             min_inliers: 30,
-            pnp: gsgtrack_prune::pnp::PnpParams {
+            pnp: gsgtrack_geom::pnp::PnpParams {
                 reprojection_threshold_px: 3.0,
                 ..Default::default()
             },

@@ -1,11 +1,11 @@
 //! What the tracker reports: per-frame results with timings, the
 //! checkpointable state and the final reconstruction.
 
-use gsgtrack_graph::structure::StructureSnapshot;
 use gsgtrack_lie::SE3;
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_prune::EdgeRecord;
 use gsgtrack_splat::{Adam, GaussianModel};
+use gsgtrack_structure::StructureSnapshot;
 use serde::{Deserialize, Serialize};
 
 use crate::keyframes::Keyframe;

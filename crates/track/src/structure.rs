@@ -4,20 +4,20 @@
 //! bad edges; the confidence-aware geometric optimisation corrects the
 //! keyframe's pose and gives its depth target.
 
-use gsgtrack_graph::structure::point_f64;
-use gsgtrack_graph::structure::{
-    Edge, GeometricReport, Node, StructureGraph, align_edge_to_source, optimize_current,
-};
 use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
 use gsgtrack_prune::{EdgeRecord, PrunerChain};
+use gsgtrack_structure::point_f64;
+use gsgtrack_structure::{
+    Edge, GeometricReport, Node, StructureGraph, align_edge_to_source, optimize_current,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::TrackError;
 use crate::frame::View;
 use crate::keyframes::KeyframeStore;
 use crate::prior::{PairPrior, infer_timed};
-use gsgtrack_graph::structure::{ConnectionPolicy, GeometricParams};
 use gsgtrack_prune::ChainConfig;
+use gsgtrack_structure::{ConnectionPolicy, GeometricParams};
 
 /// The geometric optimisation's figures for a keyframe.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -278,9 +278,9 @@ pub fn tracker_chain() -> ChainConfig {
             }),
             PrunerConfig::PoseConsistency(PoseConsistencyPruner {
                 max_rotation_deg: 30.0,
-                pnp: gsgtrack_prune::pnp::PnpParams {
+                pnp: gsgtrack_geom::pnp::PnpParams {
                     reprojection_threshold_px: 2.0,
-                    ..gsgtrack_prune::pnp::PnpParams::default()
+                    ..gsgtrack_geom::pnp::PnpParams::default()
                 },
                 ..PoseConsistencyPruner::default()
             }),

@@ -4,11 +4,11 @@
 
 use std::time::Instant;
 
-use gsgtrack_graph::structure::StructureGraph;
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{Action, LieGroup, SE3};
 use gsgtrack_prune::PrunerChain;
 use gsgtrack_splat::{LearningRates, RenderOutput, RenderSettings, Renderer};
+use gsgtrack_structure::StructureGraph;
 
 use crate::TrackError;
 use crate::config::{TrackerConfig, TrackingMethod};

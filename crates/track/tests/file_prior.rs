@@ -10,7 +10,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_structure::Pinhole;
 use gsgtrack_track::prior::{FilePrior, PairPrior, read_npz};
 use gsgtrack_track::{Frame, View};
 

@@ -4,10 +4,10 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_graph::structure::{Edge, Pinhole, Pointmaps, StructureGraph};
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{SE3, Sim3};
 use gsgtrack_splat::{CpuRenderer, LearningRates};
+use gsgtrack_structure::{Edge, Pinhole, Pointmaps, StructureGraph};
 use gsgtrack_track::insert::candidates;
 use gsgtrack_track::keyframes::KeyframeStore;
 use gsgtrack_track::map::GaussianMap;

@@ -4,7 +4,7 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_structure::Pinhole;
 use gsgtrack_track::occlusion::{hull_gaps, photometric_weights};
 use gsgtrack_track::{Frame, View};
 

@@ -7,11 +7,11 @@
 
 mod common;
 
-use gsgtrack_graph::structure::Pinhole;
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{Action, LieGroup, SE3, SO3};
 use gsgtrack_prune::{EdgeContext, PruneError, Pruner, PrunerChain, Verdict};
 use gsgtrack_splat::{CpuRenderer, LearningRates};
+use gsgtrack_structure::Pinhole;
 use gsgtrack_track::config::{KeyframeConfig, RelocConfig, TrackingConfig};
 use gsgtrack_track::init::robust_extent;
 use gsgtrack_track::insert::Candidate;

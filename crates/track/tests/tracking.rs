@@ -4,9 +4,9 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_graph::structure::Pinhole;
 use gsgtrack_lie::{SE3, SO3};
 use gsgtrack_splat::{Camera, CpuRenderer, GaussianModel, Intrinsics, RenderSettings, Renderer};
+use gsgtrack_structure::Pinhole;
 use gsgtrack_track::occlusion::OcclusionConfig;
 use gsgtrack_track::tracking::{TrackingConfig, TrackingPhotometric, track_pose};
 use gsgtrack_track::{Frame, View};

@@ -1,7 +1,6 @@
 //! PNG images: 8-bit RGB/grey and 16-bit grey (depth in millimetres).
 
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::Path;
 
 use crate::EvalError;
@@ -133,18 +132,15 @@ fn write(
     depth: png::BitDepth,
     bytes: &[u8],
 ) -> Result<(), EvalError> {
-    let tmp = path.with_extension("png.tmp");
-    {
-        let file = File::create(&tmp).map_err(|e| EvalError::io(&tmp, e))?;
-        let mut enc = png::Encoder::new(BufWriter::new(file), width as u32, height as u32);
+    gsgtrack_geom::io::write_atomic_with(path, |file| {
+        let mut enc = png::Encoder::new(file, width as u32, height as u32);
         enc.set_color(color);
         enc.set_depth(depth);
-        let mut w = enc.write_header().map_err(|e| EvalError::io(path, e))?;
-        w.write_image_data(bytes)
-            .map_err(|e| EvalError::io(path, e))?;
-        w.finish().map_err(|e| EvalError::io(path, e))?;
-    }
-    std::fs::rename(&tmp, path).map_err(|e| EvalError::io(path, e))
+        let mut w = enc.write_header().map_err(std::io::Error::other)?;
+        w.write_image_data(bytes).map_err(std::io::Error::other)?;
+        w.finish().map_err(std::io::Error::other)
+    })
+    .map_err(|e| EvalError::io(path, e))
 }
 
 /// Writes RGB in `[0, 1]` as an 8-bit PNG (rounded, clamped), atomically.

@@ -19,14 +19,10 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<(), EvalError> {
     write_atomic_bytes(path, text.as_bytes())
 }
 
-/// [`write_atomic`] for bytes.
+/// [`write_atomic`] for bytes (`gsgtrack_geom::io::write_atomic` with the
+/// path in the error).
 pub fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<(), EvalError> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    std::fs::write(&tmp, bytes).map_err(|e| EvalError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| EvalError::io(path, e))
+    gsgtrack_geom::io::write_atomic(path, bytes).map_err(|e| EvalError::io(path, e))
 }
 
 fn parse_err(path: &Path, line: usize, message: impl Into<String>) -> EvalError {

@@ -1,6 +1,6 @@
 //! Trajectory errors of the translation part, as evo computes them.
 
-use gsgtrack_lie::align::umeyama;
+use gsgtrack_geom::align::umeyama;
 use gsgtrack_lie::{Action, LieGroup, SE3};
 use nalgebra::Vector3;
 

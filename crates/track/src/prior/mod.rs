@@ -21,7 +21,7 @@ use crate::frame::View;
 /// of view `u`'s camera up to an unknown scale, with confidences (>= 1).
 /// The same type as a structure-graph edge's pointmaps, so a prediction
 /// becomes an edge without copying.
-pub type PairPrediction = gsgtrack_graph::structure::Pointmaps;
+pub type PairPrediction = gsgtrack_structure::Pointmaps;
 
 /// A prediction checked against its views: sizes, and every value finite.
 pub trait CheckedPrediction {

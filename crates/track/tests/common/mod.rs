@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 
 use gsgtrack_eval::synth::mesh::Mesh;
 use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
-use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_structure::Pinhole;
 use gsgtrack_track::Frame;
 use gsgtrack_track::TrackerConfig;
 use gsgtrack_track::prior::{GroundTruthFrame, SimulatedPrior};

@@ -33,12 +33,12 @@ use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
 use nalgebra::{SMatrix, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::{StructureError, StructureGraph};
-use crate::factor::{FactorVars, Jacobians, Noise, NoiseModelFactor, Residual};
-use crate::linear::{SchurComplement, SparseCholesky};
-use crate::optimizer::{GaussNewton, NonlinearParams, Optimizer, Termination};
-use crate::robust::Huber;
-use crate::{FactorGraph, GraphError, Key, NoiseModel, Values};
+use crate::{StructureError, StructureGraph};
+use gsgtrack_graph::factor::{FactorVars, Jacobians, Noise, NoiseModelFactor, Residual};
+use gsgtrack_graph::linear::{SchurComplement, SparseCholesky};
+use gsgtrack_graph::optimizer::{GaussNewton, NonlinearParams, Optimizer, Termination};
+use gsgtrack_graph::robust::Huber;
+use gsgtrack_graph::{FactorGraph, GraphError, Key, NoiseModel, Values};
 
 /// Parameters of [`optimize_current`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -151,17 +151,17 @@ pub struct Pixel {
 /// The factor of [`Pixel`]: keys `[pose, depth, edge]`.
 pub type PixelFactor = NoiseModelFactor<Pixel>;
 
-impl PixelFactor {
+impl Pixel {
     /// The factor on `[pose, depth, edge]` keys for a pixel with ray
     /// `K^-1 [u, v, 1]`, its edge point `target` and confidence `weight`.
-    pub fn new(
+    pub fn factor(
         keys: [Key; 3],
         ray: Vector3<f64>,
         target: Vector3<f64>,
         weight: f64,
         noise: Noise,
-    ) -> Result<Self, GraphError> {
-        Self::from_residual(
+    ) -> Result<PixelFactor, GraphError> {
+        PixelFactor::from_residual(
             keys,
             Pixel {
                 ray,
@@ -298,7 +298,7 @@ pub fn optimize_current(
         } else if let Some(sigmas) = params.current_pose_prior {
             let noise = rigid_prior_noise(sigmas, None)?;
             fg.add(
-                crate::factor::PriorFactor::<SE3<f64>, 6>::new(
+                gsgtrack_graph::factor::PriorFactor::<SE3<f64>, 6>::new(
                     pose_key(slot),
                     n.cam_from_obj.inverse(),
                     noise,
@@ -328,8 +328,12 @@ pub fn optimize_current(
                 // The scale is free: a sigma far beyond any log-scale.
                 let noise = rigid_prior_noise(sigmas, Some(1e3))?;
                 fg.add(
-                    crate::factor::PriorFactor::<Sim3<f64>, 7>::new(edge_key(eslot), anchor, noise)
-                        .map_err(|err| StructureError::Invalid(err.to_string()))?,
+                    gsgtrack_graph::factor::PriorFactor::<Sim3<f64>, 7>::new(
+                        edge_key(eslot),
+                        anchor,
+                        noise,
+                    )
+                    .map_err(|err| StructureError::Invalid(err.to_string()))?,
                 );
             }
         }
@@ -350,10 +354,10 @@ pub fn optimize_current(
                     depth_vars.push((slot, i, d0));
                 }
                 fg.add(
-                    PixelFactor::new(
+                    Pixel::factor(
                         [pose_key(slot), dk, edge_key(eslot)],
                         n.intrinsics.unproject_pixel(i, n.width, 1.0),
-                        super::point_f64(&points[i]),
+                        crate::point_f64(&points[i]),
                         f64::from(c),
                         huber_noise.clone(),
                     )

@@ -8,16 +8,18 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::{LieError, SE3, SO3, Sim3};
+use gsgtrack_lie::{SE3, SO3, Sim3};
+
+use crate::GeomError;
 
 /// Why an alignment cannot be computed.
 fn check(
     src: &[Vector3<f64>],
     dst: &[Vector3<f64>],
     weights: Option<&[f64]>,
-) -> Result<(), LieError> {
+) -> Result<(), GeomError> {
     if src.len() != dst.len() || weights.is_some_and(|w| w.len() != src.len()) {
-        return Err(LieError::Alignment(format!(
+        return Err(GeomError::Alignment(format!(
             "point sets differ in size: {} source, {} target, {} weights",
             src.len(),
             dst.len(),
@@ -25,7 +27,7 @@ fn check(
         )));
     }
     if src.len() < 3 {
-        return Err(LieError::Alignment(format!(
+        return Err(GeomError::Alignment(format!(
             "need at least 3 correspondences, got {}",
             src.len()
         )));
@@ -36,7 +38,7 @@ fn check(
         .all(|p| p.iter().all(|v| v.is_finite()))
         && weights.is_none_or(|w| w.iter().all(|v| v.is_finite() && *v >= 0.0));
     if !finite {
-        return Err(LieError::Alignment(
+        return Err(GeomError::Alignment(
             "non-finite point or negative weight".into(),
         ));
     }
@@ -51,12 +53,12 @@ pub fn umeyama(
     dst: &[Vector3<f64>],
     weights: Option<&[f64]>,
     with_scale: bool,
-) -> Result<Sim3<f64>, LieError> {
+) -> Result<Sim3<f64>, GeomError> {
     check(src, dst, weights)?;
     let w = |i: usize| weights.map_or(1.0, |w| w[i]);
     let total: f64 = (0..src.len()).map(w).sum();
     if total <= 0.0 {
-        return Err(LieError::Alignment("weights sum to zero".into()));
+        return Err(GeomError::Alignment("weights sum to zero".into()));
     }
     let mut mu_s = Vector3::zeros();
     let mut mu_d = Vector3::zeros();
@@ -76,13 +78,13 @@ pub fn umeyama(
     cov /= total;
     var_s /= total;
     if var_s <= f64::EPSILON * (1.0 + mu_s.norm_squared()) {
-        return Err(LieError::Alignment(
+        return Err(GeomError::Alignment(
             "source points coincide: no rotation is determined".into(),
         ));
     }
     let svd = cov.svd(true, true);
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Err(LieError::Alignment("SVD did not converge".into()));
+        return Err(GeomError::Alignment("SVD did not converge".into()));
     };
     // Flip the smallest singular direction exactly when U V^T would be a
     // reflection. (Testing det(cov) < 0 instead, as some implementations
@@ -100,6 +102,7 @@ pub fn umeyama(
     };
     let t = mu_d - r * mu_s * scale;
     Sim3::new(SO3::from_matrix_unchecked(&r), t, scale)
+        .map_err(|e| GeomError::Alignment(e.to_string()))
 }
 
 /// [`umeyama`] without scale, as an [`SE3`].
@@ -107,7 +110,7 @@ pub fn umeyama_se3(
     src: &[Vector3<f64>],
     dst: &[Vector3<f64>],
     weights: Option<&[f64]>,
-) -> Result<SE3<f64>, LieError> {
+) -> Result<SE3<f64>, GeomError> {
     let s = umeyama(src, dst, weights, false)?;
     Ok(SE3::from_parts(*s.rotation(), *s.translation()))
 }

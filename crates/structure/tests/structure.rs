@@ -5,14 +5,14 @@
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
 use gsgtrack_graph::factor::Noise;
-use gsgtrack_graph::structure::{
-    ConnectionPolicy, GeometricParams, GeometricSolver, Pinhole, PixelFactor, StructureError,
-    StructureGraph, StructureSnapshot, align_edge, optimize_current,
-};
 use gsgtrack_graph::testing::check_factor_jacobians;
-use gsgtrack_graph::testing::scene::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
 use gsgtrack_graph::{Key, NoiseModel, Values};
 use gsgtrack_lie::{LieGroup, SE3, SO3, Sim3};
+use gsgtrack_structure::testing::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
+use gsgtrack_structure::{
+    ConnectionPolicy, GeometricParams, GeometricSolver, Pinhole, Pixel, StructureError,
+    StructureGraph, StructureSnapshot, align_edge, optimize_current,
+};
 use nalgebra::{SVector, Vector3, Vector6};
 
 const W: usize = 128;
@@ -115,7 +115,7 @@ fn pixel_factor_jacobians_match_finite_differences() {
         Key::symbol('e', 0),
     ];
     let noise = Noise::from(NoiseModel::isotropic(3, 0.001).unwrap());
-    let f = PixelFactor::new(
+    let f = Pixel::factor(
         keys,
         Vector3::new(0.1, -0.2, 1.0),
         Vector3::new(0.3, 0.1, 0.9),
@@ -290,7 +290,7 @@ fn schur_and_plain_sparse_solves_agree() {
 
 #[test]
 fn weighted_median_takes_the_half_weight_point() {
-    use gsgtrack_graph::structure::weighted_median;
+    use gsgtrack_structure::weighted_median;
     assert_eq!(weighted_median(&mut []), None);
     // Unsorted input; the weight of 3.0 dominates.
     let mut v = [(5.0, 1.0), (3.0, 10.0), (1.0, 1.0), (4.0, 1.0)];

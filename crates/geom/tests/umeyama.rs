@@ -5,7 +5,7 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_lie::align::{umeyama, umeyama_se3};
+use gsgtrack_geom::align::{umeyama, umeyama_se3};
 use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
 use nalgebra::{Vector3, Vector6};
 

@@ -5,7 +5,7 @@
 
 use gsgtrack_lie::{Action, LieGroup, Sim3};
 
-use super::{StructureError, StructureGraph};
+use crate::{StructureError, StructureGraph};
 
 /// The `world_from_edge` that best places edge `u -> v`'s pointmaps on the
 /// nodes' current geometry: weighted Umeyama Sim(3) from the edge points to
@@ -35,14 +35,14 @@ pub fn align_edge(
         let n = graph.node(f).ok_or(StructureError::UnknownFrame(f))?;
         for i in 0..n.mask.len() {
             if n.mask[i] && conf[i] >= min_confidence && n.depth[i] > 0.0 {
-                src.push(super::point_f64(&points[i]));
+                src.push(crate::point_f64(&points[i]));
                 dst.push(n.point_obj(i));
                 w.push(f64::from(conf[i]));
             }
         }
     }
     let fit = |w: &[f64]| {
-        gsgtrack_lie::align::umeyama(&src, &dst, Some(w), true)
+        gsgtrack_geom::align::umeyama(&src, &dst, Some(w), true)
             .map_err(|err| StructureError::Invalid(format!("edge {u} -> {v}: {err}")))
     };
     let mut s = fit(&w)?;

@@ -5,13 +5,13 @@
 //! Pixels are continuous coordinates (pixel centres at +0.5), as the rest
 //! of the project; see [`Pinhole`].
 
-use gsgtrack_graph::structure::Pinhole;
+use crate::Pinhole;
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{Action, LieGroup, SE3};
 use nalgebra::{Matrix6, Vector2, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
-use crate::PruneError;
+use crate::GeomError;
 
 /// Parameters of [`pnp_ransac`] (defaults as OpenCV's `solvePnPRansac`
 /// call in the oracles: 8 px, confidence 0.999, at most 2000 iterations).
@@ -190,7 +190,7 @@ pub fn p3p(bearings: &[Vector3<f64>; 3], points: &[Vector3<f64>; 3]) -> Vec<SE3<
             }
             let s1 = (b2 / kv).sqrt();
             let cam = [j1 * s1, j2 * (u * s1), j3 * (v * s1)];
-            if let Ok(pose) = gsgtrack_lie::align::umeyama_se3(&points[..], &cam, None) {
+            if let Ok(pose) = crate::align::umeyama_se3(&points[..], &cam, None) {
                 // Reject spurious roots: the pose must reproduce the bearings.
                 let ok = points.iter().zip(bearings).all(|(p, j)| {
                     let q = pose.act(p);
@@ -222,16 +222,16 @@ fn validate(
     pixels: &[Vector2<f64>],
     k: &Pinhole,
     params: &PnpParams,
-) -> Result<(), PruneError> {
+) -> Result<(), GeomError> {
     if points.len() != pixels.len() {
-        return Err(PruneError::Invalid(format!(
+        return Err(GeomError::Invalid(format!(
             "PnP: {} points but {} pixels",
             points.len(),
             pixels.len()
         )));
     }
     if points.len() < 4 {
-        return Err(PruneError::Invalid(format!(
+        return Err(GeomError::Invalid(format!(
             "PnP needs at least 4 matches, got {}",
             points.len()
         )));
@@ -239,17 +239,17 @@ fn validate(
     if !points.iter().all(|p| p.iter().all(|x| x.is_finite()))
         || !pixels.iter().all(|p| p.iter().all(|x| x.is_finite()))
     {
-        return Err(PruneError::Invalid(
+        return Err(GeomError::Invalid(
             "PnP: a point or pixel is NaN or infinite".into(),
         ));
     }
-    k.validate().map_err(PruneError::Invalid)?;
+    k.validate()?;
     let valid = params.reprojection_threshold_px > 0.0
         && params.confidence > 0.0
         && params.confidence < 1.0
         && params.max_iterations > 0;
     if !valid {
-        return Err(PruneError::Invalid(format!(
+        return Err(GeomError::Invalid(format!(
             "invalid PnP parameters {params:?}"
         )));
     }
@@ -265,7 +265,7 @@ pub fn pnp_ransac(
     pixels: &[Vector2<f64>],
     k: &Pinhole,
     params: &PnpParams,
-) -> Result<PnpResult, PruneError> {
+) -> Result<PnpResult, GeomError> {
     validate(points, pixels, k, params)?;
     let n = points.len();
     let thr2 = params.reprojection_threshold_px.powi(2);
@@ -321,7 +321,7 @@ pub fn pnp_ransac(
         }
     }
     let (_, _, mut pose) = best.ok_or_else(|| {
-        PruneError::NoSolution(format!("PnP-RANSAC found no pose in {it} iterations"))
+        GeomError::NoSolution(format!("PnP-RANSAC found no pose in {it} iterations"))
     })?;
     let inliers_of = |pose: &SE3<f64>| -> Vec<bool> {
         points
@@ -345,7 +345,7 @@ pub fn pnp_ransac(
         }
     }
     if m < 4 {
-        return Err(PruneError::NoSolution(format!(
+        return Err(GeomError::NoSolution(format!(
             "PnP-RANSAC: only {m} inliers"
         )));
     }

@@ -5,10 +5,10 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_graph::structure::Pinhole;
+use gsgtrack_geom::Pinhole;
+use gsgtrack_geom::pnp::{PnpParams, p3p, pnp_ransac};
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{Action, LieGroup, SE3};
-use gsgtrack_prune::pnp::{PnpParams, p3p, pnp_ransac};
 use nalgebra::{Vector2, Vector3, Vector6};
 
 /// Matches (object points, pixels, outlier flags), the true pose, the camera.

@@ -12,10 +12,15 @@
 //! Built on `petgraph::stable_graph::StableDiGraph`, so removing a node or
 //! an edge keeps every other index valid; nodes are addressed by their
 //! frame id.
+//!
+//! This crate is GSGTrack's own; the factor graph and solver it optimises
+//! with (`gsgtrack-graph`) are generic, like GTSAM's nonlinear layer.
+
+#![deny(missing_docs)]
 
 mod align;
-mod camera;
 pub mod optimize;
+pub mod testing;
 
 use std::collections::BTreeMap;
 
@@ -26,9 +31,11 @@ use petgraph::visit::{EdgeRef, IntoEdgeReferences};
 use serde::{Deserialize, Serialize};
 
 pub use align::{align_edge, align_edge_to_source, source_frame_scale, weighted_median};
-pub use camera::{Pinhole, pixel_centre, point_f64};
+/// The camera type of nodes (re-exported from `gsgtrack-geom`, the one
+/// pinhole type of the workspace), with its pixel helpers.
+pub use gsgtrack_geom::{Pinhole, pixel_centre, point_f64};
 pub use optimize::{
-    GeometricParams, GeometricReport, GeometricSolver, PixelFactor, optimize_current,
+    GeometricParams, GeometricReport, GeometricSolver, Pixel, PixelFactor, optimize_current,
 };
 
 /// Why a structure-graph operation was refused.
@@ -99,7 +106,9 @@ impl Node {
                 self.frame
             )));
         }
-        self.intrinsics.validate().map_err(StructureError::Invalid)
+        self.intrinsics
+            .validate()
+            .map_err(|e| StructureError::Invalid(e.to_string()))
     }
 
     /// Pixel `i` unprojected with its depth, in the object frame.

@@ -1,0 +1,160 @@
+//! Synthetic structure-graph scenes with known geometry, for tests and
+//! benchmarks of the structure graph, the pruners and the tracker: an
+//! ellipsoid with three different semi-axes (no continuous symmetry, so
+//! every pose is observable; its 180-degree flips about the axes are the
+//! symmetric ambiguities a pair prior can fall into).
+
+use gsgtrack_lie::rng::Rng;
+use gsgtrack_lie::{Action, LieGroup, SE3, SO3, Sim3};
+use nalgebra::{Matrix3, Vector3};
+
+use crate::{Edge, Node, Pinhole, Pointmaps};
+
+/// An ellipsoid `x^2/a^2 + y^2/b^2 + z^2/c^2 = 1` centred at the object
+/// origin.
+#[derive(Clone, Copy, Debug)]
+pub struct Ellipsoid {
+    /// Semi-axes `(a, b, c)`, metres.
+    pub axes: Vector3<f64>,
+}
+
+impl Ellipsoid {
+    /// Depth (camera z) of the first surface point along the ray
+    /// through pixel position `(u, v)`, if the ray hits.
+    pub fn depth(&self, k: &Pinhole, cam_from_obj: &SE3<f64>, u: f64, v: f64) -> Option<f64> {
+        let obj_from_cam = cam_from_obj.inverse();
+        let o = obj_from_cam.translation().component_div(&self.axes);
+        let d = (obj_from_cam.rotation().to_matrix() * k.unproject(u, v, 1.0))
+            .component_div(&self.axes);
+        let (a, b, c) = (d.dot(&d), 2.0 * o.dot(&d), o.dot(&o) - 1.0);
+        let disc = b * b - 4.0 * a * c;
+        (disc >= 0.0)
+            .then(|| (-b - disc.sqrt()) / (2.0 * a))
+            .filter(|t| *t > 0.0)
+    }
+
+    /// Largest extent (twice the longest semi-axis).
+    pub fn diameter(&self) -> f64 {
+        2.0 * self.axes.max()
+    }
+}
+
+/// `cam_from_obj` of a camera at `eye` (object frame) looking at the
+/// origin with image-up roughly along `-up`.
+pub fn look_at(eye: Vector3<f64>, up: Vector3<f64>) -> SE3<f64> {
+    let z = (-eye).normalize();
+    let x = up.cross(&z).normalize();
+    let y = z.cross(&x);
+    let obj_from_cam_r = Matrix3::from_columns(&[x, y, z]);
+    let r = obj_from_cam_r.transpose();
+    let rot = SO3::from_matrix(&r).unwrap_or_else(|_| SO3::identity());
+    SE3::from_parts(rot, -(r * eye))
+}
+
+/// A node with the ellipsoid's exact depth and mask; confidence 1.
+pub fn make_node(
+    frame: usize,
+    cam_from_obj: SE3<f64>,
+    k: Pinhole,
+    width: usize,
+    height: usize,
+    e: &Ellipsoid,
+) -> Node {
+    let mut depth = vec![0.0f32; width * height];
+    for (i, d) in depth.iter_mut().enumerate() {
+        let (u, v) = ((i % width) as f64 + 0.5, (i / width) as f64 + 0.5);
+        *d = e.depth(&k, &cam_from_obj, u, v).unwrap_or(0.0) as f32;
+    }
+    let mask = depth.iter().map(|&d| d > 0.0).collect();
+    Node {
+        frame,
+        cam_from_obj,
+        intrinsics: k,
+        width,
+        height,
+        mask,
+        depth,
+        confidence: vec![1.0; width * height],
+    }
+}
+
+/// How a simulated pair prediction departs from the truth.
+#[derive(Clone, Debug)]
+pub struct PredictionNoise {
+    /// The edge frame's scale relative to metres (a pair prior has no
+    /// metric scale).
+    pub scale: f64,
+    /// Gaussian noise per coordinate, metres (before scaling).
+    pub sigma: f64,
+    /// Fraction of object pixels made outliers (moved by up to
+    /// `outlier_offset` along random directions) that keep a high
+    /// confidence.
+    pub outlier_fraction: f64,
+    /// Outlier displacement, metres.
+    pub outlier_offset: f64,
+    /// Confidence of object pixels (background pixels get 1).
+    pub confidence: f32,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for PredictionNoise {
+    fn default() -> Self {
+        Self {
+            scale: 1.7,
+            sigma: 0.0005,
+            outlier_fraction: 0.0,
+            outlier_offset: 0.03,
+            confidence: 5.0,
+            seed: 1,
+        }
+    }
+}
+
+/// The edge a pair prior would predict for the true nodes `u` and `v`,
+/// in the frame of camera `u` scaled by `noise.scale`, with its true
+/// `world_from_edge`. `v_geometry_pose` is the pose used to place `v`'s
+/// points (its true pose; a flipped one simulates a symmetry error).
+pub fn make_edge(u: &Node, v: &Node, v_geometry_pose: &SE3<f64>, noise: &PredictionNoise) -> Edge {
+    let mut rng = Rng::new(noise.seed);
+    let cam_u_from_cam_v = u.cam_from_obj * v_geometry_pose.inverse();
+    let mut predict = |n: &Node, to_edge: &SE3<f64>| -> (Vec<[f32; 3]>, Vec<f32>) {
+        let mut pts = Vec::with_capacity(n.mask.len());
+        let mut conf = Vec::with_capacity(n.mask.len());
+        for i in 0..n.mask.len() {
+            let (px, py) = ((i % n.width) as f64 + 0.5, (i / n.width) as f64 + 0.5);
+            let on = n.mask[i];
+            let d = if on { f64::from(n.depth[i]) } else { 1.0 };
+            let mut p = to_edge.act(&n.intrinsics.unproject(px, py, d));
+            if on {
+                p += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise.sigma;
+                if rng.uniform() < noise.outlier_fraction {
+                    let dir = Vector3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+                    p += dir * noise.outlier_offset * (0.5 + 0.5 * rng.uniform());
+                }
+            }
+            let p = p * noise.scale;
+            pts.push([p.x as f32, p.y as f32, p.z as f32]);
+            conf.push(if on { noise.confidence } else { 1.0 });
+        }
+        (pts, conf)
+    };
+    let (points_u, confidence_u) = predict(u, &SE3::identity());
+    let (points_v, confidence_v) = predict(v, &cam_u_from_cam_v);
+    let obj_from_cam_u = u.cam_from_obj.inverse();
+    let world_from_edge = Sim3::new(
+        *obj_from_cam_u.rotation(),
+        *obj_from_cam_u.translation(),
+        1.0 / noise.scale,
+    )
+    .unwrap_or_else(|_| Sim3::identity());
+    Edge {
+        maps: Pointmaps {
+            points_u,
+            points_v,
+            confidence_u,
+            confidence_v,
+        },
+        world_from_edge,
+    }
+}
