@@ -5,7 +5,7 @@
 #   scripts/fuzz.sh                 # all 11 targets, 60 s each
 #   FUZZ_SECONDS=600 scripts/fuzz.sh png npz
 #
-# Targets: g2o ply config cam_k pose tum bop_csv bop_json npz png gltf (the
+# Targets: g2o ply config cam_k pose tum bop_csv bop_json npz png jpeg gltf (the
 # parsers are called through crates/cli/tests/parsers/mod.rs, the same
 # entry point as the property tests). The corpus grows in fuzz/corpus/
 # (ignored by git). A crash stops the script with the input's path under
@@ -19,7 +19,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 budget=${FUZZ_SECONDS:-60}
-all=(g2o ply config cam_k pose tum bop_csv bop_json npz png gltf)
+all=(g2o ply config cam_k pose tum bop_csv bop_json npz png jpeg gltf)
 targets=("$@")
 if [ $# -eq 0 ]; then targets=("${all[@]}"); fi
 

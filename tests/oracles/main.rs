@@ -30,11 +30,16 @@
 //!   flags wrong no more often than OpenCV's plus 0.5% of the matches;
 //! - `umeyama` (`geometry`, files `umeyama*`): Umeyama alignment with and
 //!   without scale against scikit-image's `_umeyama`, 3 cases of 50 to
-//!   2000 points: every entry of the 4x4 matrix to 1e-9.
+//!   2000 points: every entry of the 4x4 matrix to 1e-9;
+//! - `jpeg` (no extra folder): the JPEG decoder against Pillow's
+//!   libjpeg-turbo on 4 encodings (baseline 4:2:0 and 4:4:4, progressive,
+//!   grey): every sample within 3 grey levels, the mean under 0.1 (12 and
+//!   0.6 with 4:2:0 chroma, which the decoders upsample differently).
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
 mod edt;
+mod jpeg;
 mod metrics;
 mod pnp;
 mod splat;

@@ -34,9 +34,14 @@ enum Command {
     /// Track an object through a sequence folder (BundleSDF layout): poses,
     /// the 3DGS model, the fused point cloud and run.json.
     ///
-    /// Outputs in OUT: poses/NNNNNN.txt (4x4 cam_from_obj; the object frame
+    /// Inputs in SEQ: cam_K.txt, rgb/NAME.png|.jpg (frames in natural order
+    /// of NAME: 1, 2, ..., 10; zero-padded; timestamps), masks/NAME.png;
+    /// depth/ and annotated_poses/ for the simulated prior.
+    ///
+    /// Outputs in OUT: poses/NAME.txt (4x4 cam_from_obj; the object frame
     /// has the first camera's axes and its origin at the first frame's
-    /// object centroid), trajectory_obj_from_cam.tum, results_bop.csv,
+    /// object centroid), trajectory_obj_from_cam.tum (times from the frame
+    /// names), results_bop.csv,
     /// model.ply (3DGS), points.ply (fused keyframe depths, confidence > 2,
     /// 5 mm voxels), renders/ at the estimated poses, run.json (per-frame timings, iterations, losses,
     /// keyframes, relocalisations, pruner verdicts), and checkpoint.bin

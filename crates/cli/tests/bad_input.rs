@@ -87,11 +87,14 @@ fn run_refuses_bad_sequences_before_writing_anything() {
         "{e}"
     );
 
-    // A gap in the frame numbers.
-    let (dir, seq) = copy("bad-gap");
-    std::fs::remove_file(seq.join("rgb/000001.png")).unwrap();
+    // A frame that is no image (named .png).
+    let (dir, seq) = copy("bad-frame");
+    std::fs::write(seq.join("rgb/000001.png"), b"GIF89a not a frame").unwrap();
     let e = run_fails(&dir, &seq, CONFIG);
-    assert!(e.contains("rgb") && e.contains("frame 1 missing"), "{e}");
+    assert!(
+        e.contains("rgb/000001.png") && e.contains("not a PNG or JPEG"),
+        "{e}"
+    );
 
     // An all-ones mask (inverted, or a box around everything) on a later frame.
     let (dir, seq) = copy("bad-ones");
@@ -169,12 +172,24 @@ fn run_refuses_bad_sequences_before_writing_anything() {
         "{e}"
     );
 
-    // A frame that is not a PNG.
+    // A frame that is a broken PNG, and one that is a broken JPEG.
     let (dir, seq) = copy("bad-png");
-    std::fs::write(seq.join("rgb/000002.png"), b"JFIF not a png").unwrap();
+    let png = std::fs::read(seq.join("rgb/000002.png")).unwrap();
+    std::fs::write(seq.join("rgb/000002.png"), &png[..20]).unwrap();
     let e = run_fails(&dir, &seq, CONFIG);
     assert!(
         e.contains("rgb/000002.png") && e.contains("not a readable PNG"),
+        "{e}"
+    );
+    std::fs::write(seq.join("rgb/000002.png"), png).unwrap();
+    std::fs::write(
+        seq.join("rgb/000001.png"),
+        [0xFF, 0xD8, 0xFF, 0xE0, 0, 16, b'J', b'F', b'I', b'F', 0],
+    )
+    .unwrap();
+    let e = run_fails(&dir, &seq, CONFIG);
+    assert!(
+        e.contains("rgb/000001.png") && e.contains("not a readable JPEG"),
         "{e}"
     );
 }

@@ -35,6 +35,12 @@ fn small(preset: Preset, frames: usize, seed: u64) -> SynthParams {
 }
 
 /// Distance from `p` to triangle `abc` (Ericson, Real-Time Collision Detection 5.1.5).
+fn jpeg_fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/fixtures/jpeg")
+        .join(name)
+}
+
 fn point_triangle(p: Vector3<f64>, a: Vector3<f64>, b: Vector3<f64>, c: Vector3<f64>) -> f64 {
     let (ab, ac, ap) = (b - a, c - a, p - a);
     let (d1, d2) = (ab.dot(&ap), ac.dot(&ap));
@@ -384,13 +390,14 @@ fn malformed_files_name_file_and_line() {
         .unwrap()
         .write(&s, "can", |_, _| {})
         .unwrap();
-    std::fs::copy(s.join("rgb/000002.png"), s.join("rgb/000005.png")).unwrap();
+    // Two frames of one name (a PNG and a JPEG) are ambiguous.
+    std::fs::copy(jpeg_fixture("baseline_420.jpg"), s.join("rgb/000002.jpg")).unwrap();
     let e = Sequence::open(&s).unwrap_err().to_string();
     assert!(
-        e.contains("not consecutive") && e.contains("frame 3 missing"),
+        e.contains("two frames are named '000002'") && e.contains("000002.jpg"),
         "{e}"
     );
-    std::fs::remove_file(s.join("rgb/000005.png")).unwrap();
+    std::fs::remove_file(s.join("rgb/000002.jpg")).unwrap();
     let seq = Sequence::open(&s).unwrap();
     gsgtrack_eval::io::image::write_gray8(&s.join("masks/000001.png"), 10, 10, &[255; 100])
         .unwrap();
@@ -404,4 +411,97 @@ fn malformed_files_name_file_and_line() {
     std::fs::write(s.join("rgb/000000.png"), b"not a png").unwrap();
     assert!(seq.rgb(0).unwrap_err().to_string().contains("PNG"));
     std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn frame_names_sort_naturally_and_give_times_and_ids() {
+    use gsgtrack_eval::io::sequence::{TimestampSource, natural_cmp};
+    use std::cmp::Ordering::{Equal, Greater, Less};
+    assert_eq!(natural_cmp("2", "10"), Less);
+    assert_eq!(natural_cmp("frame_9", "frame_10"), Less);
+    assert_eq!(natural_cmp("frame_10", "frame_9"), Greater);
+    assert_eq!(
+        natural_cmp("000010", "10"),
+        Less,
+        "equal numbers: the text decides"
+    );
+    assert_eq!(natural_cmp("a", "a"), Equal);
+    assert_eq!(
+        natural_cmp("1581120424100262102", "1581120424200262102"),
+        Less
+    );
+    assert_eq!(natural_cmp("1305031102.175304", "1305031102.211214"), Less);
+    assert_eq!(natural_cmp("img2b", "img2a"), Greater);
+
+    // An ffmpeg export: 1.jpg, 2.jpg, ..., 10.jpg; JPEG frames, PNG masks.
+    let d = tmp("names");
+    let seq_with = |tag: &str, names: &[&str]| {
+        let s = d.join(tag);
+        std::fs::create_dir_all(s.join("rgb")).unwrap();
+        std::fs::write(s.join("cam_K.txt"), "60 0 27.5\n0 60 19.5\n0 0 1\n").unwrap();
+        for n in names {
+            std::fs::copy(
+                jpeg_fixture("progressive_420.jpg"),
+                s.join(format!("rgb/{n}.jpg")),
+            )
+            .unwrap();
+        }
+        std::fs::write(s.join("rgb/notes.txt"), "not a frame").unwrap();
+        Sequence::open(&s).unwrap()
+    };
+    let names = ["10", "9", "1", "2", "3", "4", "5", "6", "7", "8"];
+    let seq = seq_with("ffmpeg", &names);
+    let expect: Vec<String> = (1..=10).map(|i| i.to_string()).collect();
+    assert_eq!(seq.frames, expect);
+    assert_eq!(seq.rgb_files[9], d.join("ffmpeg/rgb/10.jpg"));
+    assert_eq!((seq.width, seq.height), (56, 40));
+    assert_eq!(seq.rgb(9).unwrap().len(), 56 * 40 * 3);
+    let (t, src) = seq.timestamps();
+    assert_eq!(src, TimestampSource::FrameNumbers);
+    assert_eq!(t, (1..=10).map(f64::from).collect::<Vec<_>>());
+    assert_eq!(seq.image_ids(), (1..=10).collect::<Vec<u32>>());
+    assert_eq!(seq.mask(0).unwrap(), None, "no masks folder: no mask");
+
+    // Nanosecond timestamps (YCBInEOAT, ROS): no digit lost.
+    let seq = seq_with("ns", &["1581120424100262102", "1581120424133595434"]);
+    let (t, src) = seq.timestamps();
+    assert_eq!(src, TimestampSource::Nanoseconds);
+    assert!((t[0] - 1_581_120_424.100_262_1).abs() < 1e-6, "{}", t[0]);
+    assert!(
+        ((t[1] - t[0]) - 0.033_333_332).abs() < 1e-6,
+        "{}",
+        t[1] - t[0]
+    );
+    assert_eq!(
+        seq.image_ids(),
+        vec![0, 1],
+        "too large for BOP ids: positions"
+    );
+
+    // Seconds (TUM), and names without numbers.
+    let seq = seq_with("tum", &["1305031102.211214", "1305031102.175304"]);
+    assert_eq!(seq.frames[0], "1305031102.175304");
+    let (t, src) = seq.timestamps();
+    assert_eq!(
+        (src, t[1]),
+        (TimestampSource::Seconds, 1_305_031_102.211_214)
+    );
+    let seq = seq_with("words", &["left", "right"]);
+    assert_eq!(
+        seq.timestamps(),
+        (vec![0.0, 1.0], TimestampSource::Positions)
+    );
+
+    // A corrupt JPEG is named when read.
+    let s = d.join("ffmpeg");
+    std::fs::write(s.join("rgb/5.jpg"), [0xFF, 0xD8, 0xFF, 0xE0, 0, 16, b'J']).unwrap();
+    let e = Sequence::open(&s).unwrap().rgb(4).unwrap_err().to_string();
+    assert!(e.contains("5.jpg") && e.contains("JPEG"), "{e}");
+    std::fs::write(s.join("rgb/1.jpg"), b"GIF89a").unwrap();
+    let e = Sequence::open(&s).unwrap_err().to_string();
+    assert!(
+        e.contains("1.jpg") && e.contains("not a PNG or JPEG"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&d);
 }

@@ -4,8 +4,8 @@
 //! OUT/poses/NAME.txt                 4x4 cam_from_obj per frame (written as tracked)
 //! OUT/model.ply                      the 3DGS model (object frame)
 //! OUT/points.ply                     fused keyframe depths (confidence > 2), 5 mm voxels
-//! OUT/trajectory_obj_from_cam.tum    TUM trajectory (timestamps: frame indices)
-//! OUT/results_bop.csv                BOP results
+//! OUT/trajectory_obj_from_cam.tum    TUM trajectory (timestamps from the frame names, Sequence::timestamps)
+//! OUT/results_bop.csv                BOP results (image ids: the frame names' numbers)
 //! OUT/renders/NAME.png               the model at the ground-truth views, when the sequence has poses
 //! OUT/run.json                       RunReport: configuration, timings, per-frame results
 //! OUT/checkpoint.bin                while a run is unfinished (see crate::checkpoint)
@@ -113,8 +113,11 @@ pub fn render_estimated_views<R: Renderer>(
 }
 
 /// Writes the model, the fused point cloud (5 mm voxels), the TUM
-/// trajectory and the BOP results of a finished run.
-pub fn write_reconstruction(rec: &Reconstruction, out: &Path) -> Result<()> {
+/// trajectory (timestamps from `seq`'s frame names) and the BOP results
+/// (image ids from them too) of a finished run.
+pub fn write_reconstruction(rec: &Reconstruction, seq: &Sequence, out: &Path) -> Result<()> {
+    let (times, _) = seq.timestamps();
+    let ids = seq.image_ids();
     gsgtrack_splat::ply::write(&rec.model, out.join("model.ply"))?;
     let fused = voxel_downsample(&rec.fused_points, 0.005);
     let fused_f32: Vec<[f32; 3]> = fused
@@ -125,7 +128,10 @@ pub fn write_reconstruction(rec: &Reconstruction, out: &Path) -> Result<()> {
     let tum: Vec<(f64, SE3<f64>)> = rec
         .results
         .iter()
-        .map(|r| (r.frame as f64, r.cam_from_obj.inverse()))
+        .map(|r| {
+            let t = times.get(r.frame).copied().unwrap_or(r.frame as f64);
+            (t, r.cam_from_obj.inverse())
+        })
         .collect();
     write_tum(&out.join("trajectory_obj_from_cam.tum"), &tum)?;
     let bop: Vec<BopResult> = rec
@@ -133,7 +139,7 @@ pub fn write_reconstruction(rec: &Reconstruction, out: &Path) -> Result<()> {
         .iter()
         .map(|r| BopResult {
             scene_id: 0,
-            im_id: r.frame as u32,
+            im_id: ids.get(r.frame).copied().unwrap_or(r.frame as u32),
             obj_id: 1,
             score: r.iou,
             cam_from_obj: r.cam_from_obj,

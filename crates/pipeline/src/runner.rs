@@ -156,7 +156,7 @@ pub fn track_sequence(
     }
     render_estimated_views(&mut tracker, &seq, out)?;
     let rec = tracker.finish();
-    write_reconstruction(&rec, out)?;
+    write_reconstruction(&rec, &seq, out)?;
     let keyframes = rec.results.iter().filter(|r| r.keyframe).count();
     let tracked = n - start;
     let fps = tracked as f64 / elapsed.max(1e-9);

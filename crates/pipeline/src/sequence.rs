@@ -22,17 +22,17 @@ pub fn validate_sequence(
     prior: &PriorChoice,
     cfg: &TrackerConfig,
 ) -> Result<()> {
-    use gsgtrack_eval::io::image::png_header;
+    use gsgtrack_eval::io::image::image_header;
     let size = (seq.width, seq.height);
     let sized = |p: &Path, what: &str| -> Result<(usize, u8)> {
-        let (w, h, c, d) = png_header(p)?;
+        let (w, h, c, d) = image_header(p)?;
         if (w, h) != size {
             bail!(
-                "{}: {what} is {w}x{h}, the sequence's frames are {}x{} (rgb/{}.png)",
+                "{}: {what} is {w}x{h}, the sequence's frames are {}x{} ({})",
                 p.display(),
                 size.0,
                 size.1,
-                seq.frames[0]
+                seq.rgb_files[0].display()
             );
         }
         Ok((c, d))
@@ -41,7 +41,7 @@ pub fn validate_sequence(
     let first_depth = matches!(cfg.scale, ScaleConfig::FirstFrameDepth);
     for (i, name) in seq.frames.iter().enumerate().take(n) {
         let file = |sub: &str, ext: &str| seq.dir.join(sub).join(format!("{name}.{ext}"));
-        sized(&file("rgb", "png"), "the image")?;
+        sized(&seq.rgb_files[i], "the image")?;
         let mask_path = file("masks", "png");
         if !mask_path.is_file() {
             bail!(

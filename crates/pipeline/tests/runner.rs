@@ -1,6 +1,7 @@
 //! The sequence runner as a library: every output written and read back
 //! through its typed form, a run stopped early and resumed gives the same
-//! bytes as an uninterrupted one, and checkpoints round-trip bit for bit and
+//! bytes as an uninterrupted one, frames named as ffmpeg names them give
+//! the same poses in the right order, and checkpoints round-trip bit for bit and
 //! refuse what they are not (other formats, truncation, other inputs).
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
@@ -157,6 +158,42 @@ fn a_stopped_and_resumed_run_writes_what_an_uninterrupted_one_does() {
         assert_eq!(na, nb);
         assert!(ba == bb, "{na} differs after resuming");
     }
+    // The same frames named as ffmpeg writes them (1.png ... 10.png, where
+    // text order would put 10 before 2): the same poses under the new
+    // names, the names' numbers as TUM timestamps and BOP image ids.
+    let renamed = dir.join("renamed");
+    for sub in ["rgb", "masks", "masks_occluder", "depth", "annotated_poses"] {
+        std::fs::create_dir_all(renamed.join(sub)).unwrap();
+        for e in std::fs::read_dir(seq.join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            let n: usize = p.file_stem().unwrap().to_str().unwrap().parse().unwrap();
+            let ext = p.extension().unwrap().to_str().unwrap();
+            std::fs::copy(&p, renamed.join(sub).join(format!("{}.{ext}", n + 1))).unwrap();
+        }
+    }
+    std::fs::copy(seq.join("cam_K.txt"), renamed.join("cam_K.txt")).unwrap();
+    let out_r = dir.join("out-renamed");
+    track_sequence(&cfg, &renamed, &out_r, &RunOptions::default()).unwrap();
+    for i in 0..10 {
+        let ours = std::fs::read(out_r.join(format!("poses/{}.txt", i + 1))).unwrap();
+        let theirs = std::fs::read(full.join(format!("poses/{i:06}.txt"))).unwrap();
+        assert!(ours == theirs, "frame {} differs under its new name", i + 1);
+    }
+    let tum = std::fs::read_to_string(out_r.join("trajectory_obj_from_cam.tum")).unwrap();
+    let times: Vec<&str> = tum
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split(' ').next().unwrap())
+        .collect();
+    assert_eq!(times, ["1", "2", "3", "4", "5", "6", "7", "8", "9", "10"]);
+    let bop = std::fs::read_to_string(out_r.join("results_bop.csv")).unwrap();
+    let ids: Vec<&str> = bop
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap())
+        .collect();
+    assert_eq!(ids, ["1", "2", "3", "4", "5", "6", "7", "8", "9", "10"]);
+
     // A mismatched checkpoint is refused by name, not silently restarted.
     track_sequence(&cfg, &seq, &split, &first).unwrap();
     let e = track_sequence(&other, &seq, &split, &rest)

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use gsgtrack_eval::io::image::decode_png;
+use gsgtrack_eval::io::image::{decode_jpeg, decode_png};
 use gsgtrack_eval::io::parse_bop_scene;
 use gsgtrack_eval::io::text::{parse_bop_csv, parse_cam_k, parse_pose, parse_tum};
 use gsgtrack_eval::synth::mesh::Mesh;
@@ -38,6 +38,7 @@ pub fn parse(target: &str, b: &[u8]) -> bool {
         }
         "npz" => parse_npz(b, "input").is_ok(),
         "png" => decode_png(b, here).is_ok(),
+        "jpeg" => decode_jpeg(b, here).is_ok(),
         "gltf" => {
             // The glTF JSON, a NUL, the bytes of every URI it names.
             let split = b.iter().position(|&c| c == 0).unwrap_or(b.len());
@@ -51,8 +52,9 @@ pub fn parse(target: &str, b: &[u8]) -> bool {
     }
 }
 
-pub const TARGETS: [&str; 11] = [
-    "g2o", "ply", "config", "cam_k", "pose", "tum", "bop_csv", "bop_json", "npz", "png", "gltf",
+pub const TARGETS: [&str; 12] = [
+    "g2o", "ply", "config", "cam_k", "pose", "tum", "bop_csv", "bop_json", "npz", "png", "jpeg",
+    "gltf",
 ];
 
 fn text(b: &[u8]) -> String {

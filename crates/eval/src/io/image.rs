@@ -1,4 +1,7 @@
-//! PNG images: 8-bit RGB/grey and 16-bit grey (depth in millimetres).
+//! Images: PNG (8-bit RGB/grey, 16-bit grey for depth in millimetres) read
+//! and written, baseline and progressive JPEG read (colour frames of
+//! real datasets: HO3D, phone videos); the format is told by the file's
+//! first bytes, not its name.
 
 use std::fs::File;
 use std::path::Path;
@@ -121,6 +124,113 @@ pub fn decode_png(bytes: &[u8], path: &Path) -> Result<Image, EvalError> {
         channels,
         bit_depth,
         data,
+    })
+}
+
+/// The image formats a frame may come in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// PNG (lossless; masks and depth must be PNG).
+    Png,
+    /// JPEG (colour frames only).
+    Jpeg,
+}
+
+/// The format of `bytes` by its signature; `None` for anything else.
+pub fn sniff(bytes: &[u8]) -> Option<ImageFormat> {
+    if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+        Some(ImageFormat::Png)
+    } else if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        Some(ImageFormat::Jpeg)
+    } else {
+        None
+    }
+}
+
+/// Whether `path` is named like an image this module reads (`.png`,
+/// `.jpg`, `.jpeg`, any case).
+pub fn is_image_name(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| matches!(e.to_ascii_lowercase().as_str(), "png" | "jpg" | "jpeg"))
+}
+
+/// Reads a PNG or a JPEG (told by its first bytes). JPEGs decode to 8-bit
+/// RGB (grey and CMYK converted).
+pub fn read_image(path: &Path) -> Result<Image, EvalError> {
+    let bytes = std::fs::read(path).map_err(|e| EvalError::io(path, e))?;
+    decode_image(&bytes, path)
+}
+
+/// [`read_image`] on the file's bytes (`path` names it in errors).
+pub fn decode_image(bytes: &[u8], path: &Path) -> Result<Image, EvalError> {
+    match sniff(bytes) {
+        Some(ImageFormat::Png) => decode_png(bytes, path),
+        Some(ImageFormat::Jpeg) => decode_jpeg(bytes, path),
+        None => Err(EvalError::io(path, "not a PNG or JPEG image")),
+    }
+}
+
+/// An image's size, channels and bit depth from its header alone (PNG or
+/// JPEG; JPEGs report 3 channels of 8 bits, as [`read_image`] returns
+/// them).
+pub fn image_header(path: &Path) -> Result<(usize, usize, usize, u8), EvalError> {
+    let mut head = [0u8; 8];
+    {
+        use std::io::Read;
+        let mut f = File::open(path).map_err(|e| EvalError::io(path, e))?;
+        let n = f.read(&mut head).map_err(|e| EvalError::io(path, e))?;
+        if sniff(&head[..n]) == Some(ImageFormat::Png) {
+            return png_header(path);
+        }
+    }
+    let bytes = std::fs::read(path).map_err(|e| EvalError::io(path, e))?;
+    if sniff(&bytes) != Some(ImageFormat::Jpeg) {
+        return Err(EvalError::io(path, "not a PNG or JPEG image"));
+    }
+    let mut dec = jpeg_decoder(&bytes);
+    dec.decode_headers()
+        .map_err(|e| EvalError::io(path, format!("not a readable JPEG: {e:?}")))?;
+    let info = dec
+        .info()
+        .ok_or_else(|| EvalError::io(path, "JPEG without a frame header"))?;
+    Ok((usize::from(info.width), usize::from(info.height), 3, 8))
+}
+
+fn jpeg_decoder(bytes: &[u8]) -> zune_jpeg::JpegDecoder<zune_core::bytestream::ZCursor<&[u8]>> {
+    let options = zune_core::options::DecoderOptions::default()
+        .jpeg_set_out_colorspace(zune_core::colorspace::ColorSpace::RGB)
+        .set_max_width(JPEG_MAX_SIDE)
+        .set_max_height(JPEG_MAX_SIDE);
+    zune_jpeg::JpegDecoder::new_with_options(zune_core::bytestream::ZCursor::new(bytes), options)
+}
+
+/// The largest JPEG side accepted (16384 pixels); a header beyond it is
+/// refused before any allocation.
+pub const JPEG_MAX_SIDE: usize = 16384;
+
+/// Decodes a JPEG (baseline or progressive) to 8-bit RGB.
+pub fn decode_jpeg(bytes: &[u8], path: &Path) -> Result<Image, EvalError> {
+    let mut dec = jpeg_decoder(bytes);
+    let rgb = dec
+        .decode()
+        .map_err(|e| EvalError::io(path, format!("corrupt JPEG: {e:?}")))?;
+    let info = dec
+        .info()
+        .ok_or_else(|| EvalError::io(path, "JPEG without a frame header"))?;
+    let (width, height) = (usize::from(info.width), usize::from(info.height));
+    if rgb.len() != width * height * 3 {
+        return Err(EvalError::io(
+            path,
+            "JPEG decoded to an unexpected buffer size",
+        ));
+    }
+    Ok(Image {
+        width,
+        height,
+        channels: 3,
+        bit_depth: 8,
+        data: rgb.into_iter().map(u16::from).collect(),
     })
 }
 

@@ -2,15 +2,23 @@
 //!
 //! ```text
 //! DIR/cam_K.txt                   3x3 intrinsics (OpenCV convention)
-//! DIR/rgb/NNNNNN.png              colour frames (8-bit RGB or grey)
-//! DIR/masks/NNNNNN.png            object masks (non-zero = object; a
+//! DIR/rgb/NAME.png|.jpg|.jpeg     colour frames (PNG 8-bit RGB or grey,
+//!                                 or JPEG), in natural order of NAME
+//! DIR/masks/NAME.png              object masks (non-zero = object; a
 //!                                 missing file means "no mask": lost)
-//! DIR/masks_occluder/NNNNNN.png   optional occluder masks (non-zero =
+//! DIR/masks_occluder/NAME.png     optional occluder masks (non-zero =
 //!                                 a hand or tool that may hide the
 //!                                 object, as HO3D's hand masks)
-//! DIR/depth/NNNNNN.png            optional, uint16 millimetres
-//! DIR/annotated_poses/NNNNNN.txt  optional 4x4 cam_from_obj
+//! DIR/depth/NAME.png              optional, uint16 millimetres
+//! DIR/annotated_poses/NAME.txt    optional 4x4 cam_from_obj
 //! ```
+//!
+//! Frame names are any file stems: `000000` (this layout's writer),
+//! `1`, `2`, ... `10` (ffmpeg's default, sorted as numbers, not as text),
+//! `frame_0001`, or timestamps (`1581120424100262102`, nanoseconds, as
+//! YCBInEOAT and ROS exports; `1305031102.175304`, seconds, as TUM). Gaps
+//! are allowed: the frames are the files there, in [`natural_cmp`] order.
+//! [`Sequence::timestamps`] reads the times back from the names.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -20,7 +28,7 @@ use gsgtrack_lie::{SE3, SO3};
 use gsgtrack_splat::Intrinsics;
 use nalgebra::{Matrix3, Vector3};
 
-use super::image::{Image, read_png, write_gray8, write_gray16, write_rgb8};
+use super::image::{Image, read_image, read_png, write_gray8, write_gray16, write_rgb8};
 use super::text::{read_cam_k, read_pose, write_atomic, write_cam_k, write_pose};
 use crate::EvalError;
 
@@ -29,8 +37,10 @@ use crate::EvalError;
 pub struct Sequence {
     /// The folder.
     pub dir: PathBuf,
-    /// Frame ids (file stems), in order.
+    /// Frame ids (file stems), in natural order.
     pub frames: Vec<String>,
+    /// The colour image of each frame (`rgb/NAME.png`, `.jpg` or `.jpeg`).
+    pub rgb_files: Vec<PathBuf>,
     /// Intrinsics in continuous pixel coordinates.
     pub intrinsics: Intrinsics,
     /// Image width.
@@ -39,25 +49,88 @@ pub struct Sequence {
     pub height: usize,
 }
 
-fn frame_ids(dir: &Path, ext: &str) -> Result<Vec<String>, EvalError> {
+/// Compares file stems in natural order: runs of digits compare as
+/// numbers (`2 < 10`, `frame_9 < frame_10`, leading zeros ignored, then
+/// shorter first), everything else as text.
+pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
+    use std::cmp::Ordering;
+    let (mut x, mut y) = (a.as_bytes(), b.as_bytes());
+    loop {
+        match (x.first(), y.first()) {
+            (None, None) => return a.cmp(b),
+            (None, Some(_)) => return Ordering::Less,
+            (Some(_), None) => return Ordering::Greater,
+            (Some(c), Some(d)) if c.is_ascii_digit() && d.is_ascii_digit() => {
+                let run = |s: &[u8]| s.iter().take_while(|c| c.is_ascii_digit()).count();
+                let (n, m) = (run(x), run(y));
+                let trim = |s: &[u8]| {
+                    let z = s.iter().take_while(|&&c| c == b'0').count();
+                    s[z..].to_vec()
+                };
+                let (p, q) = (trim(&x[..n]), trim(&y[..m]));
+                let ord = p.len().cmp(&q.len()).then_with(|| p.cmp(&q));
+                if ord != Ordering::Equal {
+                    return ord;
+                }
+                (x, y) = (&x[n..], &y[m..]);
+            }
+            (Some(c), Some(d)) => {
+                if c != d {
+                    return c.cmp(d);
+                }
+                (x, y) = (&x[1..], &y[1..]);
+            }
+        }
+    }
+}
+
+/// The image files of `dir` (`.png`, `.jpg`, `.jpeg`, any case) as
+/// `(stem, path)` in natural order of the stems; two files with one stem
+/// are an error.
+fn image_files(dir: &Path) -> Result<Vec<(String, PathBuf)>, EvalError> {
     let rd = std::fs::read_dir(dir).map_err(|e| EvalError::io(dir, e))?;
-    let mut ids: Vec<String> = rd
+    let mut files: Vec<(String, PathBuf)> = rd
         .filter_map(|e| e.ok())
-        .filter_map(|e| {
-            let p = e.path();
-            (p.extension().and_then(|x| x.to_str()) == Some(ext))
-                .then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))
-                .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.is_file() && super::image::is_image_name(p))
+        .filter_map(|p| {
+            let stem = p.file_stem()?.to_str()?.to_string();
+            Some((stem, p))
         })
         .collect();
-    ids.sort();
-    Ok(ids)
+    files.sort_by(|a, b| natural_cmp(&a.0, &b.0).then_with(|| a.1.cmp(&b.1)));
+    for w in files.windows(2) {
+        if w[0].0 == w[1].0 {
+            return Err(EvalError::io(
+                &w[1].1,
+                format!(
+                    "two frames are named '{}' ({} too); keep one",
+                    w[0].0,
+                    w[0].1.display()
+                ),
+            ));
+        }
+    }
+    Ok(files)
+}
+
+/// Where [`Sequence::timestamps`] took the times from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TimestampSource {
+    /// Every name is an integer of 16 digits or more: nanoseconds.
+    Nanoseconds,
+    /// Every name is a decimal number with a point: seconds.
+    Seconds,
+    /// Every name is a shorter integer: a frame counter, kept as it is.
+    FrameNumbers,
+    /// Otherwise: the frame's position in the sequence (0, 1, ...).
+    Positions,
 }
 
 impl Sequence {
-    /// Opens `dir`: `cam_K.txt` and `rgb/` must exist; frame ids must be
-    /// consecutive numbers (a gap is an error naming the first missing id,
-    /// since the tracker assumes a video); all frames must have one size.
+    /// Opens `dir`: `cam_K.txt` and `rgb/` must exist; the frames are the
+    /// images in `rgb/` in natural order of their names; all frames must
+    /// have one size (the first is read here, the others when loaded).
     pub fn open(dir: impl AsRef<Path>) -> Result<Self, EvalError> {
         let dir = dir.as_ref().to_path_buf();
         if !dir.is_dir() {
@@ -65,42 +138,68 @@ impl Sequence {
         }
         let intrinsics = read_cam_k(&dir.join("cam_K.txt"))?;
         let rgb = dir.join("rgb");
-        let frames = frame_ids(&rgb, "png")?;
-        if frames.is_empty() {
-            return Err(EvalError::io(&rgb, "no .png frames"));
+        let files = image_files(&rgb)?;
+        if files.is_empty() {
+            return Err(EvalError::io(&rgb, "no .png, .jpg or .jpeg frames"));
         }
-        let nums: Vec<u64> = frames
-            .iter()
-            .map(|f| {
-                f.parse::<u64>().map_err(|_| {
-                    EvalError::io(
-                        &rgb.join(format!("{f}.png")),
-                        "frame name is not a number (expected NNNNNN.png)",
-                    )
-                })
-            })
-            .collect::<Result<_, _>>()?;
-        for (i, w) in nums.windows(2).enumerate() {
-            if w[1] != w[0] + 1 {
-                return Err(EvalError::io(
-                    &rgb,
-                    format!(
-                        "frames are not consecutive: {} is followed by {} (frame {} missing)",
-                        frames[i],
-                        frames[i + 1],
-                        w[0] + 1
-                    ),
-                ));
-            }
-        }
-        let first = read_png(&rgb.join(format!("{}.png", frames[0])))?;
+        let (width, height, _, _) = super::image::image_header(&files[0].1)?;
+        let (frames, rgb_files) = files.into_iter().unzip();
         Ok(Self {
             dir,
             frames,
+            rgb_files,
             intrinsics,
-            width: first.width,
-            height: first.height,
+            width,
+            height,
         })
+    }
+
+    /// Each frame's time in seconds, from its name (see
+    /// [`TimestampSource`]), and where it came from.
+    pub fn timestamps(&self) -> (Vec<f64>, TimestampSource) {
+        let digits = |f: &String| !f.is_empty() && f.bytes().all(|c| c.is_ascii_digit());
+        if self.frames.iter().all(|f| digits(f) && f.len() >= 16) {
+            let t = self
+                .frames
+                .iter()
+                .map(|f| {
+                    // Split so that no digit is lost to f64's 53 bits.
+                    let (s, ns) = f.split_at(f.len() - 9);
+                    s.parse::<f64>().unwrap_or(0.0) + ns.parse::<f64>().unwrap_or(0.0) * 1e-9
+                })
+                .collect();
+            return (t, TimestampSource::Nanoseconds);
+        }
+        if self.frames.iter().all(digits) {
+            let t = self
+                .frames
+                .iter()
+                .map(|f| f.parse::<f64>().unwrap_or(0.0))
+                .collect();
+            return (t, TimestampSource::FrameNumbers);
+        }
+        let seconds: Option<Vec<f64>> = self
+            .frames
+            .iter()
+            .map(|f| {
+                let ok = f.contains('.') && f.bytes().all(|c| c.is_ascii_digit() || c == b'.');
+                ok.then(|| f.parse::<f64>().ok()).flatten()
+            })
+            .collect();
+        match seconds {
+            Some(t) => (t, TimestampSource::Seconds),
+            None => (
+                (0..self.len()).map(|i| i as f64).collect(),
+                TimestampSource::Positions,
+            ),
+        }
+    }
+
+    /// BOP image ids: the number a frame's name is (`000123` -> 123) when
+    /// every name is a number that fits, otherwise the frame's position.
+    pub fn image_ids(&self) -> Vec<u32> {
+        let ids: Option<Vec<u32>> = self.frames.iter().map(|f| f.parse::<u32>().ok()).collect();
+        ids.unwrap_or_else(|| (0..self.len() as u32).collect())
     }
 
     /// Number of frames.
@@ -132,8 +231,8 @@ impl Sequence {
 
     /// RGB of frame `i` in `[0, 1]`.
     pub fn rgb(&self, i: usize) -> Result<Vec<f32>, EvalError> {
-        let p = self.path("rgb", i, "png");
-        let img = self.sized(&p, read_png(&p)?)?;
+        let p = &self.rgb_files[i];
+        let img = self.sized(p, read_image(p)?)?;
         Ok(img.to_rgb_f32())
     }
 
