@@ -36,11 +36,51 @@ requirements (torch), and a checkpoint file or Hugging Face model name.
 
 import argparse
 import os
+import re
 import sys
 import tomllib
 
 import numpy as np
 
+
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg")
+
+
+def natural_key(name):
+    """The frame order of gsgtrack's Sequence::open (natural_cmp in
+    crates/eval/src/io/sequence.rs): runs of digits compare as numbers
+    (leading zeros ignored) and before runs of other characters, which
+    compare as text; ties by the whole name."""
+    runs = re.findall(r"\d+|\D+", name)
+    key = [(0, len(r.lstrip("0")), r.lstrip("0")) if r.isdigit() else (1, r) for r in runs]
+    return (key, name)
+
+
+def frame_files(rgb_dir):
+    """(stem, path) of the frames in rgb_dir in the tracker's order: decimal
+    seconds (1305031102.175304) by value, anything else naturally."""
+    files = sorted(
+        (os.path.splitext(n)[0], os.path.join(rgb_dir, n))
+        for n in os.listdir(rgb_dir)
+        if os.path.splitext(n)[1].lower() in IMAGE_EXTENSIONS and os.path.isfile(os.path.join(rgb_dir, n))
+    )
+    stems = [s for s, _ in files]
+    if len(set(stems)) != len(stems):
+        dup = sorted(s for s in set(stems) if stems.count(s) > 1)[0]
+        sys.exit(f"{rgb_dir}: two frames are named '{dup}'; keep one")
+    decimal = all(re.fullmatch(r"\d*\.\d*", s) and s != "." for s in stems)
+    if decimal:
+        return sorted(files, key=lambda f: float(f[0]))
+    return sorted(files, key=lambda f: natural_key(f[0]))
+
+
+def read_mask(path):
+    """A mask as the tracker reads it: the first channel after expanding
+    grey and palettes to RGB, non-zero = object."""
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB"))[..., 0] > 0
 
 def crop_around_mask(mask, size, margin):
     """(x0, y0, scale) of the tracker's crop of a boolean mask (H x W)."""
@@ -108,16 +148,17 @@ def main():
     except ImportError as e:
         sys.exit(f"cannot import DUSt3R ({e}): put a checkout of naver/dust3r on PYTHONPATH")
 
-    names = sorted(n[:-4] for n in os.listdir(os.path.join(args.seq, "rgb")) if n.endswith(".png"))
-    if not names:
-        sys.exit(f"{args.seq}/rgb holds no .png frames")
+    frames = frame_files(os.path.join(args.seq, "rgb"))
+    if not frames:
+        sys.exit(f"{args.seq}/rgb holds no .png, .jpg or .jpeg frames")
+    names = [n for n, _ in frames]
     views = []
-    for i, n in enumerate(names):
-        rgb = np.asarray(Image.open(os.path.join(args.seq, "rgb", n + ".png")).convert("RGB"), np.float32) / 255.0
+    for i, (n, path) in enumerate(frames):
+        rgb = np.asarray(Image.open(path).convert("RGB"), np.float32) / 255.0
         mpath = os.path.join(args.seq, "masks", n + ".png")
         if not os.path.isfile(mpath):
             sys.exit(f"{mpath} is missing")
-        mask = np.asarray(Image.open(mpath).convert("L")) > 127
+        mask = read_mask(mpath)
         crop = crop_around_mask(mask, size, margin)
         if crop is None:
             views.append(None)  # not visible: the tracker never asks for it

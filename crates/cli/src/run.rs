@@ -5,9 +5,10 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use gsgtrack_pipeline::{PriorChoice, RunOptions, track_sequence};
+use gsgtrack_pipeline::{MaskSource, PriorChoice, RunOptions, track_sequence};
 use gsgtrack_splat::Backend;
 use gsgtrack_track::TrackerConfig;
+use gsgtrack_track::masks::PropagationConfig;
 
 /// Track a sequence and write poses, the 3DGS model, the fused point cloud
 /// and run.json.
@@ -17,8 +18,10 @@ pub struct Args {
     /// the built-in defaults, which equal configs/gsgtrack.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Sequence folder: rgb/, masks/, cam_K.txt (and depth/, annotated_poses/
-    /// for the simulated prior and the first-frame scale).
+    /// Sequence folder: rgb/ (PNG or JPEG, any frame names in natural
+    /// order), masks/ (or only the first frame's: --mask), cam_K.txt (and
+    /// depth/, annotated_poses/ for the simulated prior and the first-frame
+    /// scale).
     #[arg(long)]
     pub seq: PathBuf,
     /// Output folder (created).
@@ -34,6 +37,17 @@ pub struct Args {
     /// Track only the first N frames.
     #[arg(long)]
     pub frames: Option<usize>,
+    /// The first frame's object mask (PNG, non-zero = object); every later
+    /// frame's mask is then propagated from the model rendered at the
+    /// predicted pose and refined by colour (written to OUT/masks/; see
+    /// gsgtrack_track::masks for the rule and its limits). masks/ files of
+    /// later frames, if any, are only compared with.
+    #[arg(long, value_name = "FIRST.png")]
+    pub mask: Option<PathBuf>,
+    /// Propagate the masks as --mask does, the first frame's taken from
+    /// masks/.
+    #[arg(long, conflicts_with = "mask")]
+    pub propagate_masks: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -110,6 +124,14 @@ pub fn run(a: Args) -> Result<()> {
         resume: a.resume,
         limit: a.frames,
         progress: !a.quiet,
+        masks: if a.mask.is_some() || a.propagate_masks {
+            MaskSource::Propagate {
+                first: a.mask.clone(),
+                config: PropagationConfig::default(),
+            }
+        } else {
+            MaskSource::PerFrame
+        },
     };
     let s = track_sequence(&cfg, &a.seq, &a.out, &opts)?;
     println!(
@@ -119,5 +141,8 @@ pub fn run(a: Args) -> Result<()> {
         s.fps,
         a.out.display()
     );
+    if let Some(iou) = s.propagated_mask_iou {
+        println!("propagated masks: mean IoU {iou:.3} against the sequence's masks/");
+    }
     Ok(())
 }

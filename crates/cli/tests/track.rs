@@ -513,3 +513,44 @@ fn the_wgpu_backend_tracks_like_the_cpu_backend() {
     );
     assert!((sa - sb).abs() < 8.0, "ADD-S AUC {sa} vs {sb}");
 }
+
+/// `gsgtrack run --mask FIRST.png`: the later frames' masks are propagated
+/// (written to OUT/masks/, their IoU against the sequence's printed); a
+/// missing first mask and `--mask` with `--propagate-masks` are refused.
+#[test]
+fn run_propagates_masks_from_the_first_one() {
+    let dir = tmpdir("propagate");
+    let seq = synth(&dir, 6, 4);
+    let cfg = config(&dir);
+    let first = dir.join("first.png");
+    std::fs::copy(seq.join("masks/000000.png"), &first).unwrap();
+    let out = dir.join("out");
+    let o = ok(run(&cfg, &seq, &out, &["--mask", first.to_str().unwrap()]));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let iou: f64 = stdout
+        .split("mean IoU ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no IoU line in {stdout}"));
+    assert!(iou > 0.8, "{stdout}");
+    assert!(out.join("masks/000005.png").is_file());
+    assert!(
+        !out.join("masks/000000.png").exists(),
+        "the first mask is given"
+    );
+    let e = stderr_of(&run(
+        &cfg,
+        &seq,
+        &dir.join("o2"),
+        &["--mask", dir.join("none.png").to_str().unwrap()],
+    ));
+    assert!(e.contains("none.png is missing"), "{e}");
+    let e = stderr_of(&run(
+        &cfg,
+        &seq,
+        &dir.join("o3"),
+        &["--mask", first.to_str().unwrap(), "--propagate-masks"],
+    ));
+    assert!(e.contains("cannot be used with"), "{e}");
+}

@@ -432,6 +432,12 @@ fn frame_names_sort_naturally_and_give_times_and_ids() {
     );
     assert_eq!(natural_cmp("1305031102.175304", "1305031102.211214"), Less);
     assert_eq!(natural_cmp("img2b", "img2a"), Greater);
+    assert_eq!(
+        natural_cmp("a1", "a-1"),
+        Less,
+        "a digit run before a text run"
+    );
+    assert_eq!(natural_cmp("x", "1"), Greater);
 
     // An ffmpeg export: 1.jpg, 2.jpg, ..., 10.jpg; JPEG frames, PNG masks.
     let d = tmp("names");
@@ -479,11 +485,18 @@ fn frame_names_sort_naturally_and_give_times_and_ids() {
     );
 
     // Seconds (TUM), and names without numbers.
-    let seq = seq_with("tum", &["1305031102.211214", "1305031102.175304"]);
-    assert_eq!(seq.frames[0], "1305031102.175304");
+    let seq = seq_with(
+        "tum",
+        &["1305031102.211214", "1305031102.175304", "1305031102.2"],
+    );
+    assert_eq!(
+        seq.frames,
+        ["1305031102.175304", "1305031102.2", "1305031102.211214"],
+        "decimal seconds by value"
+    );
     let (t, src) = seq.timestamps();
     assert_eq!(
-        (src, t[1]),
+        (src, t[2]),
         (TimestampSource::Seconds, 1_305_031_102.211_214)
     );
     let seq = seq_with("words", &["left", "right"]);
@@ -503,5 +516,80 @@ fn frame_names_sort_naturally_and_give_times_and_ids() {
         e.contains("1.jpg") && e.contains("not a PNG or JPEG"),
         "{e}"
     );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+const ORDER_SCRIPT: &str = r#"
+import sys, json, os
+sys.path.insert(0, sys.argv[1])
+import dust3r_pairs as d
+import numpy as np
+from PIL import Image
+out = {}
+for case in sys.argv[3:]:
+    root = os.path.join(sys.argv[2], case)
+    out[case] = [n for n, _ in d.frame_files(os.path.join(root, "rgb"))]
+m = np.zeros((4, 5), np.uint8); m[1:3, 1:4] = 1
+Image.fromarray(m, "L").save(os.path.join(sys.argv[2], "mask01.png"))
+out["mask_pixels"] = int(d.read_mask(os.path.join(sys.argv[2], "mask01.png")).sum())
+print(json.dumps(out))
+"#;
+
+/// `scripts/dust3r_pairs.py` orders frames as `Sequence::open` does (its
+/// pair files are named by frame position) and reads a 0/1 mask as the
+/// tracker does (non-zero = object).
+#[test]
+fn the_pair_script_orders_frames_and_reads_masks_as_the_tracker_does() {
+    let Some(py) = gsgtrack_lie::testing::python_or_skip("PIL") else {
+        return;
+    };
+    let d = tmp("script-order");
+    let cases: [(&str, &[&str]); 3] = [
+        (
+            "mixed",
+            &[
+                "10", "9", "1", "000010", "a1", "a-1", "x", "ab1", "abc", "a", "a1b",
+            ],
+        ),
+        ("frames", &["frame_10", "frame_9", "frame_100", "frame_0"]),
+        (
+            "tum",
+            &["1305031102.211214", "1305031102.175304", "1305031102.2"],
+        ),
+    ];
+    for (case, names) in cases {
+        let s = d.join(case);
+        std::fs::create_dir_all(s.join("rgb")).unwrap();
+        std::fs::write(s.join("cam_K.txt"), "60 0 27.5\n0 60 19.5\n0 0 1\n").unwrap();
+        for n in names {
+            std::fs::copy(jpeg_fixture("grey.jpg"), s.join(format!("rgb/{n}.jpg"))).unwrap();
+        }
+    }
+    let scripts = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts");
+    let out = std::process::Command::new(&py)
+        .arg("-c")
+        .arg(ORDER_SCRIPT)
+        .arg(&scripts)
+        .arg(&d)
+        .args(cases.iter().map(|c| c.0))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for (case, _) in cases {
+        let ours = Sequence::open(d.join(case)).unwrap().frames;
+        let theirs: Vec<String> = v[case]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_str().unwrap().to_string())
+            .collect();
+        assert_eq!(theirs, ours, "{case}");
+    }
+    assert_eq!(v["mask_pixels"], 6);
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -4,14 +4,16 @@
 //!
 //! The file is binary: the magic bytes `GSGTCKPT`, the format version as a
 //! little-endian `u32`, then the [postcard](https://docs.rs/postcard)
-//! encoding of the configuration (as TOML text), the sequence, the prior and
-//! the [`TrackerState`] (floats as their exact little-endian bits). The
+//! encoding of the configuration (as TOML text), the sequence, the prior,
+//! the [`TrackerState`] (floats as their exact little-endian bits), the mask
+//! source and, with propagated masks, the background colours learnt so far. The
 //! state is bounded by `keyframe.max_keyframes`: keyframes, graph nodes and
 //! edges (each edge holds two pointmaps) beyond it are dropped as the run
 //! goes, so the file does not grow with the sequence.
 
 use std::path::Path;
 
+use gsgtrack_track::masks::ColourModel;
 use gsgtrack_track::{TrackerConfig, TrackerState};
 use serde::{Deserialize, Serialize};
 
@@ -26,8 +28,9 @@ pub const CHECKPOINT_MAGIC: &[u8; 8] = b"GSGTCKPT";
 
 /// The checkpoint layout's version: bumped whenever `TrackerState` or the
 /// body changes shape, so an old checkpoint is refused by name instead of
-/// misread. Format 1 was JSON (`checkpoint.json`).
-pub const CHECKPOINT_FORMAT: u32 = 4;
+/// misread. Format 1 was JSON (`checkpoint.json`); format 5 added the mask
+/// source and the propagation's background colours.
+pub const CHECKPOINT_FORMAT: u32 = 5;
 
 /// The checkpoint: the whole tracker state (3DGS model, optimiser moments,
 /// structure graph, keyframes, random generator, per-frame results) plus
@@ -42,6 +45,10 @@ pub struct Checkpoint {
     pub prior: String,
     /// The tracker's state.
     pub state: TrackerState,
+    /// Where the masks come from ([`MaskSource::spelling`]).
+    pub masks: String,
+    /// With propagated masks: the background colours learnt so far.
+    pub mask_background: Option<ColourModel>,
 }
 
 /// What follows the magic and the version.
@@ -51,6 +58,8 @@ struct Body {
     sequence: String,
     prior: String,
     state: TrackerState,
+    masks: String,
+    mask_background: Option<ColourModel>,
 }
 
 /// [`Body`] borrowed from a [`Checkpoint`], for writing without copying
@@ -62,6 +71,8 @@ struct BodyRef<'a> {
     sequence: &'a str,
     prior: &'a str,
     state: &'a TrackerState,
+    masks: &'a str,
+    mask_background: &'a Option<ColourModel>,
 }
 
 impl Checkpoint {
@@ -72,6 +83,8 @@ impl Checkpoint {
             sequence: &self.sequence,
             prior: &self.prior,
             state: &self.state,
+            masks: &self.masks,
+            mask_background: &self.mask_background,
         };
         let mut bytes = CHECKPOINT_MAGIC.to_vec();
         bytes.extend_from_slice(&CHECKPOINT_FORMAT.to_le_bytes());
@@ -106,6 +119,8 @@ impl Checkpoint {
             sequence: body.sequence,
             prior: body.prior,
             state: body.state,
+            masks: body.masks,
+            mask_background: body.mask_background,
         })
     }
 

@@ -32,4 +32,4 @@ pub mod sequence;
 
 pub use error::{Context, PipelineError, Result};
 pub use prior::PriorChoice;
-pub use runner::{RunOptions, RunSummary, track_sequence};
+pub use runner::{MaskSource, RunOptions, RunSummary, track_sequence};

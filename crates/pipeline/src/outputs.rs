@@ -7,6 +7,7 @@
 //! OUT/trajectory_obj_from_cam.tum    TUM trajectory (timestamps from the frame names, Sequence::timestamps)
 //! OUT/results_bop.csv                BOP results (image ids: the frame names' numbers)
 //! OUT/renders/NAME.png               the model at the ground-truth views, when the sequence has poses
+//! OUT/masks/NAME.png                 the propagated object masks (MaskSource::Propagate)
 //! OUT/run.json                       RunReport: configuration, timings, per-frame results
 //! OUT/checkpoint.bin                while a run is unfinished (see crate::checkpoint)
 //! ```
@@ -49,6 +50,10 @@ pub struct RunReport {
     pub object_diameter_m: f64,
     /// The process's peak resident memory, MiB (Linux).
     pub peak_rss_mib: Option<f64>,
+    /// With propagated masks: their mean IoU against the sequence's own
+    /// `masks/` where it has them (`None` otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub propagated_mask_iou: Option<f64>,
     /// Every frame's result.
     pub per_frame: Vec<FrameResult>,
     /// The pair prior (`simulated` or `file:DIR`).

@@ -5,9 +5,11 @@ use std::path::Path;
 use std::time::Instant;
 
 use gsgtrack_eval::io::Sequence;
+use gsgtrack_eval::io::image::write_gray8;
 use gsgtrack_eval::io::write_pose;
-use gsgtrack_splat::Renderer;
+use gsgtrack_splat::{Camera, Renderer};
 use gsgtrack_track::config::ScaleConfig;
+use gsgtrack_track::masks::{ColourModel, PropagationConfig, mask_iou, propagate_mask};
 use gsgtrack_track::{FrameStatus, Tracker, TrackerConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -15,7 +17,7 @@ use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint};
 use crate::error::{Context, Result, bail};
 use crate::outputs::{RUN_JSON, RunReport, render_estimated_views, write_reconstruction};
 use crate::prior::PriorChoice;
-use crate::sequence::{load_frame, validate_sequence};
+use crate::sequence::{load_frame, read_mask_file, validate_sequence};
 
 /// How to run a sequence (besides the tracker's configuration).
 #[derive(Clone, Debug)]
@@ -29,6 +31,28 @@ pub struct RunOptions {
     pub limit: Option<usize>,
     /// Show a progress bar on standard error.
     pub progress: bool,
+    /// Where each frame's object mask comes from.
+    pub masks: MaskSource,
+}
+
+/// Where each frame's object mask comes from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum MaskSource {
+    /// `masks/NAME.png` for every frame (the default).
+    #[default]
+    PerFrame,
+    /// The first frame's mask from `first` (or from `masks/` when `None`);
+    /// every later frame's propagated from the model at the predicted pose
+    /// (`gsgtrack_track::masks`, whose rule and limits its documentation
+    /// gives) and written to `OUT/masks/`. Masks of later frames in the
+    /// sequence's `masks/` are then only compared with: their mean IoU
+    /// goes into `run.json` as `propagated_mask_iou`.
+    Propagate {
+        /// The first frame's mask file.
+        first: Option<std::path::PathBuf>,
+        /// The propagation's parameters.
+        config: PropagationConfig,
+    },
 }
 
 impl Default for RunOptions {
@@ -38,6 +62,19 @@ impl Default for RunOptions {
             resume: false,
             limit: None,
             progress: false,
+            masks: MaskSource::PerFrame,
+        }
+    }
+}
+
+impl MaskSource {
+    /// How checkpoints name it (`per_frame`, `propagate`,
+    /// `propagate:FILE`); a run resumes only with the same.
+    pub fn spelling(&self) -> String {
+        match self {
+            Self::PerFrame => "per_frame".into(),
+            Self::Propagate { first: None, .. } => "propagate".into(),
+            Self::Propagate { first: Some(p), .. } => format!("propagate:{}", p.display()),
         }
     }
 }
@@ -51,6 +88,8 @@ pub struct RunSummary {
     pub fps: f64,
     /// Keyframes.
     pub keyframes: usize,
+    /// With propagated masks: their mean IoU against the sequence's own.
+    pub propagated_mask_iou: Option<f64>,
 }
 
 /// Runs the tracker over the sequence folder `seq_dir` into `out` (the
@@ -71,7 +110,7 @@ pub fn track_sequence(
     if n == 0 {
         bail!("{}: no frames to track", seq_dir.display());
     }
-    validate_sequence(&seq, n, prior_choice, cfg)?;
+    validate_sequence(&seq, n, prior_choice, cfg, &opts.masks)?;
     let prior = prior_choice.build(&seq, cfg)?;
     std::fs::create_dir_all(out.join("poses"))
         .with_context(|| format!("cannot create {}", out.display()))?;
@@ -80,6 +119,7 @@ pub fn track_sequence(
     let opened = gsgtrack_splat::backend::open(cfg.renderer)?;
     eprintln!("renderer: {}", opened.message);
     let renderer_name = opened.renderer.name();
+    let mut resumed_background = None;
     let mut tracker = if resume && ckpt_path.is_file() {
         let c = Checkpoint::read(&ckpt_path)?;
         if !c.matches(cfg, &seq.dir, prior_choice) {
@@ -88,6 +128,15 @@ pub fn track_sequence(
                 ckpt_path.display()
             );
         }
+        if c.masks != opts.masks.spelling() {
+            bail!(
+                "{} was written with masks from {}, this run takes them from {}; remove it or drop --resume",
+                ckpt_path.display(),
+                c.masks,
+                opts.masks.spelling()
+            );
+        }
+        resumed_background = c.mask_background;
         Tracker::from_state(cfg.clone(), prior, opened.renderer, c.state)?
     } else {
         if resume {
@@ -98,12 +147,16 @@ pub fn track_sequence(
         }
         Tracker::new(cfg.clone(), prior, opened.renderer)?
     };
-    let save_checkpoint = |tracker: &Tracker<Box<dyn Renderer + Send>>| -> Result<()> {
+    let save_checkpoint = |tracker: &Tracker<Box<dyn Renderer + Send>>,
+                           colours: &Option<(ColourModel, ColourModel)>|
+     -> Result<()> {
         Checkpoint {
             config: cfg.clone(),
             sequence: seq_name.clone(),
             prior: prior_spec.clone(),
             state: tracker.state(),
+            masks: opts.masks.spelling(),
+            mask_background: colours.as_ref().map(|c| c.1.clone()),
         }
         .write(&ckpt_path)
     };
@@ -123,8 +176,34 @@ pub fn track_sequence(
     };
     let t0 = Instant::now();
     let want_depth = matches!(cfg.scale, ScaleConfig::FirstFrameDepth);
+    let mut ious = Vec::new();
+    // The object's colours (first frame) and the background's learnt so
+    // far, for propagated masks; a resumed run goes on with the
+    // checkpoint's background, so it repeats an uninterrupted one.
+    let mut object_colours = match (&opts.masks, resumed_background) {
+        (MaskSource::Propagate { first, config }, Some(bg)) => {
+            let first = match first {
+                Some(p) => read_mask_file(p, &seq)?,
+                None => seq.mask(0)?.unwrap_or_default(),
+            };
+            Some((
+                ColourModel::from_masked(&seq.rgb(0)?, &first, config.bins),
+                bg,
+            ))
+        }
+        _ => None,
+    };
     for i in start..n {
-        let frame = load_frame(&seq, i, want_depth && i == 0)?;
+        let mask = frame_mask(
+            &mut tracker,
+            &seq,
+            i,
+            &opts.masks,
+            out,
+            &mut object_colours,
+            &mut ious,
+        )?;
+        let frame = load_frame(&seq, i, want_depth && i == 0, mask)?;
         let r = tracker
             .step(&frame)
             .with_context(|| format!("frame {i} ({})", seq.frames[i]))?;
@@ -142,14 +221,14 @@ pub fn track_sequence(
             if r.keyframe { ", keyframe" } else { "" }
         ));
         if cfg.checkpoint_every > 0 && (i + 1) % cfg.checkpoint_every == 0 && i + 1 < n {
-            save_checkpoint(&tracker)?;
+            save_checkpoint(&tracker, &object_colours)?;
         }
     }
     bar.finish_and_clear();
     let elapsed = t0.elapsed().as_secs_f64();
     if n < seq.len() {
         // Stopped early (--frames): keep a checkpoint so --resume goes on.
-        save_checkpoint(&tracker)?;
+        save_checkpoint(&tracker, &object_colours)?;
     } else if ckpt_path.is_file() {
         std::fs::remove_file(&ckpt_path)
             .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
@@ -162,6 +241,7 @@ pub fn track_sequence(
     let fps = tracked as f64 / elapsed.max(1e-9);
     let count = |s: FrameStatus| rec.results.iter().filter(|r| r.status == s).count();
     let (lost, relocalisations) = (count(FrameStatus::Lost), count(FrameStatus::Relocalised));
+    let mean_iou = (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64);
     let report = RunReport {
         config: cfg.clone(),
         edges_pruned: rec
@@ -177,6 +257,7 @@ pub fn track_sequence(
         lost,
         object_diameter_m: rec.diameter,
         peak_rss_mib: peak_rss_mib(),
+        propagated_mask_iou: mean_iou,
         per_frame: rec.results,
         prior: prior_spec,
         relocalisations,
@@ -190,6 +271,7 @@ pub fn track_sequence(
         frames: n,
         fps,
         keyframes,
+        propagated_mask_iou: mean_iou,
     })
 }
 
@@ -200,4 +282,75 @@ pub fn peak_rss_mib() -> Option<f64> {
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib / 1024.0)
+}
+
+/// Frame `i`'s mask under `source`: `None` to read `masks/` (per frame),
+/// else the mask given (the first frame's) or propagated (written to
+/// `OUT/masks/NAME.png`, its IoU against the sequence's own mask, when it
+/// has one, pushed to `ious`). `colours` holds the object's colours from
+/// the first frame and the background's learnt so far (after a resume the
+/// background starts again from the frame resumed at).
+fn frame_mask<R: Renderer>(
+    tracker: &mut Tracker<R>,
+    seq: &Sequence,
+    i: usize,
+    source: &MaskSource,
+    out: &Path,
+    colours: &mut Option<(ColourModel, ColourModel)>,
+    ious: &mut Vec<f64>,
+) -> Result<Option<Vec<bool>>> {
+    let MaskSource::Propagate { first, config } = source else {
+        return Ok(None);
+    };
+    let first_mask = || -> Result<Vec<bool>> {
+        match first {
+            Some(p) => read_mask_file(p, seq),
+            None => seq.mask(0)?.with_context(|| {
+                format!(
+                    "{}/masks/{}.png is missing (the first frame's mask)",
+                    seq.dir.display(),
+                    seq.frames[0]
+                )
+            }),
+        }
+    };
+    if i == 0 {
+        return first_mask().map(Some);
+    }
+    let Some(pose) = tracker.predicted_pose() else {
+        return Ok(None);
+    };
+    if colours.is_none() {
+        let object = ColourModel::from_masked(&seq.rgb(0)?, &first_mask()?, config.bins);
+        let bins = object.bins();
+        *colours = Some((object, ColourModel::new(bins)));
+    }
+    let Some((object, background)) = colours.as_mut() else {
+        return Ok(None);
+    };
+    let cam = Camera::new(seq.intrinsics, seq.width, seq.height, pose.cast())?;
+    let render = tracker.render(&cam)?;
+    let rgb = seq.rgb(i)?;
+    let p = propagate_mask(
+        &rgb,
+        &render.alpha,
+        seq.width,
+        seq.height,
+        object,
+        background,
+        config,
+    );
+    if let Some(truth) = seq.mask(i)? {
+        ious.push(mask_iou(&p.mask, &truth));
+    }
+    let dir = out.join("masks");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let bytes: Vec<u8> = p.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
+    write_gray8(
+        &dir.join(format!("{}.png", seq.frames[i])),
+        seq.width,
+        seq.height,
+        &bytes,
+    )?;
+    Ok(Some(p.mask))
 }

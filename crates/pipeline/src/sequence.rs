@@ -9,6 +9,7 @@ use gsgtrack_track::{Frame, TrackerConfig};
 
 use crate::error::{Context, Result, bail};
 use crate::prior::PriorChoice;
+use crate::runner::MaskSource;
 
 /// Checks every input file of the first `n` frames before anything is
 /// tracked or written, so that a bad sequence stops at once with the file
@@ -21,6 +22,7 @@ pub fn validate_sequence(
     n: usize,
     prior: &PriorChoice,
     cfg: &TrackerConfig,
+    masks: &MaskSource,
 ) -> Result<()> {
     use gsgtrack_eval::io::image::image_header;
     let size = (seq.width, seq.height);
@@ -42,27 +44,35 @@ pub fn validate_sequence(
     for (i, name) in seq.frames.iter().enumerate().take(n) {
         let file = |sub: &str, ext: &str| seq.dir.join(sub).join(format!("{name}.{ext}"));
         sized(&seq.rgb_files[i], "the image")?;
-        let mask_path = file("masks", "png");
-        if !mask_path.is_file() {
-            bail!(
-                "{} is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)",
-                mask_path.display()
-            );
-        }
-        sized(&mask_path, "the mask")?;
-        let mask = seq.mask(i)?.unwrap_or_default();
-        let on = mask.iter().filter(|&&m| m).count();
-        if on == mask.len() {
-            bail!(
-                "{}: the mask covers the whole image; expected the object only, non-zero on the object (is it inverted?)",
-                mask_path.display()
-            );
-        }
-        if i == 0 && on == 0 {
-            bail!(
-                "{}: the first frame's mask is empty; the object must be visible in the first frame",
-                mask_path.display()
-            );
+        // Propagated masks: later frames' `masks/` files, if any, are only
+        // compared with, so they are not required.
+        let propagated = matches!(masks, MaskSource::Propagate { .. }) && i > 0;
+        let mask_path = match (masks, i) {
+            (MaskSource::Propagate { first: Some(p), .. }, 0) => p.clone(),
+            _ => file("masks", "png"),
+        };
+        if !propagated {
+            if !mask_path.is_file() {
+                bail!(
+                    "{} is missing (the tracker needs a mask per frame, or the first frame's with --mask FILE or --propagate-masks; an empty mask marks the object as not visible)",
+                    mask_path.display()
+                );
+            }
+            sized(&mask_path, "the mask")?;
+            let mask = read_mask_file(&mask_path, seq)?;
+            let on = mask.iter().filter(|&&m| m).count();
+            if on == mask.len() {
+                bail!(
+                    "{}: the mask covers the whole image; expected the object only, non-zero on the object (is it inverted?)",
+                    mask_path.display()
+                );
+            }
+            if i == 0 && on == 0 {
+                bail!(
+                    "{}: the first frame's mask is empty; the object must be visible in the first frame",
+                    mask_path.display()
+                );
+            }
         }
         if simulated || (i == 0 && first_depth) {
             let d = file("depth", "png");
@@ -99,10 +109,35 @@ pub fn validate_sequence(
     Ok(())
 }
 
-/// Frame `i` of `seq` for the tracker (with its depth map if `want_depth`).
-pub fn load_frame(seq: &Sequence, i: usize, want_depth: bool) -> Result<Frame> {
+/// A mask file of `seq`'s size (non-zero first channel = object).
+pub fn read_mask_file(path: &Path, seq: &Sequence) -> Result<Vec<bool>> {
+    let img = gsgtrack_eval::io::image::read_png(path)?;
+    if (img.width, img.height) != (seq.width, seq.height) {
+        bail!(
+            "{}: the mask is {}x{}, the sequence's frames are {}x{}",
+            path.display(),
+            img.width,
+            img.height,
+            seq.width,
+            seq.height
+        );
+    }
+    Ok(img.first_channel().iter().map(|&v| v > 0).collect())
+}
+
+/// Frame `i` of `seq` for the tracker (with its depth map if `want_depth`),
+/// its mask from `masks/` or, when given, `mask`.
+pub fn load_frame(
+    seq: &Sequence,
+    i: usize,
+    want_depth: bool,
+    mask: Option<Vec<bool>>,
+) -> Result<Frame> {
     let rgb = seq.rgb(i)?;
-    let mask = seq.mask(i)?.with_context(|| format!("{}/masks/{}.png is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)", seq.dir.display(), seq.frames[i]))?;
+    let mask = match mask {
+        Some(m) => m,
+        None => seq.mask(i)?.with_context(|| format!("{}/masks/{}.png is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)", seq.dir.display(), seq.frames[i]))?,
+    };
     let depth = if want_depth { seq.depth(i)? } else { None };
     Ok(Frame {
         index: i,

@@ -273,3 +273,70 @@ fn bad_sequences_are_refused_before_anything_is_written() {
     assert!(e.contains("'simulated' or 'file:DIR'"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Masks propagated from the first one: close to the sequence's own, written
+/// to `OUT/masks/`, and a run stopped and resumed propagates the same masks
+/// and poses as an uninterrupted one (the background colours travel in the
+/// checkpoint); a checkpoint of another mask source is refused.
+#[test]
+fn propagated_masks_follow_the_object_and_resume_exactly() {
+    use gsgtrack_pipeline::MaskSource;
+    use gsgtrack_track::masks::PropagationConfig;
+    let dir = tmpdir("propagate");
+    let (seq, _) = sequence(&dir, 10);
+    let cfg = config();
+    let masks = MaskSource::Propagate {
+        first: Some(seq.join("masks/000000.png")),
+        config: PropagationConfig::default(),
+    };
+    let opts = RunOptions {
+        masks: masks.clone(),
+        ..RunOptions::default()
+    };
+    let full = dir.join("full");
+    let s = track_sequence(&cfg, &seq, &full, &opts).unwrap();
+    let iou = s.propagated_mask_iou.unwrap();
+    assert!(iou > 0.8, "propagated masks IoU {iou}");
+    let report = RunReport::read(&full.join(RUN_JSON)).unwrap();
+    assert_eq!(report.propagated_mask_iou, Some(iou));
+    assert_eq!(std::fs::read_dir(full.join("masks")).unwrap().count(), 9);
+
+    let split = dir.join("split");
+    let first = RunOptions {
+        limit: Some(6),
+        ..opts.clone()
+    };
+    track_sequence(&cfg, &seq, &split, &first).unwrap();
+    let c = Checkpoint::read(&split.join(CHECKPOINT_FILE)).unwrap();
+    assert_eq!(c.masks, masks.spelling());
+    assert!(c.mask_background.is_some());
+    let per_frame = RunOptions {
+        resume: true,
+        ..RunOptions::default()
+    };
+    let e = track_sequence(&cfg, &seq, &split, &per_frame)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("masks from propagate:") && e.contains("per_frame"),
+        "{e}"
+    );
+    let rest = RunOptions {
+        resume: true,
+        ..opts
+    };
+    track_sequence(&cfg, &seq, &split, &rest).unwrap();
+    for sub in ["poses", "masks"] {
+        let mut names: Vec<_> = std::fs::read_dir(full.join(sub))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        names.sort();
+        for n in names {
+            let a = std::fs::read(full.join(sub).join(&n)).unwrap();
+            let b = std::fs::read(split.join(sub).join(&n)).unwrap();
+            assert!(a == b, "{sub}/{n:?} differs after resuming");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -31,6 +31,7 @@ pub mod insert;
 pub mod keyframes;
 pub mod map;
 pub mod mapping;
+pub mod masks;
 pub mod occlusion;
 pub mod prior;
 pub mod reloc;

@@ -203,6 +203,21 @@ impl<R: Renderer> Tracker<R> {
             .render(self.map.model(), camera, &RenderSettings::default())?)
     }
 
+    /// The pose step 4 will start the next frame from (the last pose,
+    /// turned by the keyframes' rotation rate; relocalisation after a lost
+    /// frame may replace it); `None` before the first frame. Mask
+    /// propagation renders the model here.
+    pub fn predicted_pose(&self) -> Option<SE3<f64>> {
+        self.last_pose.map(|_| {
+            tracking::predict_start(
+                self.keyframes.as_slice(),
+                self.last_pose,
+                self.lost,
+                &self.cfg.tracking,
+            )
+        })
+    }
+
     /// Processes the next frame (frames must come in order): step 1's crop,
     /// then step 3 on the first frame, steps 4-9 on the others; a frame
     /// without a mask is lost and repeats the previous pose.

@@ -49,9 +49,12 @@ pub struct Sequence {
     pub height: usize,
 }
 
-/// Compares file stems in natural order: runs of digits compare as
-/// numbers (`2 < 10`, `frame_9 < frame_10`, leading zeros ignored, then
-/// shorter first), everything else as text.
+/// Compares file stems in natural order: the stems are cut into runs of
+/// digits and runs of other characters, compared run by run; digit runs
+/// compare as numbers (`2 < 10`, `frame_9 < frame_10`; leading zeros
+/// ignored), other runs as text, and a digit run sorts before a text run.
+/// Stems equal run by run compare as text (`000010 < 10`).
+/// `scripts/dust3r_pairs.py` sorts with the same rule.
 pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
     use std::cmp::Ordering;
     let (mut x, mut y) = (a.as_bytes(), b.as_bytes());
@@ -74,6 +77,8 @@ pub fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
                 }
                 (x, y) = (&x[n..], &y[m..]);
             }
+            (Some(c), Some(_)) if c.is_ascii_digit() => return Ordering::Less,
+            (Some(_), Some(d)) if d.is_ascii_digit() => return Ordering::Greater,
             (Some(c), Some(d)) => {
                 if c != d {
                     return c.cmp(d);
@@ -99,6 +104,14 @@ fn image_files(dir: &Path) -> Result<Vec<(String, PathBuf)>, EvalError> {
         })
         .collect();
     files.sort_by(|a, b| natural_cmp(&a.0, &b.0).then_with(|| a.1.cmp(&b.1)));
+    // Decimal seconds (TUM's `1305031102.175304`) sort by value: run by
+    // run, `.5` would come after `.25`.
+    let seconds: Option<Vec<f64>> = files.iter().map(|(f, _)| decimal_seconds(f)).collect();
+    if let Some(t) = seconds {
+        let mut order: Vec<usize> = (0..files.len()).collect();
+        order.sort_by(|&i, &j| t[i].total_cmp(&t[j]).then_with(|| i.cmp(&j)));
+        files = order.into_iter().map(|i| files[i].clone()).collect();
+    }
     for w in files.windows(2) {
         if w[0].0 == w[1].0 {
             return Err(EvalError::io(
@@ -112,6 +125,13 @@ fn image_files(dir: &Path) -> Result<Vec<(String, PathBuf)>, EvalError> {
         }
     }
     Ok(files)
+}
+
+/// A stem that is a decimal number with a point (`1305031102.175304`).
+fn decimal_seconds(f: &str) -> Option<f64> {
+    let ok = f.matches('.').count() == 1 && f.bytes().all(|c| c.is_ascii_digit() || c == b'.');
+    ok.then(|| f.parse::<f64>().ok().filter(|t| t.is_finite()))
+        .flatten()
 }
 
 /// Where [`Sequence::timestamps`] took the times from.
@@ -178,14 +198,7 @@ impl Sequence {
                 .collect();
             return (t, TimestampSource::FrameNumbers);
         }
-        let seconds: Option<Vec<f64>> = self
-            .frames
-            .iter()
-            .map(|f| {
-                let ok = f.contains('.') && f.bytes().all(|c| c.is_ascii_digit() || c == b'.');
-                ok.then(|| f.parse::<f64>().ok()).flatten()
-            })
-            .collect();
+        let seconds: Option<Vec<f64>> = self.frames.iter().map(|f| decimal_seconds(f)).collect();
         match seconds {
             Some(t) => (t, TimestampSource::Seconds),
             None => (
