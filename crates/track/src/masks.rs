@@ -32,10 +32,14 @@
 //!    background the prediction overshot, and leaves out an occluder
 //!    (a hand) whose colours are the background's.
 //! 5. Cleaned: a 3 x 3 majority vote, then only the connected parts that
-//!    reach `S`'s core (deeper than `B`) are kept. If that keeps less than
-//!    `min_kept` of `S`'s area, `S` itself is the mask: a frame without a
-//!    mask is lost and goes to relocalisation, which a wrong colour
-//!    decision should not cause.
+//!    reach `S`'s core (deeper than `B`) are kept. Optionally
+//!    (`min_kept`, off by default), when that keeps less than a share of
+//!    `S`'s area, `S` itself is the mask. Off, because it feeds back: on
+//!    the meat can's 60-frame `ho3d` sequence a fallback to a silhouette
+//!    that had grown over background let the mapper insert Gaussians
+//!    there, and the mask grew to 4 times the object (mean IoU 0.57
+//!    against 0.75 without); an empty mask instead loses the frame and
+//!    hands it to relocalisation.
 //!
 //! Limits: colours of the object that the first frame does not show are
 //! taken for background unless the background lacks them too; the mask reaches at most `B` beyond the prediction, so a pose
@@ -70,7 +74,8 @@ pub struct PropagationConfig {
     /// Prior probability of the object in the band outside it.
     pub prior_band: f64,
     /// Below this share of the predicted silhouette's area, the colour
-    /// decision is not trusted and the prediction is the mask.
+    /// decision is not trusted and the prediction is the mask (0: never;
+    /// see the module's step 5).
     pub min_kept: f64,
 }
 
@@ -84,7 +89,7 @@ impl Default for PropagationConfig {
             background_memory: 0.9,
             prior_inside: 0.8,
             prior_band: 0.3,
-            min_kept: 0.2,
+            min_kept: 0.0,
         }
     }
 }
@@ -246,11 +251,10 @@ pub fn propagate_mask(
     };
     let mut mask = keep_reaching(&voted, &core, width, height);
     let kept = mask.iter().filter(|&&m| m).count();
-    let fallback = (kept as f64) < cfg.min_kept * count as f64;
+    let fallback = cfg.min_kept > 0.0 && (kept as f64) < cfg.min_kept * count as f64;
     if fallback {
         // The colours reject what the model predicts (a pose far off, a
-        // lighting change): a frame without a mask would be lost and sent
-        // to relocalisation, so the prediction stands in.
+        // lighting change): the prediction stands in.
         mask = predicted;
     }
     Propagated {

@@ -90,23 +90,23 @@ fn propagation_recovers_the_object_from_an_offset_prediction() {
     );
 
     // A prediction on pure background (the pose far off): the colours
-    // reject it all, and the prediction stands in rather than losing the
-    // frame.
+    // reject it all, so the frame has no mask (and is lost); with the
+    // optional fallback the prediction stands in.
     let elsewhere = disc(25.0, 25.0, 12.0);
     let far: Vec<f32> = elsewhere
         .iter()
         .map(|&p| if p { 0.95 } else { 0.0 })
         .collect();
     let bg_only = scene(&vec![false; W * H], &vec![false; W * H]);
-    let q = propagate_mask(
-        &bg_only,
-        &far,
-        W,
-        H,
-        &object,
-        &mut ColourModel::new(16),
-        &cfg,
-    );
+    let mut fresh = ColourModel::new(16);
+    let q = propagate_mask(&bg_only, &far, W, H, &object, &mut fresh, &cfg);
+    assert!(!q.fallback && q.mask.iter().all(|&m| !m));
+    let with_fallback = PropagationConfig {
+        min_kept: 0.2,
+        ..cfg.clone()
+    };
+    let mut fresh = ColourModel::new(16);
+    let q = propagate_mask(&bg_only, &far, W, H, &object, &mut fresh, &with_fallback);
     assert!(q.fallback);
     assert_eq!(q.mask, elsewhere);
 
