@@ -353,7 +353,7 @@ fn bad_inputs_give_clear_errors() {
     std::fs::create_dir_all(s.join("rgb")).unwrap();
     std::fs::copy(seq.join("cam_K.txt"), s.join("cam_K.txt")).unwrap();
     let e = stderr_of(&run(&cfg, &s, &dir.join("o6"), &[]));
-    assert!(e.contains("no .png frames"), "{e}");
+    assert!(e.contains("no .png, .jpg or .jpeg frames"), "{e}");
     let e = stderr_of(&run(&cfg, &seq, &dir.join("o7"), &["--prior", "dust3r"]));
     assert!(e.contains("--prior") && e.contains("dust3r"), "{e}");
     let e = stderr_of(&run(
