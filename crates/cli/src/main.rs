@@ -63,7 +63,8 @@ enum Command {
     /// truth; writes an HTML report with plots.
     ///
     /// The prediction folder holds poses/NNNNNN.txt (or BundleSDF's
-    /// ob_in_cam/), 4x4 cam_from_obj per frame, named like the ground
+    /// ob_in_cam/, or is such a pose folder itself), 4x4 cam_from_obj per
+    /// frame, named like the ground
     /// truth's frames (a missing frame counts as a failure); optionally
     /// model.ply (3DGS), rendered at the estimated poses (PSNR, SSIM,
     /// silhouette IoU) and at the ground-truth poses (psnr_gt, ssim_gt), on

@@ -387,6 +387,24 @@ fn bad_prediction_folders_give_clear_errors() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("000001.txt:3"), "{err}");
+    // A bare pose folder (annotated_poses/ of a sequence) is a prediction:
+    // the ground truth scored against itself.
+    let own = Prediction::open(gt.dir.join("annotated_poses"), &gt.frames).unwrap();
+    assert_eq!(
+        own.poses,
+        gt.poses()
+            .unwrap()
+            .into_iter()
+            .map(Some)
+            .collect::<Vec<_>>()
+    );
+    assert!(own.model.is_none() && own.renders.iter().all(Option::is_none));
+    // A folder of unrelated text files is not.
+    std::fs::write(dir.join("empty/notes.txt"), "x").unwrap();
+    let err = Prediction::open(dir.join("empty"), &gt.frames)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no NAME.txt pose file"), "{err}");
 }
 
 #[test]

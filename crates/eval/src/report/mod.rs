@@ -5,7 +5,9 @@
 //! writes) holds:
 //! - `poses/NNNNNN.txt` or `ob_in_cam/NNNNNN.txt`: 4x4 `cam_from_obj` per
 //!   frame, named like the ground truth's frames; a missing frame counts as
-//!   a tracking failure (infinite ADD/ADD-S);
+//!   a tracking failure (infinite ADD/ADD-S). The folder may also be a pose
+//!   folder itself (`annotated_poses/`, `ob_in_cam/`: `NNNNNN.txt` files
+//!   directly in it);
 //! - optionally `model.ply`, the 3DGS model in the estimate's object
 //!   frame: it is rendered at every estimated pose (the paper's PSNR/SSIM:
 //!   `psnr`, `ssim`, and the silhouette IoU `mean_iou`) and at every
@@ -112,14 +114,22 @@ impl Prediction {
         if !dir.is_dir() {
             return Err(EvalError::io(&dir, "prediction folder does not exist"));
         }
+        // The folder itself may be the pose folder (`annotated_poses/`,
+        // `ob_in_cam/`, FoundationPose's output) when it holds a pose file
+        // of some frame.
+        let bare = frames
+            .iter()
+            .any(|f| dir.join(format!("{f}.txt")).is_file());
         let pose_dir = ["poses", "ob_in_cam"]
             .iter()
             .map(|s| dir.join(s))
             .find(|p| p.is_dir())
+            .or_else(|| bare.then(|| dir.clone()))
             .ok_or_else(|| {
                 EvalError::io(
                     &dir,
-                    "no poses/ (or ob_in_cam/) folder with per-frame 4x4 cam_from_obj files",
+                    "no poses/ (or ob_in_cam/) folder with per-frame 4x4 cam_from_obj files, \
+                     and no NAME.txt pose file of a ground-truth frame in the folder itself",
                 )
             })?;
         let poses = frames
