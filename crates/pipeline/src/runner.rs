@@ -17,7 +17,7 @@ use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint};
 use crate::error::{Context, Result, bail};
 use crate::outputs::{RUN_JSON, RunReport, render_estimated_views, write_reconstruction};
 use crate::prior::PriorChoice;
-use crate::sequence::{load_frame, read_mask_file, validate_sequence};
+use crate::sequence::{load_frame, validate_sequence};
 
 /// How to run a sequence (besides the tracker's configuration).
 #[derive(Clone, Debug)]
@@ -148,7 +148,7 @@ pub fn track_sequence(
         Tracker::new(cfg.clone(), prior, opened.renderer)?
     };
     let save_checkpoint = |tracker: &Tracker<Box<dyn Renderer + Send>>,
-                           colours: &Option<(ColourModel, ColourModel)>|
+                           background: &Option<ColourModel>|
      -> Result<()> {
         Checkpoint {
             config: cfg.clone(),
@@ -156,7 +156,7 @@ pub fn track_sequence(
             prior: prior_spec.clone(),
             state: tracker.state(),
             masks: opts.masks.spelling(),
-            mask_background: colours.as_ref().map(|c| c.1.clone()),
+            mask_background: background.clone(),
         }
         .write(&ckpt_path)
     };
@@ -176,34 +176,24 @@ pub fn track_sequence(
     };
     let t0 = Instant::now();
     let want_depth = matches!(cfg.scale, ScaleConfig::FirstFrameDepth);
-    let mut ious = Vec::new();
-    // The object's colours (first frame) and the background's learnt so
-    // far, for propagated masks; a resumed run goes on with the
-    // checkpoint's background, so it repeats an uninterrupted one.
-    let mut object_colours = match (&opts.masks, resumed_background) {
-        (MaskSource::Propagate { first, config }, Some(bg)) => {
-            let first = match first {
-                Some(p) => read_mask_file(p, &seq)?,
-                None => seq.mask(0)?.unwrap_or_default(),
-            };
-            Some((
-                ColourModel::from_masked(&seq.rgb(0)?, &first, config.bins),
-                bg,
-            ))
-        }
-        _ => None,
+    // A resumed run goes on with the checkpoint's background colours, so it
+    // repeats an uninterrupted one.
+    let mut propagation = Propagation {
+        background: resumed_background,
+        ..Propagation::default()
     };
     for i in start..n {
+        let rgb = seq.rgb(i)?;
         let mask = frame_mask(
             &mut tracker,
             &seq,
             i,
+            &rgb,
             &opts.masks,
             out,
-            &mut object_colours,
-            &mut ious,
+            &mut propagation,
         )?;
-        let frame = load_frame(&seq, i, want_depth && i == 0, mask)?;
+        let frame = load_frame(&seq, i, rgb, want_depth && i == 0, mask)?;
         let r = tracker
             .step(&frame)
             .with_context(|| format!("frame {i} ({})", seq.frames[i]))?;
@@ -221,14 +211,14 @@ pub fn track_sequence(
             if r.keyframe { ", keyframe" } else { "" }
         ));
         if cfg.checkpoint_every > 0 && (i + 1) % cfg.checkpoint_every == 0 && i + 1 < n {
-            save_checkpoint(&tracker, &object_colours)?;
+            save_checkpoint(&tracker, &propagation.background)?;
         }
     }
     bar.finish_and_clear();
     let elapsed = t0.elapsed().as_secs_f64();
     if n < seq.len() {
         // Stopped early (--frames): keep a checkpoint so --resume goes on.
-        save_checkpoint(&tracker, &object_colours)?;
+        save_checkpoint(&tracker, &propagation.background)?;
     } else if ckpt_path.is_file() {
         std::fs::remove_file(&ckpt_path)
             .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
@@ -241,6 +231,7 @@ pub fn track_sequence(
     let fps = tracked as f64 / elapsed.max(1e-9);
     let count = |s: FrameStatus| rec.results.iter().filter(|r| r.status == s).count();
     let (lost, relocalisations) = (count(FrameStatus::Lost), count(FrameStatus::Relocalised));
+    let ious = &propagation.ious;
     let mean_iou = (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64);
     let report = RunReport {
         config: cfg.clone(),
@@ -284,27 +275,37 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
+/// What mask propagation carries from frame to frame.
+#[derive(Default)]
+struct Propagation {
+    /// The object's colours, from the first frame's mask (built when first
+    /// needed).
+    object: Option<ColourModel>,
+    /// The background's, learnt frame by frame (saved in checkpoints).
+    background: Option<ColourModel>,
+    /// IoU of each propagated mask against the sequence's own, where it
+    /// has one.
+    ious: Vec<f64>,
+}
+
 /// Frame `i`'s mask under `source`: `None` to read `masks/` (per frame),
-/// else the mask given (the first frame's) or propagated (written to
-/// `OUT/masks/NAME.png`, its IoU against the sequence's own mask, when it
-/// has one, pushed to `ious`). `colours` holds the object's colours from
-/// the first frame and the background's learnt so far (after a resume the
-/// background starts again from the frame resumed at).
+/// else the mask given (the first frame's) or propagated from the frame's
+/// colours `rgb` (written to `OUT/masks/NAME.png`).
 fn frame_mask<R: Renderer>(
     tracker: &mut Tracker<R>,
     seq: &Sequence,
     i: usize,
+    rgb: &[f32],
     source: &MaskSource,
     out: &Path,
-    colours: &mut Option<(ColourModel, ColourModel)>,
-    ious: &mut Vec<f64>,
+    state: &mut Propagation,
 ) -> Result<Option<Vec<bool>>> {
     let MaskSource::Propagate { first, config } = source else {
         return Ok(None);
     };
     let first_mask = || -> Result<Vec<bool>> {
         match first {
-            Some(p) => read_mask_file(p, seq),
+            Some(p) => Ok(seq.mask_file(p)?),
             None => seq.mask(0)?.with_context(|| {
                 format!(
                     "{}/masks/{}.png is missing (the first frame's mask)",
@@ -320,19 +321,23 @@ fn frame_mask<R: Renderer>(
     let Some(pose) = tracker.predicted_pose() else {
         return Ok(None);
     };
-    if colours.is_none() {
-        let object = ColourModel::from_masked(&seq.rgb(0)?, &first_mask()?, config.bins);
-        let bins = object.bins();
-        *colours = Some((object, ColourModel::new(bins)));
+    if state.object.is_none() {
+        state.object = Some(ColourModel::from_masked(
+            &seq.rgb(0)?,
+            &first_mask()?,
+            config.bins,
+        ));
     }
-    let Some((object, background)) = colours.as_mut() else {
+    let Some(object) = state.object.as_ref() else {
         return Ok(None);
     };
+    let background = state
+        .background
+        .get_or_insert_with(|| ColourModel::new(object.bins()));
     let cam = Camera::new(seq.intrinsics, seq.width, seq.height, pose.cast())?;
     let render = tracker.render(&cam)?;
-    let rgb = seq.rgb(i)?;
     let p = propagate_mask(
-        &rgb,
+        rgb,
         &render.alpha,
         seq.width,
         seq.height,
@@ -341,7 +346,7 @@ fn frame_mask<R: Renderer>(
         config,
     );
     if let Some(truth) = seq.mask(i)? {
-        ious.push(mask_iou(&p.mask, &truth));
+        state.ious.push(mask_iou(&p.mask, &truth));
     }
     let dir = out.join("masks");
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;

@@ -59,7 +59,7 @@ pub fn validate_sequence(
                 );
             }
             sized(&mask_path, "the mask")?;
-            let mask = read_mask_file(&mask_path, seq)?;
+            let mask = seq.mask_file(&mask_path)?;
             let on = mask.iter().filter(|&&m| m).count();
             if on == mask.len() {
                 bail!(
@@ -109,31 +109,16 @@ pub fn validate_sequence(
     Ok(())
 }
 
-/// A mask file of `seq`'s size (non-zero first channel = object).
-pub fn read_mask_file(path: &Path, seq: &Sequence) -> Result<Vec<bool>> {
-    let img = gsgtrack_eval::io::image::read_png(path)?;
-    if (img.width, img.height) != (seq.width, seq.height) {
-        bail!(
-            "{}: the mask is {}x{}, the sequence's frames are {}x{}",
-            path.display(),
-            img.width,
-            img.height,
-            seq.width,
-            seq.height
-        );
-    }
-    Ok(img.first_channel().iter().map(|&v| v > 0).collect())
-}
-
-/// Frame `i` of `seq` for the tracker (with its depth map if `want_depth`),
-/// its mask from `masks/` or, when given, `mask`.
+/// Frame `i` of `seq` for the tracker from its colours `rgb`
+/// (`seq.rgb(i)`), with its depth map if `want_depth`, its mask from
+/// `masks/` or, when given, `mask`.
 pub fn load_frame(
     seq: &Sequence,
     i: usize,
+    rgb: Vec<f32>,
     want_depth: bool,
     mask: Option<Vec<bool>>,
 ) -> Result<Frame> {
-    let rgb = seq.rgb(i)?;
     let mask = match mask {
         Some(m) => m,
         None => seq.mask(i)?.with_context(|| format!("{}/masks/{}.png is missing (the tracker needs a mask per frame; an empty mask marks the object as not visible)", seq.dir.display(), seq.frames[i]))?,

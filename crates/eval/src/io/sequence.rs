@@ -103,14 +103,15 @@ fn image_files(dir: &Path) -> Result<Vec<(String, PathBuf)>, EvalError> {
             Some((stem, p))
         })
         .collect();
-    files.sort_by(|a, b| natural_cmp(&a.0, &b.0).then_with(|| a.1.cmp(&b.1)));
     // Decimal seconds (TUM's `1305031102.175304`) sort by value: run by
-    // run, `.5` would come after `.25`.
-    let seconds: Option<Vec<f64>> = files.iter().map(|(f, _)| decimal_seconds(f)).collect();
-    if let Some(t) = seconds {
-        let mut order: Vec<usize> = (0..files.len()).collect();
-        order.sort_by(|&i, &j| t[i].total_cmp(&t[j]).then_with(|| i.cmp(&j)));
-        files = order.into_iter().map(|i| files[i].clone()).collect();
+    // run, `.5` would come after `.25`. Anything else naturally.
+    if files.iter().all(|(f, _)| decimal_seconds(f).is_some()) {
+        files.sort_by(|a, b| {
+            let t = |f: &str| decimal_seconds(f).unwrap_or(0.0);
+            t(&a.0).total_cmp(&t(&b.0)).then_with(|| a.1.cmp(&b.1))
+        });
+    } else {
+        files.sort_by(|a, b| natural_cmp(&a.0, &b.0).then_with(|| a.1.cmp(&b.1)));
     }
     for w in files.windows(2) {
         if w[0].0 == w[1].0 {
@@ -269,8 +270,14 @@ impl Sequence {
         if !p.exists() {
             return Ok(None);
         }
-        let img = self.sized(&p, read_png(&p)?)?;
-        Ok(Some(img.first_channel().iter().map(|&v| v > 0).collect()))
+        self.mask_file(&p).map(Some)
+    }
+
+    /// A mask file of this sequence's size, wherever it lies (`--mask
+    /// FIRST.png`): non-zero first channel = set.
+    pub fn mask_file(&self, path: &Path) -> Result<Vec<bool>, EvalError> {
+        let img = self.sized(path, read_png(path)?)?;
+        Ok(img.first_channel().iter().map(|&v| v > 0).collect())
     }
 
     /// Depth of frame `i` in metres (0 = none); `None` without a depth file.
