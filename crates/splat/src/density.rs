@@ -10,6 +10,9 @@ use crate::{Adam, GaussianModel, Gradients, RenderOutput};
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DensityParams {
+    /// Clone and split (3DGS: yes); off, a density-control step only
+    /// prunes.
+    pub densify: bool,
     /// Average NDC-space mean gradient above which a Gaussian is densified
     /// (2e-4).
     pub grad_threshold: f32,
@@ -36,6 +39,7 @@ pub struct DensityParams {
 impl Default for DensityParams {
     fn default() -> Self {
         Self {
+            densify: true,
             grad_threshold: 2e-4,
             percent_dense: 0.01,
             min_opacity: 0.005,
@@ -122,7 +126,9 @@ fn rotation(q: [f32; 4]) -> [[f32; 3]; 3] {
 }
 
 /// Clone, split and prune as 3DGS's `densify_and_prune`; `extent` is the
-/// scene size (the radius of the cameras or of the object). Adam's moments
+/// scene size, 3DGS's `cameras_extent`: the radius of the camera centres
+/// about their mean, which for cameras around an object is about the
+/// camera-object distance (see [`camera_extent`]). Adam's moments
 /// follow the model; the statistics are reset.
 pub fn densify_and_prune(
     model: &mut GaussianModel,
@@ -155,7 +161,7 @@ pub fn densify_and_prune_tagged(
     let big = params.percent_dense * extent;
     let mut split_source = vec![false; n];
     let mut candidates: Vec<usize> = (0..n)
-        .filter(|&i| stats.average(i) >= params.grad_threshold)
+        .filter(|&i| params.densify && stats.average(i) >= params.grad_threshold)
         .collect();
     if params.max_gaussians.is_some() {
         // Largest gradient first, so that a cap keeps the most needed.
@@ -244,6 +250,26 @@ pub fn densify_and_prune_tagged(
     retain_tagged(model, adam, tags, &keep);
     stats.reset(model.len());
     report
+}
+
+/// 3DGS's scene extent for cameras looking at an object: the mean distance
+/// of the camera centres from the object's origin, given each camera's
+/// `cam_from_obj` translation (the origin in the camera's frame). 3DGS
+/// takes 1.1 times the radius of the camera centres about their mean,
+/// which for a capture around an object is about this distance; an online
+/// tracker's first cameras are all close together, so that radius would
+/// start near zero. The object's own radius is not the extent: it is 4-5
+/// times smaller at arm's length, and `max_world_fraction` and
+/// `percent_dense` of it then prune and split Gaussians of a pixel or two.
+pub fn camera_extent(translations: &[[f64; 3]]) -> f32 {
+    if translations.is_empty() {
+        return 0.0;
+    }
+    let sum: f64 = translations
+        .iter()
+        .map(|t| (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt())
+        .sum();
+    (sum / translations.len() as f64) as f32
 }
 
 /// Appends a copy of Gaussian `i` (rotation, opacity, colour, SH, tag) at

@@ -88,8 +88,13 @@ fn loss_gradients_match_finite_differences() {
     let want: f64 = (0..np)
         .map(|p| f64::from(conf[p] * (d[p] - dt[p]).abs()))
         .sum::<f64>()
-        / np as f64;
+        / conf.iter().map(|&c| f64::from(c)).sum::<f64>();
     assert!((val - want).abs() < 1e-9);
+    // A weighted mean: scaling every confidence leaves it unchanged.
+    let conf10: Vec<f32> = conf.iter().map(|c| 10.0 * c).collect();
+    let (val10, g10) = loss::depth_l1(&d, &dt, &conf10, None).unwrap();
+    assert!((val10 - val).abs() < 1e-9);
+    assert!(g.iter().zip(&g10).all(|(a, b)| (a - b).abs() < 1e-9));
     for (i, (a, b)) in g.iter().zip(fd_grad(&f, &d, 1e-3)).enumerate() {
         if (d[i] - dt[i]).abs() > 2e-3 {
             assert!((f64::from(*a) - b).abs() < 1e-4, "depth: {a} vs {b}");

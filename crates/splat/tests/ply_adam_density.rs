@@ -289,6 +289,36 @@ fn density_cap_densifies_the_largest_gradients_first() {
         &mut Rng::new(1),
     );
     assert_eq!((rep.cloned, m.len()), (7, 14));
+    // With `densify` off the same gradients clone nothing; the prunes
+    // still run (one Gaussian made transparent goes).
+    m.opacity_logits[0] = -10.0;
+    stats.update(
+        &g,
+        &RenderOutput {
+            radii: vec![3.0; 7],
+            ..Default::default()
+        },
+    );
+    let rep = densify_and_prune(
+        &mut m,
+        &mut adam,
+        &mut stats,
+        &DensityParams {
+            densify: false,
+            ..DensityParams::default()
+        },
+        1.0,
+        &mut Rng::new(1),
+    );
+    assert_eq!((rep.cloned, rep.split, rep.pruned, m.len()), (0, 0, 1, 13));
+}
+
+#[test]
+fn the_camera_extent_is_the_mean_camera_object_distance() {
+    use gsgtrack_splat::density::camera_extent;
+    assert_eq!(camera_extent(&[]), 0.0);
+    let e = camera_extent(&[[0.0, 0.0, 0.5], [0.3, 0.0, 0.4], [0.0, -0.6, 0.8]]);
+    assert!((e - 2.0 / 3.0).abs() < 1e-6, "{e}");
 }
 
 #[test]

@@ -96,7 +96,7 @@ pub fn initialise<R: Renderer>(
         iterations: cfg.init.iterations,
         densify_every: cfg.mapping.densify_every,
         density: &density,
-        extent: (diameter * 0.5) as f32,
+        extent: gsgtrack_splat::density::camera_extent(&[centroid.into()]),
         depth_weight: cfg.init.depth_weight,
         pose_lr: (0.0, 0.0),
         photometric_in_mask: false,

@@ -6,7 +6,7 @@
 
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_lie::{Action, SE3};
-use gsgtrack_splat::density::{DensityParams, DensityStats};
+use gsgtrack_splat::density::{DensityParams, DensityStats, camera_extent};
 use gsgtrack_splat::loss;
 use gsgtrack_splat::{OutputGrads, RenderSettings, Renderer};
 
@@ -47,7 +47,9 @@ pub struct RefineSettings<'a> {
     pub densify_every: usize,
     /// Density thresholds.
     pub density: &'a DensityParams,
-    /// Scene extent for density control (the object radius).
+    /// Scene extent for density control: 3DGS's camera extent, about the
+    /// camera-object distance (see
+    /// [`gsgtrack_splat::density::camera_extent`]).
     pub extent: f32,
     /// Weight of the depth loss.
     pub depth_weight: f64,
@@ -205,7 +207,6 @@ pub fn map_keyframe<R: Renderer>(
     depth: &[f32],
     confidence: &[f32],
     cfg: &TrackerConfig,
-    diameter: f64,
     rng: &mut Rng,
 ) -> Result<MappingOutcome, TrackError> {
     let out = map.render(renderer, view, &cam_from_obj)?;
@@ -258,7 +259,7 @@ pub fn map_keyframe<R: Renderer>(
         iterations: m.iterations,
         densify_every: m.densify_every,
         density: &density,
-        extent: (diameter * 0.5) as f32,
+        extent: 0.0,
         depth_weight: m.depth_weight,
         pose_lr: (
             cfg.tracking.lr_translation * 0.2,
@@ -294,6 +295,14 @@ pub fn map_keyframe<R: Renderer>(
             refine_pose: m.refine_past_poses && Some(k.view.frame) != gauge,
         });
     }
+    let translations: Vec<[f64; 3]> = views
+        .iter()
+        .map(|v| (*v.pose.translation()).into())
+        .collect();
+    let settings = RefineSettings {
+        extent: camera_extent(&translations),
+        ..settings
+    };
     let (loss, poses) = refine(renderer, map, &views, &settings, rng)?;
     let prune_tag = (!m.prune_whole_model).then_some(tag);
     prune_outside_masks(
@@ -465,7 +474,14 @@ pub struct MappingConfig {
     pub iterations: usize,
     /// Density control every this many iterations (paper: 25).
     pub densify_every: usize,
-    /// Learning rate of the Gaussian means (paper: 3.2e-5).
+    /// Learning rate of the Gaussian means, metres per step (ours: 3e-4;
+    /// the paper gives 3.2e-5 in its own scene units, not metres). The first
+    /// Gaussians sit at the pair prior's depth, a centimetre or two off on
+    /// a real network's (and the simulated prior's) pointmaps; at 3.2e-5 a
+    /// keyframe's 125 steps move a mean 4 mm at most, so a view that
+    /// disagrees fades the Gaussians instead of moving them. On the
+    /// 60-frame meat can with ground-truth poses the model scored 15.8 dB
+    /// (IoU 0.63) at 3.2e-5, 17.8 at 1e-4 and 19.7 (IoU 0.82) at 3e-4.
     pub lr_means: f32,
     /// Weight of the confidence-weighted depth loss (ours).
     pub depth_weight: f64,
@@ -548,7 +564,14 @@ pub struct MappingConfig {
     /// Density-control thresholds (3DGS's defaults; the paper's "size
     /// threshold 3" is not specific enough to map onto them, so 3DGS's
     /// screen-radius limit of 20 pixels is kept), with a model-size cap of
-    /// 8000 (ours) that keeps the per-frame cost bounded.
+    /// 12000 (ours) that keeps the per-frame cost bounded, and without
+    /// clone and split (`densify = false`, ours): the model grows by the
+    /// entropy-guided insertion only. At the working size the first
+    /// frame's 3000 Gaussians already hold about one per two object
+    /// pixels, and clones and splits then fit each keyframe at the cost of
+    /// the views between them: on ground-truth poses (21 frames of the
+    /// mustard bottle) the model scored 22.5 dB with them, 24.4 without,
+    /// with a third of the Gaussians and 2x the speed.
     pub density: DensityParams,
 }
 
@@ -557,7 +580,7 @@ impl Default for MappingConfig {
         Self {
             iterations: 125,
             densify_every: 25,
-            lr_means: 3.2e-5,
+            lr_means: 3e-4,
             depth_weight: 0.5,
             window: 2,
             random_keyframes: 2,
@@ -578,6 +601,7 @@ impl Default for MappingConfig {
             sh_raise_every: 3,
             lr_sh: 1.25e-4,
             density: DensityParams {
+                densify: false,
                 max_gaussians: Some(12000),
                 ..DensityParams::default()
             },

@@ -403,7 +403,6 @@ impl<R: Renderer> Tracker<R> {
             &target.depth,
             &target.confidence,
             cfg,
-            self.diameter,
             &mut self.rng,
         )?;
         let (loss, pose) = (mapped.loss, mapped.pose);

@@ -205,7 +205,6 @@ fn step_9_inserts_gaussians_where_the_model_leaves_the_mask_uncovered() {
         &depth,
         &vec![5.0; n],
         &cfg,
-        0.1,
         &mut rng,
     )
     .unwrap();

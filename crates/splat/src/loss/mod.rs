@@ -59,9 +59,15 @@ pub fn l1_rgb(
     Ok((value / total, grad))
 }
 
-/// The paper's confidence-weighted depth loss
-/// `L_D = sum_p m_p C_p |D - D*| / sum_p m_p`, over pixels with a target
-/// (`target > 0` and finite). Gradient: `m_p C_p sign(D - D*) / sum m`.
+/// The paper's confidence-weighted depth loss as a weighted mean,
+/// `L_D = sum_p m_p C_p |D - D*| / sum_p m_p C_p`, over pixels with a
+/// target (`target > 0` and finite; negative confidences count as 0).
+/// Gradient: `m_p C_p sign(D - D*) / sum m C`. The paper does not give the
+/// normalisation; dividing by the confidences too keeps the term's weight
+/// independent of how the confidence is calibrated (DUSt3R's runs from 1 to
+/// tens: divided by `sum m` alone, a confidence of 10 made the depth term
+/// ten times heavier than its weight says, and on ground-truth poses it
+/// cost the model 1.5 dB).
 pub fn depth_l1(
     depth: &[f32],
     target: &[f32],
@@ -81,14 +87,16 @@ pub fn depth_l1(
             0.0
         }
     };
-    let total: f64 = (0..depth.len()).map(|p| f64::from(weight(p))).sum();
+    let total: f64 = (0..depth.len())
+        .map(|p| f64::from(weight(p) * confidence[p].max(0.0)))
+        .sum();
     let mut grad = vec![0.0f32; depth.len()];
-    if total <= 0.0 {
+    if total <= 0.0 || !total.is_finite() {
         return Ok((0.0, grad));
     }
     let mut value = 0.0;
     for p in 0..depth.len() {
-        let w = weight(p) * confidence[p];
+        let w = weight(p) * confidence[p].max(0.0);
         if w == 0.0 {
             continue;
         }
