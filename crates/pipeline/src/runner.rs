@@ -176,6 +176,7 @@ pub fn track_sequence(
     };
     let t0 = Instant::now();
     let want_depth = matches!(cfg.scale, ScaleConfig::FirstFrameDepth);
+    let given = cfg.tracking.method == gsgtrack_track::tracking::TrackingMethod::Given;
     // A resumed run goes on with the checkpoint's background colours, so it
     // repeats an uninterrupted one.
     let mut propagation = Propagation {
@@ -194,9 +195,17 @@ pub fn track_sequence(
             &mut propagation,
         )?;
         let frame = load_frame(&seq, i, rgb, want_depth && i == 0, mask)?;
-        let r = tracker
-            .step(&frame)
-            .with_context(|| format!("frame {i} ({})", seq.frames[i]))?;
+        let r = match given {
+            false => tracker.step(&frame),
+            true => {
+                // Checked by `validate_sequence`.
+                let pose = seq
+                    .pose(i)?
+                    .with_context(|| format!("frame {i} ({}) has no pose", seq.frames[i]))?;
+                tracker.step_at(&frame, pose)
+            }
+        }
+        .with_context(|| format!("frame {i} ({})", seq.frames[i]))?;
         write_pose(
             &out.join("poses").join(format!("{}.txt", seq.frames[i])),
             &r.cam_from_obj,

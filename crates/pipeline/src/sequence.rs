@@ -15,8 +15,9 @@ use crate::runner::MaskSource;
 /// tracked or written, so that a bad sequence stops at once with the file
 /// named: PNG headers (readable, one size; depth 16-bit single-channel),
 /// every mask present and none covering the whole image, the first mask not
-/// empty, and the ground truth the simulated prior and the first-frame
-/// scale need (annotated poses parsed: finite and rigid).
+/// empty, and the ground truth the simulated prior, the first-frame scale
+/// and `tracking.method = "given"` need (annotated poses parsed: finite
+/// and rigid).
 pub fn validate_sequence(
     seq: &Sequence,
     n: usize,
@@ -40,6 +41,7 @@ pub fn validate_sequence(
         Ok((c, d))
     };
     let simulated = prior.needs_ground_truth();
+    let given = cfg.tracking.method == gsgtrack_track::tracking::TrackingMethod::Given;
     let first_depth = matches!(cfg.scale, ScaleConfig::FirstFrameDepth);
     for (i, name) in seq.frames.iter().enumerate().take(n) {
         let file = |sub: &str, ext: &str| seq.dir.join(sub).join(format!("{name}.{ext}"));
@@ -95,12 +97,17 @@ pub fn validate_sequence(
                 );
             }
         }
-        if simulated {
+        if simulated || given {
             let p = file("annotated_poses", "txt");
             if !p.is_file() {
                 bail!(
-                    "{} is missing (the simulated prior needs the ground-truth poses; use --prior file:DIR for a sequence without them)",
-                    p.display()
+                    "{} is missing ({})",
+                    p.display(),
+                    if simulated {
+                        "the simulated prior needs the ground-truth poses; use --prior file:DIR for a sequence without them"
+                    } else {
+                        "tracking.method = \"given\" maps every frame at its pose in annotated_poses/"
+                    }
                 );
             }
             gsgtrack_eval::io::text::read_pose(&p)?;

@@ -340,3 +340,26 @@ fn propagated_masks_follow_the_object_and_resume_exactly() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `tracking.method = "given"`: the run maps every frame at its pose in
+/// `annotated_poses/` and writes those poses back (the mapping's upper
+/// bound; the figures of README "Where it departs" were measured so).
+#[test]
+fn given_poses_are_written_back_as_read() {
+    let dir = tmpdir("given");
+    let (seq, _) = sequence(&dir, 4);
+    let cfg = config()
+        .with_overrides(&["tracking.method=\"given\"", "checkpoint_every=0"])
+        .unwrap();
+    let out = dir.join("out");
+    track_sequence(&cfg, &seq, &out, &RunOptions::default()).unwrap();
+    for i in 0..4 {
+        let name = format!("{i:06}.txt");
+        let want =
+            gsgtrack_eval::io::text::read_pose(&seq.join("annotated_poses").join(&name)).unwrap();
+        let got = gsgtrack_eval::io::text::read_pose(&out.join("poses").join(&name)).unwrap();
+        let d = (want.to_matrix4() - got.to_matrix4()).abs().max();
+        assert!(d < 1e-9, "frame {i}: {d}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -41,7 +41,10 @@ pub struct Initialisation {
 
 /// Step 3 on `frame` (cropped to `view`) with the prior's `pred` on
 /// `(view, view)`: scale, object frame, insertion into the empty `map`
-/// and `cfg.init.iterations` of refinement.
+/// and `cfg.init.iterations` of refinement. The object frame is the first
+/// camera's axes at the object's centroid, or `given`'s (a known
+/// `cam_from_obj` of this frame, `tracking.method = "given"`).
+#[allow(clippy::too_many_arguments)]
 pub fn initialise<R: Renderer>(
     renderer: &mut R,
     map: &mut GaussianMap,
@@ -49,6 +52,7 @@ pub fn initialise<R: Renderer>(
     view: &View,
     pred: &PairPrediction,
     cfg: &TrackerConfig,
+    given: Option<SE3<f64>>,
     rng: &mut Rng,
 ) -> Result<Initialisation, TrackError> {
     let (w, h) = (view.width(), view.height());
@@ -72,7 +76,9 @@ pub fn initialise<R: Renderer>(
     let cam_pts: Vec<Vector3<f64>> = points.iter().flatten().copied().collect();
     let centroid = cam_pts.iter().fold(Vector3::zeros(), |a, p| a + p) / cam_pts.len() as f64;
     let diameter = robust_extent(&cam_pts);
-    let pose = SE3::from_translation(centroid);
+    // The object frame: the first camera's axes at the centroid, or the
+    // given pose's.
+    let pose = given.unwrap_or_else(|| SE3::from_translation(centroid));
     let depth: Vec<f32> = points
         .iter()
         .map(|p| p.map_or(0.0, |p| p.z as f32))

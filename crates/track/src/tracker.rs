@@ -35,6 +35,8 @@ pub struct Tracker<R: Renderer> {
     diameter: f64,
     rng: Rng,
     results: Vec<FrameResult>,
+    /// The current frame's given pose (`tracking.method = "given"`).
+    given: Option<SE3<f64>>,
 }
 
 /// Builds a [`Tracker`] with optional parts: a custom pruner chain instead
@@ -87,6 +89,7 @@ impl<R: Renderer> TrackerBuilder<R> {
             scale: 1.0,
             diameter: 0.0,
             results: Vec::new(),
+            given: None,
         };
         if let Some(s) = self.state {
             t.map = GaussianMap::from_parts(s.model, s.adam, s.tags)?;
@@ -222,6 +225,38 @@ impl<R: Renderer> Tracker<R> {
     /// then step 3 on the first frame, steps 4-9 on the others; a frame
     /// without a mask is lost and repeats the previous pose.
     pub fn step(&mut self, frame: &Frame) -> Result<FrameResult, TrackError> {
+        if self.cfg.tracking.method == TrackingMethod::Given {
+            return Err(TrackError::Input(format!(
+                "frame {}: tracking.method = \"given\" needs each frame's pose (Tracker::step_at; gsgtrack run reads annotated_poses/)",
+                frame.index
+            )));
+        }
+        self.step_inner(frame)
+    }
+
+    /// Processes the next frame at a known `cam_from_obj` (under
+    /// `tracking.method = "given"`): the first frame's model is built in
+    /// that pose's object frame, later frames are not tracked, and their
+    /// keyframes are mapped at the given pose without refining it. The
+    /// result's pose is the given one.
+    pub fn step_at(
+        &mut self,
+        frame: &Frame,
+        cam_from_obj: SE3<f64>,
+    ) -> Result<FrameResult, TrackError> {
+        if self.cfg.tracking.method != TrackingMethod::Given {
+            return Err(TrackError::Input(format!(
+                "frame {}: a given pose needs tracking.method = \"given\"",
+                frame.index
+            )));
+        }
+        self.given = Some(cam_from_obj);
+        let r = self.step_inner(frame);
+        self.given = None;
+        r
+    }
+
+    fn step_inner(&mut self, frame: &Frame) -> Result<FrameResult, TrackError> {
         let t0 = Instant::now();
         frame.validate()?;
         if frame.index != self.results.len() {
@@ -244,7 +279,7 @@ impl<R: Renderer> Tracker<R> {
             }
             (None, false) => {
                 self.lost = true;
-                let pose = self.last_pose.unwrap_or_else(SE3::identity);
+                let pose = self.given.or(self.last_pose).unwrap_or_else(SE3::identity);
                 FrameResult::new(frame.index, pose, FrameStatus::Lost, self.map.len())
             }
             (Some(view), true) => self.initialise(frame, view, &mut timings)?,
@@ -277,6 +312,7 @@ impl<R: Renderer> Tracker<R> {
             &view,
             &pred,
             &self.cfg,
+            self.given,
             &mut self.rng,
         )?;
         self.scale = init.scale;
@@ -331,9 +367,14 @@ impl<R: Renderer> Tracker<R> {
                 start = pose;
             }
         }
+        if let Some(g) = self.given {
+            start = g;
+        }
         // Step 5: pose tracking against the frozen model.
         let (model, r) = (self.map.model(), &mut self.renderer);
-        let outcome = if cfg.tracking.enabled && !pnp {
+        let outcome = if self.given.is_some() {
+            tracking::hold(r, model, &view, &start)?
+        } else if cfg.tracking.enabled && !pnp {
             tracking::track_pose(r, model, &view, &start, &cfg.tracking, &cfg.occlusion)?
         } else {
             tracking::hold(r, model, &view, &start)?
@@ -375,6 +416,9 @@ impl<R: Renderer> Tracker<R> {
             self.diameter,
             &mut timings.prior,
         )?;
+        if let Some(g) = self.given {
+            target.cam_from_obj = g;
+        }
         // Without a graph depth, the baselines take it from the pair prior.
         if !target.from_graph
             && (pnp || cfg.mapping.insert_from_prior)
@@ -394,6 +438,17 @@ impl<R: Renderer> Tracker<R> {
         timings.graph = t.elapsed().as_secs_f64() - (timings.prior - prior_before);
         // Step 9: insertion, refinement, mask-based pruning.
         let t = Instant::now();
+        // Given poses are not refined.
+        let fixed;
+        let map_cfg = if self.given.is_some() {
+            let mut c = cfg.clone();
+            c.mapping.refine_pose = false;
+            c.mapping.refine_past_poses = false;
+            fixed = c;
+            &fixed
+        } else {
+            cfg
+        };
         let mapped = mapping::map_keyframe(
             &mut self.renderer,
             &mut self.map,
@@ -402,7 +457,7 @@ impl<R: Renderer> Tracker<R> {
             target.cam_from_obj,
             &target.depth,
             &target.confidence,
-            cfg,
+            map_cfg,
             &mut self.rng,
         )?;
         let (loss, pose) = (mapped.loss, mapped.pose);

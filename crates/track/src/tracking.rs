@@ -351,6 +351,13 @@ pub enum TrackingMethod {
     /// DUSt3R-like baseline of `configs/ablation/baselines.toml`. The
     /// placed pointmap is also the keyframe's depth target.
     PairPnp,
+    /// Every frame's pose is given ([`crate::Tracker::step_at`]: ground
+    /// truth, or another tracker's): no tracking, the keyframes are mapped
+    /// at the given poses and not refined, and the graph's correction is
+    /// not applied; the model is built in the given poses' object frame
+    /// (which must be metric, like the tracker's scale). The mapping's
+    /// upper bound: what the model becomes when the poses are right.
+    Given,
 }
 
 /// Pose tracking (step 5).

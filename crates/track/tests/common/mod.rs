@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 
 use gsgtrack_eval::synth::mesh::Mesh;
 use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
+use gsgtrack_lie::SE3;
 use gsgtrack_structure::Pinhole;
 use gsgtrack_track::Frame;
 use gsgtrack_track::TrackerConfig;
@@ -21,6 +22,17 @@ pub fn mustard(
     occluder: bool,
     cfg: &TrackerConfig,
 ) -> (Vec<Frame>, SimulatedPrior) {
+    let (f, p, _) = mustard_posed(frames, seed, occluder, cfg);
+    (f, p)
+}
+
+/// [`mustard`] with every frame's true `cam_from_obj`.
+pub fn mustard_posed(
+    frames: usize,
+    seed: u64,
+    occluder: bool,
+    cfg: &TrackerConfig,
+) -> (Vec<Frame>, SimulatedPrior, Vec<SE3<f64>>) {
     let mesh = Mesh::read_gltf(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../assets/ycb/006_mustard_bottle_textured.gltf"),
@@ -49,6 +61,7 @@ pub fn mustard(
             )
         })
         .collect();
+    let poses: Vec<SE3<f64>> = rendered.iter().map(|f| f.cam_from_obj).collect();
     let source = Box::new(move |i: usize| Ok(truth[&i].clone()));
     let prior = SimulatedPrior::new(source, cfg.prior.simulated.clone(), 1).unwrap();
     let k = params.intrinsics();
@@ -71,5 +84,5 @@ pub fn mustard(
             depth: Some(f.depth),
         })
         .collect();
-    (frames, prior)
+    (frames, prior, poses)
 }
