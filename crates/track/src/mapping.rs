@@ -483,7 +483,13 @@ pub struct MappingConfig {
     /// 60-frame meat can with ground-truth poses the model scored 15.8 dB
     /// (IoU 0.63) at 3.2e-5, 17.8 at 1e-4 and 19.7 (IoU 0.82) at 3e-4.
     pub lr_means: f32,
-    /// Weight of the confidence-weighted depth loss (ours).
+    /// Weight of the confidence-weighted depth loss in keyframe mapping
+    /// (ours: 0.1; the first frame's is `init.depth_weight`). The depth
+    /// targets are the pair prior's, a centimetre or two off; once several
+    /// views see a surface their photometric agreement places it better.
+    /// On the 60-frame mustard bottle with true poses
+    /// (`tracking.method = "given"`) the model scored 21.7 dB at 0.5,
+    /// 23.1 at 0.1 and 23.4 at 0 (the can 19.2 at 0.5, 18.9 at 0).
     pub depth_weight: f64,
     /// Earlier keyframes rendered alongside the current one at each
     /// iteration, round robin (ours), so the model does not forget them.
@@ -581,7 +587,7 @@ impl Default for MappingConfig {
             iterations: 125,
             densify_every: 25,
             lr_means: 3e-4,
-            depth_weight: 0.5,
+            depth_weight: 0.1,
             window: 2,
             random_keyframes: 2,
             refine_pose: true,

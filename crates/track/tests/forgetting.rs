@@ -33,12 +33,14 @@ fn run(random_keyframes: usize) -> (f64, f64, usize) {
     cfg.mapping.density.max_gaussians = Some(3000);
     cfg.mapping.random_keyframes = random_keyframes;
     // And the mapping settings it was measured with (before 2026-12-17):
-    // under today's defaults (no clone/split, means learning rate 3e-4),
+    // under today's defaults (no clone/split, means learning rate 3e-4,
+    // mapping depth weight 0.1),
     // which are better on the 60-frame sequences, this small sequence's
     // first view goes from 25.0 dB to 20.3 (16.3 without random past
     // keyframes), an open question (README "Where it departs").
     cfg.mapping.density.densify = true;
     cfg.mapping.lr_means = 3.2e-5;
+    cfg.mapping.depth_weight = 0.5;
     cfg.keyframe.max_interval = 1;
     // This test is about mapping: it keeps the tracking domain it was
     // measured with. With the 2026-12-16 default (`covered_at_start`) the
