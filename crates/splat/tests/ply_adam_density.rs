@@ -230,12 +230,13 @@ fn density_cap_densifies_the_largest_gradients_first() {
     let mut g = zero_grads(5, 0);
     adam.step(&mut m, &g).unwrap();
     g.mean2d_norm = vec![1e-3, 2e-3, 3e-3, 4e-3, 5e-3];
-    let render = RenderOutput {
-        radii: vec![3.0; 5],
+    // A render in which every Gaussian is seen, 3 px wide.
+    let seen = |n: usize| RenderOutput {
+        radii: vec![3.0; n],
         ..Default::default()
     };
     let mut stats = DensityStats::default();
-    stats.update(&g, &render);
+    stats.update(&g, &seen(5));
     let params = DensityParams {
         max_gaussians: Some(7),
         ..DensityParams::default()
@@ -255,13 +256,7 @@ fn density_cap_densifies_the_largest_gradients_first() {
     assert_eq!(m.len(), 7);
     assert_eq!(tags, vec![10, 11, 12, 13, 14, 14, 13]);
     // At the cap nothing more is added; without one everything is.
-    stats.update(
-        &zero_grads(7, 0),
-        &RenderOutput {
-            radii: vec![3.0; 7],
-            ..Default::default()
-        },
-    );
+    stats.update(&zero_grads(7, 0), &seen(7));
     let rep = densify_and_prune(
         &mut m,
         &mut adam,
@@ -273,13 +268,7 @@ fn density_cap_densifies_the_largest_gradients_first() {
     assert_eq!(rep.cloned, 0);
     let mut g = zero_grads(7, 0);
     g.mean2d_norm = vec![1e-3; 7];
-    stats.update(
-        &g,
-        &RenderOutput {
-            radii: vec![3.0; 7],
-            ..Default::default()
-        },
-    );
+    stats.update(&g, &seen(7));
     let rep = densify_and_prune(
         &mut m,
         &mut adam,
@@ -292,13 +281,7 @@ fn density_cap_densifies_the_largest_gradients_first() {
     // With `densify` off the same gradients clone nothing; the prunes
     // still run (one Gaussian made transparent goes).
     m.opacity_logits[0] = -10.0;
-    stats.update(
-        &g,
-        &RenderOutput {
-            radii: vec![3.0; 7],
-            ..Default::default()
-        },
-    );
+    stats.update(&g, &seen(7));
     let rep = densify_and_prune(
         &mut m,
         &mut adam,

@@ -20,7 +20,7 @@ use crate::occlusion::{
     OcclusionConfig, PixelClass, alpha_loss, classify, dilate, gaps_if, masked_target,
     object_weights, photometric_weights,
 };
-use crate::tracking::PoseAdam;
+use crate::tracking::{PoseAdam, TrackingMethod};
 use gsgtrack_structure::point_f64;
 use serde::{Deserialize, Serialize};
 
@@ -255,26 +255,14 @@ pub fn map_keyframe<R: Renderer>(
         max_gaussians: Some(grown.min(global)),
         ..m.density
     };
-    let settings = RefineSettings {
-        iterations: m.iterations,
-        densify_every: m.densify_every,
-        density: &density,
-        extent: 0.0,
-        depth_weight: m.depth_weight,
-        pose_lr: (
-            cfg.tracking.lr_translation * 0.2,
-            cfg.tracking.lr_rotation * 0.2,
-        ),
-        photometric_in_mask: m.photometric_in_mask,
-        ignore_occluded: m.ignore_occluded,
-        occlusion: &cfg.occlusion,
-    };
+    // Given poses (`tracking.method = "given"`) are never refined.
+    let given = cfg.tracking.method == TrackingMethod::Given;
     let mut views = vec![MapView {
         view,
         depth,
         confidence,
         pose: cam_from_obj,
-        refine_pose: m.refine_pose,
+        refine_pose: m.refine_pose && !given,
     }];
     let stored = keyframes.as_slice();
     let mut chosen: Vec<usize> = (0..stored.len()).rev().take(m.window).collect();
@@ -292,7 +280,7 @@ pub fn map_keyframe<R: Renderer>(
             depth: &k.depth,
             confidence: &k.confidence,
             pose: k.cam_from_obj,
-            refine_pose: m.refine_past_poses && Some(k.view.frame) != gauge,
+            refine_pose: m.refine_past_poses && !given && Some(k.view.frame) != gauge,
         });
     }
     let translations: Vec<[f64; 3]> = views
@@ -300,8 +288,18 @@ pub fn map_keyframe<R: Renderer>(
         .map(|v| (*v.pose.translation()).into())
         .collect();
     let settings = RefineSettings {
+        iterations: m.iterations,
+        densify_every: m.densify_every,
+        density: &density,
         extent: camera_extent(&translations),
-        ..settings
+        depth_weight: m.depth_weight,
+        pose_lr: (
+            cfg.tracking.lr_translation * 0.2,
+            cfg.tracking.lr_rotation * 0.2,
+        ),
+        photometric_in_mask: m.photometric_in_mask,
+        ignore_occluded: m.ignore_occluded,
+        occlusion: &cfg.occlusion,
     };
     let (loss, poses) = refine(renderer, map, &views, &settings, rng)?;
     let prune_tag = (!m.prune_whole_model).then_some(tag);

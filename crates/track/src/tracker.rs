@@ -339,8 +339,13 @@ impl<R: Renderer> Tracker<R> {
         // Step 4: the starting pose, or relocalisation after a lost frame.
         let mut status = FrameStatus::Tracked;
         let kfs = self.keyframes.as_slice();
-        let mut start = tracking::predict_start(kfs, self.last_pose, self.lost, &cfg.tracking);
+        // A given pose (`tracking.method = "given"`) is the start and the
+        // answer: no prediction, no relocalisation.
+        let mut start = self.given.unwrap_or_else(|| {
+            tracking::predict_start(kfs, self.last_pose, self.lost, &cfg.tracking)
+        });
         if self.lost
+            && self.given.is_none()
             && let Some(pose) = reloc::relocalise(
                 &mut *self.prior,
                 &self.keyframes,
@@ -367,14 +372,9 @@ impl<R: Renderer> Tracker<R> {
                 start = pose;
             }
         }
-        if let Some(g) = self.given {
-            start = g;
-        }
         // Step 5: pose tracking against the frozen model.
         let (model, r) = (self.map.model(), &mut self.renderer);
-        let outcome = if self.given.is_some() {
-            tracking::hold(r, model, &view, &start)?
-        } else if cfg.tracking.enabled && !pnp {
+        let outcome = if cfg.tracking.enabled && !pnp && self.given.is_none() {
             tracking::track_pose(r, model, &view, &start, &cfg.tracking, &cfg.occlusion)?
         } else {
             tracking::hold(r, model, &view, &start)?
@@ -438,17 +438,6 @@ impl<R: Renderer> Tracker<R> {
         timings.graph = t.elapsed().as_secs_f64() - (timings.prior - prior_before);
         // Step 9: insertion, refinement, mask-based pruning.
         let t = Instant::now();
-        // Given poses are not refined.
-        let fixed;
-        let map_cfg = if self.given.is_some() {
-            let mut c = cfg.clone();
-            c.mapping.refine_pose = false;
-            c.mapping.refine_past_poses = false;
-            fixed = c;
-            &fixed
-        } else {
-            cfg
-        };
         let mapped = mapping::map_keyframe(
             &mut self.renderer,
             &mut self.map,
@@ -457,7 +446,7 @@ impl<R: Renderer> Tracker<R> {
             target.cam_from_obj,
             &target.depth,
             &target.confidence,
-            map_cfg,
+            cfg,
             &mut self.rng,
         )?;
         let (loss, pose) = (mapped.loss, mapped.pose);
