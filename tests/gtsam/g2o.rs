@@ -10,6 +10,7 @@ use std::process::Command;
 
 use gsgtrack_graph::factor::{BetweenFactor, Noise};
 use gsgtrack_graph::g2o::{G2oGraph, G2oPose};
+use gsgtrack_graph::g2o_solve::{G2oInit, G2oOptimizer, G2oSolveOptions, solve_g2o_file};
 use gsgtrack_graph::optimizer::{GaussNewton, LevenbergMarquardt, Optimizer};
 use gsgtrack_graph::robust::Huber;
 use gsgtrack_graph::{FactorGraph, Key, NoiseModel, Values};
@@ -59,9 +60,22 @@ fn errors_match_gtsam() {
             "{file}: initial error {e0} vs GTSAM {want0}"
         );
 
-        let (_, lm) = LevenbergMarquardt::new()
-            .optimize(&graph, values.clone())
-            .unwrap();
+        // The optimisers through `solve_g2o_file`, the path of
+        // `gsgtrack solve-g2o` (file poses, GTSAM's prior, default
+        // parameters).
+        let solve = |optimizer| {
+            solve_g2o_file(
+                &fixture(file),
+                &G2oSolveOptions {
+                    optimizer,
+                    ..Default::default()
+                },
+            )
+            .unwrap()
+        };
+        let lm = solve(G2oOptimizer::Lm);
+        assert_eq!(lm.file_error, e0, "{file}");
+        assert_eq!((lm.poses, lm.factors), (g2o.vertices.len(), graph.len()));
         let want = case["lm_final"].as_f64().unwrap();
         // The LM figures are printed to 9 significant digits.
         assert!(
@@ -75,7 +89,7 @@ fn errors_match_gtsam() {
             "{file}: LM iterations"
         );
 
-        let (_, gn) = GaussNewton::new().optimize(&graph, values).unwrap();
+        let gn = solve(G2oOptimizer::Gn);
         let want = case["gn_final"].as_f64().unwrap();
         assert!(
             rel(gn.final_error, want) < 1e-6,
@@ -92,6 +106,47 @@ fn errors_match_gtsam() {
             lm.final_error, lm.iterations, gn.final_error, gn.iterations
         );
     }
+}
+
+#[test]
+fn chordal_start_and_written_result() {
+    // From the chordal start LM reaches GTSAM's optimum of the file start,
+    // and the written graph, read back, sits at the reported final error.
+    let reference: Value =
+        serde_json::from_str(include_str!("../fixtures/gtsam/g2o_reference.json")).unwrap();
+    let case = &reference["cases"][0];
+    let file = case["file"].as_str().unwrap();
+    let out = std::env::temp_dir().join(format!("gsgtrack-g2o-{}.g2o", std::process::id()));
+    let s = solve_g2o_file(
+        &fixture(file),
+        &G2oSolveOptions {
+            init: G2oInit::Chordal,
+            out: Some(out.clone()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let want = case["lm_final"].as_f64().unwrap();
+    assert!(
+        rel(s.final_error, want) < 1e-6,
+        "{file}: chordal LM {} vs GTSAM {want}",
+        s.final_error
+    );
+    assert!(
+        s.initial_error < s.file_error,
+        "the chordal start is better"
+    );
+    let back = G2oGraph::read(&out).unwrap();
+    let (mut graph, values) = back.to_factor_graph().unwrap();
+    back.add_gtsam_prior(&mut graph, &values).unwrap();
+    let e = graph.error(&values).unwrap();
+    let _ = std::fs::remove_file(&out);
+    // The written poses are rounded to the file's digits.
+    assert!(rel(e, s.final_error) < 1e-4, "{e} vs {}", s.final_error);
+    let missing = solve_g2o_file(Path::new("/nonexistent/x.g2o"), &G2oSolveOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(missing.contains("/nonexistent/x.g2o"), "{missing}");
 }
 
 fn python() -> Option<std::ffi::OsString> {

@@ -5,57 +5,22 @@
 //! 0.2 mm), outlier flags wrong no more often than OpenCV's plus 0.5% of
 //! the matches.
 
-use gsgtrack_geom::pnp::{PnpParams, pnp_ransac};
-use gsgtrack_lie::SE3;
+use gsgtrack_geom::pnp::{PnpCase, PnpParams, pnp_ransac};
 use gsgtrack_lie::testing::extra_oracle_files;
-use gsgtrack_structure::Pinhole;
-use nalgebra::{Matrix4, Vector2, Vector3};
 use serde_json::Value;
-
-fn se3(v: &Value) -> SE3<f64> {
-    let f: Vec<f64> = v
-        .as_array()
-        .unwrap()
-        .iter()
-        .flat_map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()))
-        .collect();
-    SE3::from_matrix4(&Matrix4::from_row_slice(&f)).unwrap()
-}
 
 fn check_oracle(text: &str, origin: &str) {
     let d: Value = serde_json::from_str(text).unwrap();
-    let k = &d["K"];
-    let cam = Pinhole::new(
-        k[0][0].as_f64().unwrap(),
-        k[1][1].as_f64().unwrap(),
-        k[0][2].as_f64().unwrap(),
-        k[1][2].as_f64().unwrap(),
-    );
-    let pts: Vec<Vector3<f64>> = d["points_obj"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| {
-            Vector3::new(
-                p[0].as_f64().unwrap(),
-                p[1].as_f64().unwrap(),
-                p[2].as_f64().unwrap(),
-            )
-        })
-        .collect();
-    let pix: Vec<Vector2<f64>> = d["pixels"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| Vector2::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()))
-        .collect();
+    // The case's own fields through the library's reader.
+    let case: PnpCase = serde_json::from_str(text).unwrap();
+    let (cam, pts, pix) = (case.camera(), case.points(), case.pixel_vectors());
     let outlier: Vec<bool> = d["is_outlier"]
         .as_array()
         .unwrap()
         .iter()
         .map(|b| b.as_bool().unwrap())
         .collect();
-    let truth = se3(&d["cam_from_obj_true"]);
+    let truth = case.truth().expect("the case has a rigid true pose");
     let cv = &d["opencv"];
     let (cv_rot, cv_trans) = (
         cv["rotation_error_deg"].as_f64().unwrap(),

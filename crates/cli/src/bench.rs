@@ -1,15 +1,11 @@
 //! `gsgtrack bench render`: forward and backward timings of the CPU and
 //! wgpu rasterizers on synthetic object-like scenes.
 
-use std::time::Instant;
-
 use anyhow::{Context, Result};
-use gsgtrack_lie::{LieGroup, SE3};
-use gsgtrack_splat::rng::Rng;
-use gsgtrack_splat::{
-    Camera, CpuRenderer, GaussianModel, Intrinsics, OutputGrads, RenderSettings, Renderer,
+use gsgtrack_splat::bench::{
+    RenderBenchRow, RenderTiming, object_camera, object_scene, render_bench_table, time_renderer,
 };
-use nalgebra::Vector6;
+use gsgtrack_splat::{Camera, CpuRenderer, GaussianModel, Renderer};
 
 /// Benchmarks.
 #[derive(clap::Subcommand, Debug)]
@@ -49,6 +45,11 @@ pub struct RenderArgs {
     /// row's, measured in the same run.
     #[arg(long, value_delimiter = ',', default_value = "cpu,wgpu")]
     backends: Vec<String>,
+    /// Print the rows as one JSON list (backend, schedule, gaussians,
+    /// width, height, forward_ms, backward_ms, total_ms, visible,
+    /// cpu_over_this) instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(cmd: BenchCommand) -> Result<()> {
@@ -58,44 +59,6 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Pnp(a) => crate::bench_geometry::pnp(a),
         BenchCommand::Track(a) => crate::bench_track::track(a),
     }
-}
-
-/// A shell of `n` Gaussians around the origin, sized so that neighbours
-/// overlap like a trained object model.
-pub fn object_scene(n: usize, seed: u64) -> GaussianModel {
-    let mut rng = Rng::new(seed);
-    let mut m = GaussianModel::new(0).expect("degree 0");
-    let spacing = (4.0 * std::f64::consts::PI * 0.1 * 0.1 / n as f64).sqrt() as f32;
-    for _ in 0..n {
-        let (x, y, z) = (rng.normal(), rng.normal(), rng.normal());
-        let r = (x * x + y * y + z * z).sqrt().max(1e-9);
-        let rad = 0.1 * (1.0 + 0.05 * rng.normal());
-        let p = [
-            (x / r * rad) as f32,
-            (y / r * rad) as f32,
-            (z / r * rad) as f32,
-        ];
-        let s = spacing * (0.6 + 0.8 * rng.uniform() as f32);
-        let q = [
-            rng.normal() as f32,
-            rng.normal() as f32,
-            rng.normal() as f32,
-            rng.normal() as f32,
-        ];
-        let c = [
-            rng.uniform() as f32,
-            rng.uniform() as f32,
-            rng.uniform() as f32,
-        ];
-        m.push(
-            p,
-            q,
-            [s, s * 0.7, s * 0.3],
-            0.3 + 0.6 * rng.uniform() as f32,
-            c,
-        );
-    }
-    m
 }
 
 pub fn parse_size(s: &str) -> Result<(usize, usize)> {
@@ -108,138 +71,66 @@ pub fn parse_size(s: &str) -> Result<(usize, usize)> {
     ))
 }
 
-pub fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
-/// One backend's forward and backward times (median ms) on one case.
-struct Timing {
-    forward: f64,
-    backward: f64,
-    visible: usize,
-}
-
-fn time_backend(
-    r: &mut dyn Renderer,
-    model: &GaussianModel,
-    cam: &Camera,
-    repeat: usize,
-) -> Result<Timing> {
-    let settings = RenderSettings::default();
-    let (w, h) = (cam.width, cam.height);
-    let v: Vec<f32> = (0..w * h * 3)
-        .map(|i| ((i % 7) as f32 - 3.0) * 0.01)
-        .collect();
-    let va: Vec<f32> = (0..w * h).map(|i| ((i % 5) as f32 - 2.0) * 0.01).collect();
-    let grads = OutputGrads {
-        rgb: Some(&v),
-        alpha: Some(&va),
-        depth: Some(&va),
-    };
-    let mut tf = Vec::new();
-    let mut tb = Vec::new();
-    let mut out = r.render(model, cam, &settings)?;
-    r.backward(&out.tape, model, &grads)?;
-    for _ in 0..repeat.max(1) {
-        let t0 = Instant::now();
-        out = r.render(model, cam, &settings)?;
-        tf.push(t0.elapsed().as_secs_f64() * 1e3);
-        let t0 = Instant::now();
-        r.backward(&out.tape, model, &grads)?;
-        tb.push(t0.elapsed().as_secs_f64() * 1e3);
-    }
-    Ok(Timing {
-        forward: median(tf),
-        backward: median(tb),
-        visible: out.visible,
-    })
-}
-
-fn bench_camera(w: usize, h: usize) -> Result<Camera> {
-    let f = 0.95 * w as f32 / (2.0 * 0.12 / 0.5);
-    let pose = SE3::from_parts(
-        SE3::<f32>::exp(&Vector6::new(0.0, 0.0, 0.0, 0.3, 0.2, 0.0))
-            .rotation()
-            .to_owned(),
-        nalgebra::Vector3::new(0.0, 0.0, 0.5),
-    );
-    Ok(Camera::new(
-        Intrinsics {
-            fx: f,
-            fy: f,
-            cx: w as f32 / 2.0,
-            cy: h as f32 / 2.0,
-        },
-        w,
-        h,
-        pose,
-    )?)
-}
-
 fn render(a: RenderArgs) -> Result<()> {
     // The CPU backend uses the global pool (--threads).
     if let Some(b) = a.backends.iter().find(|b| *b != "cpu" && *b != "wgpu") {
         anyhow::bail!("--backends: unknown backend '{b}' (expected cpu, wgpu)");
     }
+    let sizes = a
+        .sizes
+        .iter()
+        .map(|s| parse_size(s))
+        .collect::<Result<Vec<_>>>()?;
     let mut cpu = CpuRenderer::new();
-    let mut gpu = if a.backends.iter().any(|b| b == "wgpu") {
-        GpuRows::open()
-    } else {
-        None
-    };
-    println!(
-        "Median of {} runs after a warm-up (forward = projection + binning + compositing; \
-         backward = raster + projection gradients), every backend on the same scene in this run.",
-        a.repeat
-    );
-    let with_cpu = a.backends.iter().any(|b| b == "cpu");
-    if with_cpu {
-        println!("- cpu: {}", cpu.name());
-    }
-    if let Some(g) = &gpu {
+    let wants = |name: &str| a.backends.iter().any(|b| b == name);
+    let (with_cpu, mut gpu) = (wants("cpu"), wants("wgpu").then(GpuRows::open).flatten());
+    if !a.json {
         println!(
-            "- wgpu: {}; `wgpu rows` / `wgpu tiles` are its two schedules, the adapter's default first",
-            g.name()
+            "Median of {} runs after a warm-up (forward = projection + binning + compositing; \
+             backward = raster + projection gradients), every backend on the same scene in this run.",
+            a.repeat
         );
+        if with_cpu {
+            println!("- cpu: {}", cpu.name());
+        }
+        if let Some(g) = &gpu {
+            println!(
+                "- wgpu: {}; `wgpu rows` / `wgpu tiles` are its two schedules, the adapter's default first",
+                g.name()
+            );
+        }
+        println!();
     }
-    println!();
-    println!(
-        "| backend | Gaussians | resolution | forward ms | backward ms | total ms | visible | CPU / this |"
-    );
-    println!("|---|---|---|---|---|---|---|---|");
+    let mut rows = Vec::new();
     for &n in &a.counts {
         let model = object_scene(n, 42);
-        for size in &a.sizes {
-            let (w, h) = parse_size(size)?;
-            let cam = bench_camera(w, h)?;
-            let base = if with_cpu {
-                let t = time_backend(&mut cpu, &model, &cam, a.repeat)?;
-                let total = t.forward + t.backward;
-                println!(
-                    "| cpu | {n} | {w}x{h} | {:.1} | {:.1} | {total:.1} | {} | 1.00 |",
-                    t.forward, t.backward, t.visible
-                );
+        for &(w, h) in &sizes {
+            let cam = object_camera(w, h)?;
+            let mut timed: Vec<(&str, Option<&str>, RenderTiming)> = Vec::new();
+            if with_cpu {
+                let t = time_renderer(&mut cpu, &model, &cam, a.repeat)?;
                 let evals = cpu.last_pixel_evaluations() as f64;
                 eprintln!(
                     "bench: cpu {n} {w}x{h}: {:.2e} pixel-Gaussian evaluations/s",
-                    evals / (total * 1e-3)
+                    evals / (t.total_ms() * 1e-3)
                 );
-                Some(total)
-            } else {
-                None
-            };
+                timed.push(("cpu", None, t));
+            }
             if let Some(g) = gpu.as_mut() {
-                for (label, t) in g.time(&model, &cam, a.repeat)? {
-                    let total = t.forward + t.backward;
-                    let ratio = base.map_or("-".to_string(), |b| format!("{:.2}", b / total));
-                    println!(
-                        "| {label} | {n} | {w}x{h} | {:.1} | {:.1} | {total:.1} | {} | {ratio} |",
-                        t.forward, t.backward, t.visible
-                    );
+                for (schedule, t) in g.time(&model, &cam, a.repeat)? {
+                    timed.push(("wgpu", Some(schedule), t));
                 }
             }
+            let base = with_cpu.then(|| timed[0].2.total_ms());
+            for (backend, schedule, t) in timed {
+                rows.push(RenderBenchRow::of(backend, schedule, n, (w, h), &t, base));
+            }
         }
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        print!("{}", render_bench_table(&rows));
     }
     Ok(())
 }
@@ -265,32 +156,25 @@ impl GpuRows {
         self.0.name()
     }
 
-    /// Both schedules' timings, the adapter's default first; the default
-    /// is restored afterwards.
+    /// Both schedules' timings, the adapter's default first.
     fn time(
         &mut self,
         model: &GaussianModel,
         cam: &Camera,
         repeat: usize,
-    ) -> Result<Vec<(&'static str, Timing)>> {
+    ) -> Result<Vec<(&'static str, RenderTiming)>> {
         use gsgtrack_splat::Schedule;
-        let default = self.0.schedule();
-        let order = match default {
-            Schedule::Rows => [Schedule::Rows, Schedule::Tiles],
-            Schedule::Tiles => [Schedule::Tiles, Schedule::Rows],
-        };
-        let mut out = Vec::new();
-        for s in order {
-            self.0.set_schedule(s);
-            let label = match s {
-                Schedule::Rows => "wgpu rows",
-                Schedule::Tiles => "wgpu tiles",
-            };
-            let t = time_backend(&mut self.0, model, cam, repeat);
-            self.0.set_schedule(default);
-            out.push((label, t?));
-        }
-        Ok(out)
+        let rows = gsgtrack_splat::bench::time_wgpu_schedules(&mut self.0, model, cam, repeat)?;
+        Ok(rows
+            .into_iter()
+            .map(|(s, t)| {
+                let name = match s {
+                    Schedule::Rows => "rows",
+                    Schedule::Tiles => "tiles",
+                };
+                (name, t)
+            })
+            .collect())
     }
 }
 
@@ -314,7 +198,7 @@ impl GpuRows {
         _: &GaussianModel,
         _: &Camera,
         _: usize,
-    ) -> Result<Vec<(&'static str, Timing)>> {
+    ) -> Result<Vec<(&'static str, RenderTiming)>> {
         match *self {}
     }
 }

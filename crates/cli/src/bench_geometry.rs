@@ -8,15 +8,12 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use gsgtrack_geom::pnp::{PnpParams, pnp_ransac};
-use gsgtrack_lie::{SE3, SO3};
-use gsgtrack_structure::testing::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
-use gsgtrack_structure::{
-    GeometricParams, GeometricSolver, Pinhole, StructureGraph, align_edge, optimize_current,
-};
-use nalgebra::{Matrix4, Vector2, Vector3};
+use gsgtrack_geom::pnp::{PnpCase, PnpParams, pnp_ransac};
+use gsgtrack_lie::SE3;
+use gsgtrack_splat::bench::median;
+use gsgtrack_structure::testing::time_geometric_solvers;
 
-use crate::bench::{median, parse_size};
+use crate::bench::parse_size;
 
 /// Options of `bench structure`.
 #[derive(clap::Args, Debug)]
@@ -52,55 +49,6 @@ pub struct PnpArgs {
     python: Option<String>,
 }
 
-fn view(deg: f64) -> SE3<f64> {
-    let a = deg.to_radians();
-    look_at(
-        Vector3::new(0.45 * a.sin(), -0.12, -0.45 * a.cos()),
-        Vector3::new(0.0, -1.0, 0.0),
-    )
-}
-
-/// The current node (3 degrees, 1 cm off) and `edges` references around it.
-fn scene(edges: usize, w: usize, h: usize) -> Result<StructureGraph> {
-    let e = Ellipsoid {
-        axes: Vector3::new(0.06, 0.04, 0.03),
-    };
-    let f = 280.0 * w as f64 / 128.0;
-    let k = Pinhole::new(f, f, w as f64 / 2.0, h as f64 / 2.0);
-    let cur = make_node(100, view(0.0), k, w, h, &e);
-    let mut g = StructureGraph::new();
-    let start = SE3::from_translation(Vector3::new(0.006, -0.004, 0.007))
-        * cur.cam_from_obj
-        * SE3::from_parts(SO3::exp(&Vector3::new(0.03, -0.03, 0.02)), Vector3::zeros());
-    let rendered = make_node(100, start, k, w, h, &e);
-    let mut c = cur.clone();
-    c.cam_from_obj = start;
-    c.depth = rendered
-        .depth
-        .iter()
-        .zip(&cur.mask)
-        .map(|(&d, &m)| if m { d } else { 0.0 })
-        .collect();
-    g.add_node(c)?;
-    for i in 0..edges {
-        let deg = [-20.0, 20.0, -40.0, 40.0, 60.0, -60.0][i % 6];
-        let r = make_node(i, view(deg), k, w, h, &e);
-        g.add_node(r.clone())?;
-        let noise = PredictionNoise {
-            sigma: 0.0003,
-            outlier_fraction: 0.05,
-            seed: i as u64,
-            ..Default::default()
-        };
-        g.add_edge(i, 100, make_edge(&r, &cur, &cur.cam_from_obj, &noise))?;
-        let s = align_edge(&g, i, 100, 2.0, Some(100))?;
-        if let Some(edge) = g.edge_mut(i, 100) {
-            edge.world_from_edge = s;
-        }
-    }
-    Ok(g)
-}
-
 pub fn structure(a: StructureArgs) -> Result<()> {
     println!(
         "Geometric optimisation, {} Gauss-Newton iterations, median of {} runs, {} threads.",
@@ -119,103 +67,43 @@ pub fn structure(a: StructureArgs) -> Result<()> {
             if n == 0 {
                 bail!("--edges must be at least 1");
             }
-            let base = scene(n, dw * 2, dh * 2)?;
-            let mut times = [Vec::new(), Vec::new()];
-            let mut report = None;
-            for (k, solver) in [GeometricSolver::Schur, GeometricSolver::Sparse]
-                .into_iter()
-                .enumerate()
-            {
-                let params = GeometricParams {
-                    depth_stride: 2,
-                    max_iterations: a.iterations,
-                    relative_error_tol: 0.0,
-                    linear_solver: solver,
-                    ..Default::default()
-                };
-                for _ in 0..a.repeat.max(1) {
-                    let mut g = base.clone();
-                    let t0 = Instant::now();
-                    let r = optimize_current(&mut g, 100, &params)?;
-                    times[k].push(t0.elapsed().as_secs_f64() * 1e3);
-                    report = Some(r);
-                }
-            }
-            let r = report.context("no run")?;
-            let (s, p) = (median(times[0].clone()), median(times[1].clone()));
+            let t = time_geometric_solvers(n, dw * 2, dh * 2, a.iterations, a.repeat)?;
             println!(
-                "| {n} | {dw}x{dh} | {} | {} | {s:.1} | {p:.1} | {:.2} |",
-                r.residuals,
-                r.depth_variables,
-                s / p
+                "| {n} | {dw}x{dh} | {} | {} | {:.1} | {:.1} | {:.2} |",
+                t.residuals,
+                t.depth_variables,
+                t.schur_ms,
+                t.sparse_ms,
+                t.schur_ms / t.sparse_ms
             );
         }
     }
     Ok(())
 }
 
-/// A PnP case: matches, intrinsics, and the true pose if known.
-struct PnpCase {
-    points: Vec<Vector3<f64>>,
-    pixels: Vec<Vector2<f64>>,
-    camera: Pinhole,
-    truth: Option<SE3<f64>>,
-}
-
-fn case_arrays(v: &serde_json::Value) -> Result<PnpCase> {
-    let num = |x: &serde_json::Value| x.as_f64().context("expected a number");
-    let pts = v["points_obj"]
-        .as_array()
-        .context("no points_obj")?
-        .iter()
-        .map(|p| Ok(Vector3::new(num(&p[0])?, num(&p[1])?, num(&p[2])?)))
-        .collect::<Result<Vec<_>>>()?;
-    let pix = v["pixels"]
-        .as_array()
-        .context("no pixels")?
-        .iter()
-        .map(|p| Ok(Vector2::new(num(&p[0])?, num(&p[1])?)))
-        .collect::<Result<Vec<_>>>()?;
-    let k = &v["K"];
-    let cam = Pinhole::new(
-        num(&k[0][0])?,
-        num(&k[1][1])?,
-        num(&k[0][2])?,
-        num(&k[1][2])?,
-    );
-    let truth = v["cam_from_obj_true"].as_array().and_then(|rows| {
-        let f: Vec<f64> = rows
-            .iter()
-            .flat_map(|r| {
-                r.as_array()
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|x| x.as_f64())
-            })
-            .collect();
-        (f.len() == 16)
-            .then(|| SE3::from_matrix4(&Matrix4::from_row_slice(&f)).ok())
-            .flatten()
-    });
-    Ok(PnpCase {
-        points: pts,
-        pixels: pix,
-        camera: cam,
-        truth,
-    })
-}
-
 pub fn pnp(a: PnpArgs) -> Result<()> {
     let text = std::fs::read_to_string(&a.case)
         .with_context(|| format!("cannot read {}", a.case.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", a.case.display()))?;
-    let PnpCase {
-        points: pts,
-        pixels: pix,
-        camera: cam,
-        truth,
-    } = case_arrays(&v)?;
+    let case: PnpCase = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{} is not a PnP case (points_obj, pixels, K)",
+            a.case.display()
+        )
+    })?;
+    if case.points_obj.len() != case.pixels.len() {
+        bail!(
+            "{}: {} points but {} pixels",
+            a.case.display(),
+            case.points_obj.len(),
+            case.pixels.len()
+        );
+    }
+    let (pts, pix, cam, truth) = (
+        case.points(),
+        case.pixel_vectors(),
+        case.camera(),
+        case.truth(),
+    );
     let params = PnpParams::default();
     let mut times = Vec::new();
     let mut last = None;

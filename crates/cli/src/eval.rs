@@ -5,11 +5,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use gsgtrack_eval::io::Sequence;
 use gsgtrack_eval::report::{
-    EvalOptions, GroundTruthModel, Prediction, evaluate, model_from_mesh, summary_json,
-    write_report,
+    EvalOptions, GroundTruthModel, Prediction, evaluate, summary_json, write_report,
 };
-use gsgtrack_eval::synth::mesh::Mesh;
-use gsgtrack_eval::synth::read_model_points;
 
 /// Arguments of the subcommand (its help text is on `Command` in main.rs).
 #[derive(clap::Args, Debug)]
@@ -53,22 +50,7 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--auc-max must be positive, --rpe-delta at least 1, --chamfer-voxel not negative");
     }
     let gt = Sequence::open(&a.gt)?;
-    let model = match &a.model {
-        Some(m) => model_from_mesh(&Mesh::read_gltf(m)?, 50_000),
-        None => {
-            let p = a.gt.join("model_points.txt");
-            if !p.exists() {
-                bail!(
-                    "{} has no model_points.txt: give the object mesh with --model",
-                    a.gt.display()
-                );
-            }
-            GroundTruthModel {
-                points: read_model_points(&p)?,
-                surface: Vec::new(),
-            }
-        }
-    };
+    let model = GroundTruthModel::for_sequence(&a.gt, a.model.as_deref(), 50_000)?;
     let pred = Prediction::open(&a.pred, &gt.frames)?;
     let opts = EvalOptions {
         align_first_frame: !a.no_align,
@@ -85,37 +67,10 @@ pub fn run(a: Args) -> Result<()> {
             .unwrap_or_else(|| a.gt.display().to_string());
     write_report(&a.out, &title, &e)
         .with_context(|| format!("cannot write the report to {}", a.out.display()))?;
-    let s = &e.summary;
     if a.json {
         println!("{}", summary_json(&e));
     } else {
-        let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
-        println!("frames tracked   {} / {}", s.tracked_frames, s.frames);
-        println!(
-            "ADD-S AUC        {:.2} %   (VOCap, [0, {} m]; trapezoid {:.2})",
-            s.adds_auc, s.auc_max_m, s.adds_auc_trapezoid
-        );
-        println!(
-            "ADD AUC          {:.2} %   (trapezoid {:.2})",
-            s.add_auc, s.add_auc_trapezoid
-        );
-        println!(
-            "mean ADD-S / ADD {:.2} / {:.2} cm, rotation {:.2} deg",
-            s.mean_adds_cm, s.mean_add_cm, s.mean_rotation_error_deg
-        );
-        println!(
-            "APE              {:.3} cm (SE3-aligned {:.3}, Sim3-aligned {})",
-            s.ape_cm,
-            s.ape_se3_cm,
-            opt(s.ape_sim3_cm)
-        );
-        println!("RPE              {} cm", opt(s.rpe_cm));
-        println!("PSNR / SSIM      {} dB / {}", opt(s.psnr), opt(s.ssim));
-        println!("Chamfer          {} cm", opt(s.chamfer_cm));
-        println!(
-            "floaters         {} % of the opaque Gaussians outside the visual hull",
-            opt(s.floater_pct)
-        );
+        println!("{}", e.summary.text());
     }
     eprintln!("report: {}", a.out.join("index.html").display());
     Ok(())

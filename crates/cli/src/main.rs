@@ -41,11 +41,11 @@ enum Command {
     /// Outputs in OUT: poses/NAME.txt (4x4 cam_from_obj; the object frame
     /// has the first camera's axes and its origin at the first frame's
     /// object centroid), trajectory_obj_from_cam.tum (times from the frame
-    /// names), results_bop.csv,
-    /// model.ply (3DGS), points.ply (fused keyframe depths, confidence > 2,
-    /// 5 mm voxels), renders/ at the estimated poses, run.json (per-frame timings, iterations, losses,
-    /// keyframes, relocalisations, pruner verdicts), and checkpoint.bin
-    /// while unfinished (continue with --resume).
+    /// names), results_bop.csv, model.ply (3DGS), points.ply (fused keyframe
+    /// depths, confidence > 2, 5 mm voxels), renders/ at the estimated
+    /// poses, run.json (per-frame timings, iterations, losses, keyframes,
+    /// relocalisations, pruner verdicts), and checkpoint.bin while
+    /// unfinished (continue with --resume).
     Run(run::Args),
     /// Synthesise an ho3d sequence of the shipped mustard bottle, track it
     /// with the simulated prior, evaluate it and write the HTML report.
@@ -64,15 +64,15 @@ enum Command {
     ///
     /// The prediction folder holds poses/NNNNNN.txt (or BundleSDF's
     /// ob_in_cam/, or is such a pose folder itself), 4x4 cam_from_obj per
-    /// frame, named like the ground
-    /// truth's frames (a missing frame counts as a failure); optionally
-    /// model.ply (3DGS), rendered at the estimated poses (PSNR, SSIM,
-    /// silhouette IoU) and at the ground-truth poses (psnr_gt, ssim_gt), on
-    /// masked object crops; without it, renders/NNNNNN.png; points.ply or
-    /// model.ply for the Chamfer distance. Poses are aligned by the first
-    /// frame, as BundleSDF evaluates. ADD/ADD-S AUCs are reported on
-    /// [0, --auc-max] and on [0, 0.1 m]. The report folder gets metrics.json, index.html
-    /// and recall.png, errors.png, trajectory.png.
+    /// frame, named like the ground truth's frames (a missing frame counts
+    /// as a failure); optionally model.ply (3DGS), rendered at the
+    /// estimated poses (PSNR, SSIM, silhouette IoU) and at the ground-truth
+    /// poses (psnr_gt, ssim_gt), on masked object crops; without it,
+    /// renders/NNNNNN.png; points.ply or model.ply for the Chamfer
+    /// distance. Poses are aligned by the first frame, as BundleSDF
+    /// evaluates. ADD/ADD-S AUCs are reported on [0, --auc-max] and on
+    /// [0, 0.1 m]. The report folder gets metrics.json, index.html and
+    /// recall.png, errors.png, trajectory.png.
     Eval(eval::Args),
     /// Run a TOML suite of (configuration, sequence) pairs and tabulate
     /// them like the paper's tables (ablations, baselines).

@@ -1,16 +1,10 @@
 //! `gsgtrack solve-g2o`.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::Result;
 use clap::ValueEnum;
-use gsgtrack_graph::g2o::G2oGraph;
-use gsgtrack_graph::init::chordal_initialization;
-use gsgtrack_graph::linear::SparseCholesky;
-use gsgtrack_graph::optimizer::{
-    GaussNewton, LevenbergMarquardt, LevenbergMarquardtParams, NonlinearParams, Optimizer, Report,
-};
+use gsgtrack_graph::g2o_solve::{G2oInit, G2oOptimizer, G2oSolveOptions, solve_g2o_file};
 
 /// Optimiser choice.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -65,108 +59,46 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    // Linearisation and factorisation use the global pool (--threads).
-    solve(&args, rayon::current_num_threads())
-}
-
-fn solve(args: &Args, threads: usize) -> Result<()> {
-    let t_parse = Instant::now();
-    let g2o = G2oGraph::read(&args.file)?;
-    let (mut graph, file_values) = g2o.to_factor_graph()?;
-    let parse_seconds = t_parse.elapsed().as_secs_f64();
-    let anchor = if args.no_prior {
-        None
-    } else {
-        Some(g2o.add_gtsam_prior(&mut graph, &file_values)?)
-    };
-    let file_error = graph.error(&file_values)?;
-    let t_solve = Instant::now();
-    let initial = match args.init {
-        InitKind::File => file_values,
-        InitKind::Chordal => {
-            let anchor = anchor
-                .map(|k| k.0)
-                .or_else(|| g2o.fixed.first().copied())
-                .or_else(|| g2o.vertices.iter().map(|v| v.0).min());
-            let Some(anchor) = anchor else {
-                bail!("graph has no vertices")
-            };
-            chordal_initialization(&g2o, anchor).context("chordal initialisation failed")?
-        }
-    };
-    let init_seconds = t_solve.elapsed().as_secs_f64();
-    let base = NonlinearParams {
+    let opts = G2oSolveOptions {
+        optimizer: match args.optimizer {
+            OptimizerKind::Lm => G2oOptimizer::Lm,
+            OptimizerKind::Gn => G2oOptimizer::Gn,
+        },
+        init: match args.init {
+            InitKind::File => G2oInit::File,
+            InitKind::Chordal => G2oInit::Chordal,
+        },
         max_iterations: args.max_iterations,
-        ..Default::default()
+        gtsam_prior: !args.no_prior,
+        // Linearisation and factorisation use the global pool (--threads).
+        threads: rayon::current_num_threads(),
+        out: args.out.clone(),
     };
-    let solver = SparseCholesky::with_threads(threads);
-    let (values, report): (_, Report) = match args.optimizer {
-        OptimizerKind::Lm => {
-            let params = LevenbergMarquardtParams {
-                base,
-                ..Default::default()
-            };
-            LevenbergMarquardt::with_solver(params, solver).optimize(&graph, initial)?
-        }
-        OptimizerKind::Gn => GaussNewton::with_solver(base, solver).optimize(&graph, initial)?,
-    };
-    let solve_seconds = t_solve.elapsed().as_secs_f64();
-    if let Some(out) = &args.out {
-        g2o.with_values(&values)?.write(out)?;
-    }
+    let s = solve_g2o_file(&args.file, &opts)?;
     if args.json {
-        let t = &report.timings;
-        let obj = serde_json::json!({
-            "file": args.file.display().to_string(),
-            "optimizer": report.optimizer,
-            "linear_solver": report.linear_solver,
-            "init": format!("{:?}", args.init).to_lowercase(),
-            "threads": threads,
-            "poses": g2o.vertices.len(),
-            "factors": graph.len(),
-            "unknowns": report.unknowns,
-            "file_error": file_error,
-            "initial_error": report.initial_error,
-            "final_error": report.final_error,
-            "iterations": report.iterations,
-            "termination": report.termination,
-            "solve_seconds": solve_seconds,
-            "parse_seconds": parse_seconds,
-            "phase_seconds": {
-                "init": init_seconds,
-                "setup": t.setup.as_secs_f64(),
-                "linearize": t.linearize.as_secs_f64(),
-                "solve": t.solve.as_secs_f64(),
-                "error": t.error.as_secs_f64(),
-                "retract": t.retract.as_secs_f64(),
-            },
-        });
-        println!("{obj}");
-    } else {
-        println!(
-            "{}: {} poses, {} factors, {} unknowns",
-            args.file.display(),
-            g2o.vertices.len(),
-            graph.len(),
-            report.unknowns
-        );
-        println!(
-            "optimizer      {} ({}, {threads} threads)",
-            report.optimizer, report.linear_solver
-        );
-        if !matches!(args.init, InitKind::File) {
-            println!("file error     {file_error:.9}");
-        }
-        println!("initial error  {:.9}", report.initial_error);
-        println!("final error    {:.9}", report.final_error);
-        println!(
-            "iterations     {} ({:?})",
-            report.iterations, report.termination
-        );
-        println!("solve time     {solve_seconds:.4} s (parsing {parse_seconds:.4} s excluded)");
-        if let Some(out) = &args.out {
-            println!("wrote          {}", out.display());
-        }
+        println!("{}", serde_json::to_string(&s)?);
+        return Ok(());
+    }
+    println!(
+        "{}: {} poses, {} factors, {} unknowns",
+        s.file, s.poses, s.factors, s.unknowns
+    );
+    println!(
+        "optimizer      {} ({}, {} threads)",
+        s.optimizer, s.linear_solver, s.threads
+    );
+    if s.init != G2oInit::File {
+        println!("file error     {:.9}", s.file_error);
+    }
+    println!("initial error  {:.9}", s.initial_error);
+    println!("final error    {:.9}", s.final_error);
+    println!("iterations     {} ({:?})", s.iterations, s.termination);
+    println!(
+        "solve time     {:.4} s (parsing {:.4} s excluded)",
+        s.solve_seconds, s.parse_seconds
+    );
+    if let Some(out) = &args.out {
+        println!("wrote          {}", out.display());
     }
     Ok(())
 }

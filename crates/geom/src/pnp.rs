@@ -431,3 +431,45 @@ pub fn refine(
     }
     t
 }
+
+/// A PnP problem as the oracle fixtures (`tests/fixtures/geometry/pnp_case*.json`)
+/// and `gsgtrack bench pnp` store it: object points (metres), their pixels
+/// (continuous coordinates), the intrinsic matrix and, when known, the true
+/// pose. Other keys of the file are ignored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PnpCase {
+    /// Points in the object frame.
+    pub points_obj: Vec<[f64; 3]>,
+    /// Their pixels, one per point.
+    pub pixels: Vec<[f64; 2]>,
+    /// The 3x3 intrinsic matrix, row-major (skew ignored).
+    #[serde(rename = "K")]
+    pub k: [[f64; 3]; 3],
+    /// The true `cam_from_obj` as a 4x4 matrix, row-major.
+    #[serde(default)]
+    pub cam_from_obj_true: Option<[[f64; 4]; 4]>,
+}
+
+impl PnpCase {
+    /// The points as vectors.
+    pub fn points(&self) -> Vec<Vector3<f64>> {
+        self.points_obj.iter().map(|p| Vector3::from(*p)).collect()
+    }
+
+    /// The pixels as vectors.
+    pub fn pixel_vectors(&self) -> Vec<Vector2<f64>> {
+        self.pixels.iter().map(|p| Vector2::from(*p)).collect()
+    }
+
+    /// The camera of `K`.
+    pub fn camera(&self) -> Pinhole {
+        Pinhole::new(self.k[0][0], self.k[1][1], self.k[0][2], self.k[1][2])
+    }
+
+    /// The true pose, if the case has one and it is rigid.
+    pub fn truth(&self) -> Option<SE3<f64>> {
+        let m = self.cam_from_obj_true?;
+        let flat: Vec<f64> = m.iter().flatten().copied().collect();
+        SE3::from_matrix4(&nalgebra::Matrix4::from_row_slice(&flat)).ok()
+    }
+}

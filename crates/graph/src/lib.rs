@@ -43,6 +43,7 @@
 mod error;
 pub mod factor;
 pub mod g2o;
+pub mod g2o_solve;
 mod graph;
 pub mod init;
 mod key;

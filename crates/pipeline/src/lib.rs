@@ -7,6 +7,7 @@
 //!   ([`checkpoint`]), the pair prior chosen by [`PriorChoice`];
 //! - [`flow`]: synthesise a sequence, track it, evaluate it beside the
 //!   do-nothing peer;
+//! - [`bench`]: `gsgtrack bench track`'s sweep over objects and seeds;
 //! - [`ablate`]: suites of (configuration, sequence) pairs run in parallel,
 //!   resumable, tabulated.
 //!
@@ -22,6 +23,7 @@
 //! ```
 
 pub mod ablate;
+pub mod bench;
 pub mod checkpoint;
 pub mod error;
 pub mod flow;

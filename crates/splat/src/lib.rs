@@ -20,6 +20,7 @@
 
 pub mod adam;
 pub mod backend;
+pub mod bench;
 mod camera;
 mod cpu;
 pub mod density;

@@ -158,3 +158,121 @@ pub fn make_edge(u: &Node, v: &Node, v_geometry_pose: &SE3<f64>, noise: &Predict
         world_from_edge,
     }
 }
+
+/// The camera `deg` degrees around the vertical axis of a ring 0.45 m from
+/// the object, a little above it, looking at the origin.
+fn ring_view(deg: f64) -> SE3<f64> {
+    let a = deg.to_radians();
+    look_at(
+        Vector3::new(0.45 * a.sin(), -0.12, -0.45 * a.cos()),
+        Vector3::new(0.0, -1.0, 0.0),
+    )
+}
+
+/// The scene of `gsgtrack bench structure`: node 100 (the current one, at
+/// `width x height`) starts 3 degrees and 1 cm off its true pose, with the
+/// depth of that wrong pose's render, and joins `edges` reference nodes
+/// (0, 1, ... at +-20, +-40, +-60 degrees around it) by noisy predictions
+/// (0.3 mm, 5% outliers), each edge aligned to its reference.
+pub fn bench_scene(
+    edges: usize,
+    width: usize,
+    height: usize,
+) -> Result<crate::StructureGraph, crate::StructureError> {
+    let e = Ellipsoid {
+        axes: Vector3::new(0.06, 0.04, 0.03),
+    };
+    let f = 280.0 * width as f64 / 128.0;
+    let k = Pinhole::new(f, f, width as f64 / 2.0, height as f64 / 2.0);
+    let cur = make_node(100, ring_view(0.0), k, width, height, &e);
+    let mut g = crate::StructureGraph::new();
+    let start = SE3::from_translation(Vector3::new(0.006, -0.004, 0.007))
+        * cur.cam_from_obj
+        * SE3::from_parts(SO3::exp(&Vector3::new(0.03, -0.03, 0.02)), Vector3::zeros());
+    let rendered = make_node(100, start, k, width, height, &e);
+    let mut c = cur.clone();
+    c.cam_from_obj = start;
+    c.depth = rendered
+        .depth
+        .iter()
+        .zip(&cur.mask)
+        .map(|(&d, &m)| if m { d } else { 0.0 })
+        .collect();
+    g.add_node(c)?;
+    for i in 0..edges {
+        let deg = [-20.0, 20.0, -40.0, 40.0, 60.0, -60.0][i % 6];
+        let r = make_node(i, ring_view(deg), k, width, height, &e);
+        g.add_node(r.clone())?;
+        let noise = PredictionNoise {
+            sigma: 0.0003,
+            outlier_fraction: 0.05,
+            seed: i as u64,
+            ..Default::default()
+        };
+        g.add_edge(i, 100, make_edge(&r, &cur, &cur.cam_from_obj, &noise))?;
+        let s = crate::align_edge(&g, i, 100, 2.0, Some(100))?;
+        if let Some(edge) = g.edge_mut(i, 100) {
+            edge.world_from_edge = s;
+        }
+    }
+    Ok(g)
+}
+
+/// What [`time_geometric_solvers`] measures.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverTiming {
+    /// Residuals of the problem.
+    pub residuals: usize,
+    /// Depth variables of the problem.
+    pub depth_variables: usize,
+    /// Median time with the Schur complement, milliseconds.
+    pub schur_ms: f64,
+    /// Median time with the plain sparse Cholesky, milliseconds.
+    pub sparse_ms: f64,
+}
+
+/// `gsgtrack bench structure`'s case: the geometric optimisation of
+/// [`bench_scene`]`(edges, width, height)` (depth stride 2, exactly
+/// `iterations` Gauss-Newton steps so that both solvers do the same work),
+/// with the Schur complement and with a plain sparse Cholesky, each the
+/// median of `repeat` (at least 1) runs on a fresh copy.
+pub fn time_geometric_solvers(
+    edges: usize,
+    width: usize,
+    height: usize,
+    iterations: usize,
+    repeat: usize,
+) -> Result<SolverTiming, crate::StructureError> {
+    use crate::{GeometricParams, GeometricSolver, optimize_current};
+    let base = bench_scene(edges, width, height)?;
+    let mut ms = [0.0; 2];
+    let mut last = None;
+    for (k, solver) in [GeometricSolver::Schur, GeometricSolver::Sparse]
+        .into_iter()
+        .enumerate()
+    {
+        let params = GeometricParams {
+            depth_stride: 2,
+            max_iterations: iterations,
+            relative_error_tol: 0.0,
+            linear_solver: solver,
+            ..Default::default()
+        };
+        let mut times = Vec::new();
+        for _ in 0..repeat.max(1) {
+            let mut g = base.clone();
+            let t0 = std::time::Instant::now();
+            last = Some(optimize_current(&mut g, 100, &params)?);
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        times.sort_by(f64::total_cmp);
+        ms[k] = times[times.len() / 2];
+    }
+    let r = last.ok_or(crate::StructureError::UnknownFrame(100))?;
+    Ok(SolverTiming {
+        residuals: r.residuals,
+        depth_variables: r.depth_variables,
+        schur_ms: ms[0],
+        sparse_ms: ms[1],
+    })
+}

@@ -284,6 +284,81 @@ pub struct GroundTruthModel {
     pub surface: Vec<[f64; 3]>,
 }
 
+impl GroundTruthModel {
+    /// The object of a sequence: from the mesh when given (its vertices,
+    /// and `surface_samples` surface points for the Chamfer distance),
+    /// else from the sequence's `model_points.txt` (no Chamfer).
+    pub fn for_sequence(
+        seq_dir: &Path,
+        mesh: Option<&Path>,
+        surface_samples: usize,
+    ) -> Result<Self, EvalError> {
+        if let Some(m) = mesh {
+            return Ok(model_from_mesh(
+                &crate::synth::mesh::Mesh::read_gltf(m)?,
+                surface_samples,
+            ));
+        }
+        let p = seq_dir.join("model_points.txt");
+        if !p.exists() {
+            return Err(EvalError::Invalid(format!(
+                "{} has no model_points.txt: give the object mesh with --model",
+                seq_dir.display()
+            )));
+        }
+        Ok(Self {
+            points: crate::synth::read_model_points(&p)?,
+            surface: Vec::new(),
+        })
+    }
+}
+
+impl Summary {
+    /// The figures as `gsgtrack eval` prints them, one per line.
+    pub fn text(&self) -> String {
+        let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+        [
+            format!("frames tracked   {} / {}", self.tracked_frames, self.frames),
+            format!(
+                "ADD-S AUC        {:.2} %   (VOCap, [0, {} m]; trapezoid {:.2}; [0, 0.1 m]: {:.2})",
+                self.adds_auc, self.auc_max_m, self.adds_auc_trapezoid, self.adds_auc_10cm
+            ),
+            format!(
+                "ADD AUC          {:.2} %   (trapezoid {:.2}; [0, 0.1 m]: {:.2})",
+                self.add_auc, self.add_auc_trapezoid, self.add_auc_10cm
+            ),
+            format!(
+                "mean ADD-S / ADD {:.2} / {:.2} cm, rotation mean {:.2} / max {:.2} deg",
+                self.mean_adds_cm,
+                self.mean_add_cm,
+                self.mean_rotation_error_deg,
+                self.max_rotation_error_deg
+            ),
+            format!(
+                "APE              {:.3} cm (SE3-aligned {:.3}, Sim3-aligned {})",
+                self.ape_cm,
+                self.ape_se3_cm,
+                opt(self.ape_sim3_cm)
+            ),
+            format!("RPE              {} cm", opt(self.rpe_cm)),
+            format!(
+                "PSNR / SSIM      {} dB / {} (at the true poses {} dB / {}); IoU {}",
+                opt(self.psnr),
+                opt(self.ssim),
+                opt(self.psnr_gt),
+                opt(self.ssim_gt),
+                opt(self.mean_iou)
+            ),
+            format!("Chamfer          {} cm", opt(self.chamfer_cm)),
+            format!(
+                "floaters         {} % of the opaque Gaussians outside the visual hull",
+                opt(self.floater_pct)
+            ),
+        ]
+        .join("\n")
+    }
+}
+
 fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     (n > 0).then(|| s / n as f64)

@@ -80,6 +80,16 @@ pub enum Motion {
     StopGo,
 }
 
+impl std::fmt::Display for Motion {
+    /// The spelling [`FromStr`](std::str::FromStr) reads.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Motion::Smooth => "smooth",
+            Motion::StopGo => "stop_go",
+        })
+    }
+}
+
 impl std::str::FromStr for Motion {
     type Err = EvalError;
     fn from_str(s: &str) -> Result<Self, EvalError> {

@@ -1,0 +1,290 @@
+//! The rasterizer benchmark's scene and timing, as a library so that
+//! `gsgtrack bench render`, scripts and embedders time the same thing: an
+//! object-like shell of Gaussians filling the view, forward then backward
+//! with every output's gradient, the median of repeated runs after one
+//! warm-up.
+
+use std::time::Instant;
+
+use gsgtrack_lie::rng::Rng;
+use gsgtrack_lie::{LieGroup, SE3};
+use nalgebra::{Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+use crate::{Camera, GaussianModel, Intrinsics, OutputGrads, RenderSettings, Renderer, SplatError};
+
+/// A shell of `n` Gaussians around the origin, 0.1 m in radius, sized so
+/// that neighbours overlap like a trained object model (random
+/// orientations, anisotropic scales, opacities 0.3-0.9, random colours;
+/// the same `seed` gives the same model).
+pub fn object_scene(n: usize, seed: u64) -> GaussianModel {
+    let mut rng = Rng::new(seed);
+    let mut m = GaussianModel::default(); // SH degree 0
+    let spacing = (4.0 * std::f64::consts::PI * 0.1 * 0.1 / n.max(1) as f64).sqrt() as f32;
+    for _ in 0..n {
+        let (x, y, z) = (rng.normal(), rng.normal(), rng.normal());
+        let r = (x * x + y * y + z * z).sqrt().max(1e-9);
+        let rad = 0.1 * (1.0 + 0.05 * rng.normal());
+        let p = [
+            (x / r * rad) as f32,
+            (y / r * rad) as f32,
+            (z / r * rad) as f32,
+        ];
+        let s = spacing * (0.6 + 0.8 * rng.uniform() as f32);
+        let q = [
+            rng.normal() as f32,
+            rng.normal() as f32,
+            rng.normal() as f32,
+            rng.normal() as f32,
+        ];
+        let c = [
+            rng.uniform() as f32,
+            rng.uniform() as f32,
+            rng.uniform() as f32,
+        ];
+        m.push(
+            p,
+            q,
+            [s, s * 0.7, s * 0.3],
+            0.3 + 0.6 * rng.uniform() as f32,
+            c,
+        );
+    }
+    m
+}
+
+/// The camera of the benchmark at `width x height`: 0.5 m from the
+/// [`object_scene`]'s centre, turned a little, the focal length chosen so
+/// that the shell fills 95% of the width.
+pub fn object_camera(width: usize, height: usize) -> Result<Camera, SplatError> {
+    let f = 0.95 * width as f32 / (2.0 * 0.12 / 0.5);
+    let turn = *SE3::<f32>::exp(&Vector6::new(0.0, 0.0, 0.0, 0.3, 0.2, 0.0)).rotation();
+    Camera::new(
+        Intrinsics {
+            fx: f,
+            fy: f,
+            cx: width as f32 / 2.0,
+            cy: height as f32 / 2.0,
+        },
+        width,
+        height,
+        SE3::from_parts(turn, Vector3::new(0.0, 0.0, 0.5)),
+    )
+}
+
+/// One renderer's times on one case: medians in milliseconds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RenderTiming {
+    /// Projection, binning and compositing.
+    pub forward_ms: f64,
+    /// Gradients of every parameter from gradients on RGB, alpha and depth.
+    pub backward_ms: f64,
+    /// Gaussians that passed culling.
+    pub visible: usize,
+}
+
+impl RenderTiming {
+    /// Forward plus backward.
+    pub fn total_ms(&self) -> f64 {
+        self.forward_ms + self.backward_ms
+    }
+}
+
+/// Times `renderer` on `model` seen by `camera`: one warm-up forward and
+/// backward, then `repeat` (at least 1) timed pairs; the medians. The
+/// backward receives fixed, non-zero gradients on RGB, alpha and depth, so
+/// every branch of it runs.
+pub fn time_renderer(
+    renderer: &mut dyn Renderer,
+    model: &GaussianModel,
+    camera: &Camera,
+    repeat: usize,
+) -> Result<RenderTiming, SplatError> {
+    let settings = RenderSettings::default();
+    let (w, h) = (camera.width, camera.height);
+    let g_rgb: Vec<f32> = (0..w * h * 3)
+        .map(|i| ((i % 7) as f32 - 3.0) * 0.01)
+        .collect();
+    let g_px: Vec<f32> = (0..w * h).map(|i| ((i % 5) as f32 - 2.0) * 0.01).collect();
+    let grads = OutputGrads {
+        rgb: Some(&g_rgb),
+        alpha: Some(&g_px),
+        depth: Some(&g_px),
+    };
+    let mut out = renderer.render(model, camera, &settings)?;
+    renderer.backward(&out.tape, model, &grads)?;
+    let (mut tf, mut tb) = (Vec::new(), Vec::new());
+    for _ in 0..repeat.max(1) {
+        let t0 = Instant::now();
+        out = renderer.render(model, camera, &settings)?;
+        tf.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = Instant::now();
+        renderer.backward(&out.tape, model, &grads)?;
+        tb.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(RenderTiming {
+        forward_ms: median(tf),
+        backward_ms: median(tb),
+        visible: out.visible,
+    })
+}
+
+/// The median (the upper one of an even count; NaN when empty).
+pub fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// One row of `gsgtrack bench render --json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RenderBenchRow {
+    /// `cpu` or `wgpu`.
+    pub backend: String,
+    /// The wgpu schedule (`rows` or `tiles`); `null` for the CPU.
+    pub schedule: Option<String>,
+    /// Gaussians in the model.
+    pub gaussians: usize,
+    /// Image width.
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+    /// Median forward time.
+    pub forward_ms: f64,
+    /// Median backward time.
+    pub backward_ms: f64,
+    /// Their sum.
+    pub total_ms: f64,
+    /// Gaussians that passed culling.
+    pub visible: usize,
+    /// The CPU's total over this row's, measured in the same run (`null`
+    /// when the CPU was not timed).
+    pub cpu_over_this: Option<f64>,
+}
+
+/// Times both schedules of a wgpu renderer ([`time_renderer`] each), the
+/// adapter's default first; the default is restored afterwards, also on an
+/// error.
+#[cfg(feature = "wgpu")]
+pub fn time_wgpu_schedules(
+    renderer: &mut crate::WgpuRenderer,
+    model: &GaussianModel,
+    camera: &Camera,
+    repeat: usize,
+) -> Result<Vec<(crate::Schedule, RenderTiming)>, SplatError> {
+    use crate::Schedule;
+    let default = renderer.schedule();
+    let order = match default {
+        Schedule::Rows => [Schedule::Rows, Schedule::Tiles],
+        Schedule::Tiles => [Schedule::Tiles, Schedule::Rows],
+    };
+    let mut out = Vec::new();
+    for s in order {
+        renderer.set_schedule(s);
+        let t = time_renderer(renderer, model, camera, repeat);
+        renderer.set_schedule(default);
+        out.push((s, t?));
+    }
+    Ok(out)
+}
+
+impl RenderBenchRow {
+    /// The row of `timing` for `backend` (and wgpu `schedule`) on
+    /// `gaussians` at `width x height`; `cpu_total_ms` is the CPU's total
+    /// on the same case in the same run, if it was timed.
+    pub fn of(
+        backend: &str,
+        schedule: Option<&str>,
+        gaussians: usize,
+        (width, height): (usize, usize),
+        timing: &RenderTiming,
+        cpu_total_ms: Option<f64>,
+    ) -> Self {
+        Self {
+            backend: backend.into(),
+            schedule: schedule.map(String::from),
+            gaussians,
+            width,
+            height,
+            forward_ms: timing.forward_ms,
+            backward_ms: timing.backward_ms,
+            total_ms: timing.total_ms(),
+            visible: timing.visible,
+            cpu_over_this: cpu_total_ms.map(|b| b / timing.total_ms()),
+        }
+    }
+}
+
+/// The rows as the Markdown table `gsgtrack bench render` prints.
+pub fn render_bench_table(rows: &[RenderBenchRow]) -> String {
+    let mut t = String::from(
+        "| backend | Gaussians | resolution | forward ms | backward ms | total ms | visible | CPU / this |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        t += &format!(
+            "| {}{} | {} | {}x{} | {:.1} | {:.1} | {:.1} | {} | {} |\n",
+            r.backend,
+            r.schedule
+                .as_deref()
+                .map_or(String::new(), |s| format!(" {s}")),
+            r.gaussians,
+            r.width,
+            r.height,
+            r.forward_ms,
+            r.backward_ms,
+            r.total_ms,
+            r.visible,
+            r.cpu_over_this.map_or("-".into(), |x| format!("{x:.2}"))
+        );
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::CpuRenderer;
+
+    #[test]
+    fn the_scene_fills_the_camera_and_times_are_positive() {
+        let m = object_scene(500, 1);
+        assert_eq!(m.len(), 500);
+        assert_eq!(m, object_scene(500, 1), "the seed fixes the scene");
+        let cam = object_camera(64, 48).unwrap_or_else(|e| panic!("{e}"));
+        let t =
+            time_renderer(&mut CpuRenderer::new(), &m, &cam, 2).unwrap_or_else(|e| panic!("{e}"));
+        // The shell is in front of the camera and inside its view.
+        assert!(t.visible > 400, "{} of 500 visible", t.visible);
+        assert!(t.forward_ms > 0.0 && t.backward_ms > 0.0);
+        assert_eq!(t.total_ms(), t.forward_ms + t.backward_ms);
+    }
+
+    #[test]
+    fn the_table_has_a_line_per_row() {
+        let t = RenderTiming {
+            forward_ms: 1.25,
+            backward_ms: 2.0,
+            visible: 9,
+        };
+        let row = RenderBenchRow::of("wgpu", Some("tiles"), 10, (4, 3), &t, None);
+        assert_eq!(row.total_ms, 3.25);
+        assert_eq!(
+            RenderBenchRow::of("cpu", None, 10, (4, 3), &t, Some(6.5)).cpu_over_this,
+            Some(2.0)
+        );
+        let t = render_bench_table(&[row]);
+        assert_eq!(
+            t.lines().nth(2),
+            Some("| wgpu tiles | 10 | 4x3 | 1.2 | 2.0 | 3.2 | 9 | - |")
+        );
+    }
+
+    #[test]
+    fn median_takes_the_middle() {
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(vec![4.0, 1.0, 3.0, 2.0]), 3.0);
+        assert!(median(Vec::new()).is_nan());
+    }
+}
