@@ -150,7 +150,13 @@ pub struct Edge {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ConnectionPolicy {
-    /// The `k` nodes nearest by rotation geodesic distance of `cam_from_obj`.
+    /// The `k` nodes nearest by rotation geodesic distance of `cam_from_obj`
+    /// (default 6). On a steady turn the 3 nearest are the last 3
+    /// keyframes, and the graph chains the pair prior's relative-pose
+    /// errors like odometry; 6 reach back to older keyframes that still
+    /// overlap and hold the drift down (README "Where it departs": on four
+    /// 60-frame `ho3d` sequences the mean / max rotation error fell from
+    /// 8.0 / 21.6 to 5.7 / 12.0 degrees).
     pub nearest_by_rotation: usize,
     /// Plus the most recent nodes (by frame id).
     pub most_recent: usize,
@@ -159,7 +165,7 @@ pub struct ConnectionPolicy {
 impl Default for ConnectionPolicy {
     fn default() -> Self {
         Self {
-            nearest_by_rotation: 3,
+            nearest_by_rotation: 6,
             most_recent: 1,
         }
     }
