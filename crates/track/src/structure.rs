@@ -32,6 +32,20 @@ pub struct GeometricSummary {
     pub initial_error: f64,
     /// Error after.
     pub final_error: f64,
+    /// The result was refused: it turned the keyframe further from the
+    /// tracked pose than any surviving edge does (see
+    /// [`GraphConfig::refuse_beyond_edges_deg`]); the keyframe kept the
+    /// tracked pose and its depth before the optimisation.
+    #[serde(default)]
+    pub refused: bool,
+    /// The rotation between the optimised pose and the tracked one,
+    /// degrees.
+    #[serde(default)]
+    pub correction_deg: f64,
+    /// The farthest surviving edge's own pose from the tracked one,
+    /// degrees (see [`farthest_edge_deg`]).
+    #[serde(default)]
+    pub farthest_edge_deg: Option<f64>,
 }
 
 impl From<&GeometricReport> for GeometricSummary {
@@ -42,8 +56,42 @@ impl From<&GeometricReport> for GeometricSummary {
             iterations: r.iterations,
             initial_error: r.initial_error,
             final_error: r.final_error,
+            refused: false,
+            correction_deg: 0.0,
+            farthest_edge_deg: None,
         }
     }
+}
+
+/// How far the farthest surviving edge puts the keyframe from its tracked
+/// pose: the largest rotation (degrees) among the kept edges'
+/// `pose_consistency` verdicts (the pose each edge implies by PnP against
+/// the tracked one). `None` when no kept edge has such a verdict (pruning
+/// off, or a chain without that pruner).
+pub fn farthest_edge_deg(pruning: &[EdgeRecord]) -> Option<f64> {
+    pruning
+        .iter()
+        .filter(|r| r.keep)
+        .flat_map(|r| &r.verdicts)
+        .filter(|v| v.pruner == "pose_consistency" && v.score.is_finite())
+        .map(|v| v.score)
+        .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))))
+}
+
+/// Whether the geometric optimisation's pose `optimised` turns the
+/// keyframe further from `tracked` than the farthest surviving edge's own
+/// pose ([`farthest_edge_deg`]) plus `margin_deg`. The optimum of the
+/// edges' pixel residuals should lie among the poses the edges imply;
+/// beyond all of them, the depths and the pose have slid together into a
+/// wrong solution. `false` when there is no edge pose to compare with.
+pub fn beyond_edges(
+    tracked: &SE3<f64>,
+    optimised: &SE3<f64>,
+    pruning: &[EdgeRecord],
+    margin_deg: f64,
+) -> bool {
+    farthest_edge_deg(pruning)
+        .is_some_and(|f| optimised.rotation_distance(tracked).to_degrees() > f + margin_deg)
 }
 
 /// What the structure graph makes of a new keyframe.
@@ -164,7 +212,26 @@ pub fn add_keyframe(
         // Nothing usable (e.g. every pixel below the confidence threshold)
         // is not an error: the tracked pose and the render stay.
         if let Ok(rep) = optimize_current(graph, view.frame, &cfg.geometric) {
-            out.geometric = Some(GeometricSummary::from(&rep));
+            let mut summary = GeometricSummary::from(&rep);
+            let optimised = graph.node(view.frame).map(|n| n.cam_from_obj);
+            summary.farthest_edge_deg = farthest_edge_deg(&out.pruning);
+            if let Some(pose) = optimised {
+                summary.correction_deg = pose.rotation_distance(&tracked).to_degrees();
+            }
+            if let Some(pose) = optimised
+                && beyond_edges(&tracked, &pose, &out.pruning, cfg.refuse_beyond_edges_deg)
+            {
+                // The node goes back to the tracked pose and the depth it
+                // had, so that later edges are not placed by this result.
+                summary.refused = true;
+                if let Some(n) = graph.node_mut(view.frame) {
+                    n.cam_from_obj = tracked;
+                    n.depth = out.depth.clone();
+                }
+                out.geometric = Some(summary);
+                return Ok(out);
+            }
+            out.geometric = Some(summary);
             if let Some(n) = graph.node(view.frame) {
                 out.cam_from_obj = n.cam_from_obj;
                 out.depth = n.depth.clone();
@@ -255,6 +322,16 @@ pub struct GraphConfig {
     /// tracked translation (the object centre's position in the camera)
     /// (ours; see the README).
     pub keep_tracked_translation: bool,
+    /// Refuse the geometric optimisation's pose (and depths) when it turns
+    /// the keyframe from the tracked pose by more than the farthest
+    /// surviving edge's own PnP pose does, plus this many degrees (ours;
+    /// default 0; `inf` never refuses; see [`beyond_edges`]). On six
+    /// 60-frame `ho3d` sequences every keyframe the graph and mapping had
+    /// moved more than 15 degrees from its tracked pose ended worse, four
+    /// of the five beyond all of their edges; refusing those lowered the
+    /// six sequences' mean / mean-of-max rotation error from 6.0 / 16.7 to
+    /// 5.7 / 12.7 degrees (README "On several sequences").
+    pub refuse_beyond_edges_deg: f64,
 }
 
 /// The tracker's pruner chain: the paper's three pruners, with thresholds
@@ -300,6 +377,7 @@ impl Default for GraphConfig {
             geometric: GeometricParams::default(),
             seed_depth_from_edges: true,
             keep_tracked_translation: true,
+            refuse_beyond_edges_deg: 0.0,
         }
     }
 }

@@ -305,3 +305,70 @@ fn a_custom_pruner_chain_reaches_the_tracker() {
     assert_eq!(tracker.keyframes().len(), keyframes.len() + 1);
     assert_eq!(tracker.map().tags().len(), tracker.model().len());
 }
+
+#[test]
+fn a_correction_beyond_every_edge_is_refused() {
+    use gsgtrack_prune::EdgeRecord;
+    use gsgtrack_track::structure::beyond_edges;
+    let verdict = |pruner: &str, score: f64| Verdict {
+        pruner: pruner.into(),
+        keep: true,
+        score,
+        threshold: 30.0,
+        reason: String::new(),
+    };
+    let record = |keep: bool, verdicts: Vec<Verdict>| EdgeRecord {
+        current: 9,
+        u: 3,
+        v: 9,
+        keep,
+        verdicts,
+    };
+    let tracked = turned(0.0);
+    let records = vec![
+        record(
+            true,
+            vec![verdict("confidence", 0.9), verdict("pose_consistency", 4.0)],
+        ),
+        record(true, vec![verdict("pose_consistency", 10.0)]),
+        // A dropped edge does not widen the range.
+        record(false, vec![verdict("pose_consistency", 40.0)]),
+    ];
+    let twelve = turned(12.0);
+    assert!((twelve.rotation_distance(&tracked).to_degrees() - 12.0).abs() < 1e-9);
+    assert!(beyond_edges(&tracked, &twelve, &records, 0.0));
+    assert!(!beyond_edges(&tracked, &twelve, &records, 3.0));
+    assert!(!beyond_edges(&tracked, &turned(9.0), &records, 0.0));
+    // No edge with a pose verdict: nothing to compare with, never refused.
+    let no_pose = vec![record(true, vec![verdict("chamfer", 0.01)])];
+    assert!(!beyond_edges(&tracked, &turned(90.0), &no_pose, 0.0));
+    assert!(!beyond_edges(&tracked, &turned(90.0), &[], 0.0));
+    assert!(!beyond_edges(&tracked, &twelve, &records, f64::INFINITY));
+}
+
+#[test]
+fn the_farthest_edge_is_the_largest_kept_pose_verdict() {
+    use gsgtrack_prune::EdgeRecord;
+    use gsgtrack_track::structure::farthest_edge_deg;
+    let rec = |keep: bool, score: f64| EdgeRecord {
+        current: 5,
+        u: 2,
+        v: 5,
+        keep,
+        verdicts: vec![Verdict {
+            pruner: "pose_consistency".into(),
+            keep,
+            score,
+            threshold: 30.0,
+            reason: String::new(),
+        }],
+    };
+    assert_eq!(
+        farthest_edge_deg(&[rec(true, 3.0), rec(true, 7.5), rec(false, 50.0)]),
+        Some(7.5)
+    );
+    // A pose that PnP could not find scores infinity and drops the edge; it
+    // is never the range.
+    assert_eq!(farthest_edge_deg(&[rec(true, f64::INFINITY)]), None);
+    assert_eq!(farthest_edge_deg(&[]), None);
+}
