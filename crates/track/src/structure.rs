@@ -325,12 +325,14 @@ pub struct GraphConfig {
     /// Refuse the geometric optimisation's pose (and depths) when it turns
     /// the keyframe from the tracked pose by more than the farthest
     /// surviving edge's own PnP pose does, plus this many degrees (ours;
-    /// default 0; `inf` never refuses; see [`beyond_edges`]). On six
+    /// default 3; `inf` never refuses; see [`beyond_edges`]). On six
     /// 60-frame `ho3d` sequences every keyframe the graph and mapping had
     /// moved more than 15 degrees from its tracked pose ended worse, four
-    /// of the five beyond all of their edges; refusing those lowered the
-    /// six sequences' mean / mean-of-max rotation error from 6.0 / 16.7 to
-    /// 5.7 / 12.7 degrees (README "On several sequences").
+    /// of the five beyond all of their edges. With a 3-degree margin the
+    /// six sequences' mean / mean-of-max rotation error fell from
+    /// 6.0 / 16.7 to 5.4 / 12.0 degrees, and no sequence's rotation got
+    /// worse; with none (0) the mean was 5.7 but good corrections were
+    /// refused too (README "On several sequences").
     pub refuse_beyond_edges_deg: f64,
 }
 
@@ -377,7 +379,7 @@ impl Default for GraphConfig {
             geometric: GeometricParams::default(),
             seed_depth_from_edges: true,
             keep_tracked_translation: true,
-            refuse_beyond_edges_deg: 0.0,
+            refuse_beyond_edges_deg: 3.0,
         }
     }
 }
