@@ -23,12 +23,18 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn load(file: &str) -> (G2oGraph, FactorGraph, Values) {
-    let path = fixture(file);
-    let g2o = G2oGraph::read(&path).unwrap();
+/// The g2o file at `path` as GTSAM's examples load it: the graph with the
+/// prior on the smallest key, and the file's poses.
+fn load(path: &Path) -> (G2oGraph, FactorGraph, Values) {
+    let g2o = G2oGraph::read(path).unwrap();
     let (mut graph, values) = g2o.to_factor_graph().unwrap();
     g2o.add_gtsam_prior(&mut graph, &values).unwrap();
     (g2o, graph, values)
+}
+
+/// `tests/fixtures/gtsam/g2o_reference.json`: GTSAM 4.3's frozen figures.
+fn reference() -> Value {
+    serde_json::from_str(include_str!("../fixtures/gtsam/g2o_reference.json")).unwrap()
 }
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -37,11 +43,10 @@ fn rel(a: f64, b: f64) -> f64 {
 
 #[test]
 fn errors_match_gtsam() {
-    let reference: Value =
-        serde_json::from_str(include_str!("../fixtures/gtsam/g2o_reference.json")).unwrap();
+    let reference = reference();
     for case in reference["cases"].as_array().unwrap() {
         let file = case["file"].as_str().unwrap();
-        let (g2o, graph, values) = load(file);
+        let (g2o, graph, values) = load(&fixture(file));
         assert_eq!(
             g2o.vertices.len() as u64,
             case["poses"].as_u64().unwrap(),
@@ -112,8 +117,7 @@ fn errors_match_gtsam() {
 fn chordal_start_and_written_result() {
     // From the chordal start LM reaches GTSAM's optimum of the file start,
     // and the written graph, read back, sits at the reported final error.
-    let reference: Value =
-        serde_json::from_str(include_str!("../fixtures/gtsam/g2o_reference.json")).unwrap();
+    let reference = reference();
     let case = &reference["cases"][0];
     let file = case["file"].as_str().unwrap();
     let out = std::env::temp_dir().join(format!("gsgtrack-g2o-{}.g2o", std::process::id()));
@@ -136,9 +140,7 @@ fn chordal_start_and_written_result() {
         s.initial_error < s.file_error,
         "the chordal start is better"
     );
-    let back = G2oGraph::read(&out).unwrap();
-    let (mut graph, values) = back.to_factor_graph().unwrap();
-    back.add_gtsam_prior(&mut graph, &values).unwrap();
+    let (_, graph, values) = load(&out);
     let e = graph.error(&values).unwrap();
     let _ = std::fs::remove_file(&out);
     // The written poses are rounded to the file's digits.
@@ -222,9 +224,7 @@ fn g2o_fixtures_match_live_gtsam() {
         "intel.g2o",
     ] {
         let file = fixture(name);
-        let g2o = G2oGraph::read(&file).unwrap();
-        let (mut graph, values) = g2o.to_factor_graph().unwrap();
-        g2o.add_gtsam_prior(&mut graph, &values).unwrap();
+        let (_, graph, values) = load(&file);
         for (opt, extra) in [("lm", ["--optimizer", "lm"]), ("gn", ["--optimizer", "gn"])] {
             let g = gtsam(&py, &file, &extra);
             assert_eq!(

@@ -78,6 +78,30 @@ pub fn make_node(
     }
 }
 
+/// `node` (an exact [`make_node`]) moved to the wrong pose `start`, as a
+/// tracker hands a keyframe to the geometric optimisation: its mask stays
+/// the true view's, its depth is the ellipsoid rendered at `start`, inside
+/// that mask (0 elsewhere).
+pub fn displaced_node(node: &Node, start: SE3<f64>, e: &Ellipsoid) -> Node {
+    let rendered = make_node(
+        node.frame,
+        start,
+        node.intrinsics,
+        node.width,
+        node.height,
+        e,
+    );
+    let mut out = node.clone();
+    out.cam_from_obj = start;
+    out.depth = rendered
+        .depth
+        .iter()
+        .zip(&node.mask)
+        .map(|(&d, &m)| if m { d } else { 0.0 })
+        .collect();
+    out
+}
+
 /// How a simulated pair prediction departs from the truth.
 #[derive(Clone, Debug)]
 pub struct PredictionNoise {
@@ -189,16 +213,7 @@ pub fn bench_scene(
     let start = SE3::from_translation(Vector3::new(0.006, -0.004, 0.007))
         * cur.cam_from_obj
         * SE3::from_parts(SO3::exp(&Vector3::new(0.03, -0.03, 0.02)), Vector3::zeros());
-    let rendered = make_node(100, start, k, width, height, &e);
-    let mut c = cur.clone();
-    c.cam_from_obj = start;
-    c.depth = rendered
-        .depth
-        .iter()
-        .zip(&cur.mask)
-        .map(|(&d, &m)| if m { d } else { 0.0 })
-        .collect();
-    g.add_node(c)?;
+    g.add_node(displaced_node(&cur, start, &e))?;
     for i in 0..edges {
         let deg = [-20.0, 20.0, -40.0, 40.0, 60.0, -60.0][i % 6];
         let r = make_node(i, ring_view(deg), k, width, height, &e);

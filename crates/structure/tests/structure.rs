@@ -8,7 +8,9 @@ use gsgtrack_graph::factor::Noise;
 use gsgtrack_graph::testing::check_factor_jacobians;
 use gsgtrack_graph::{Key, NoiseModel, Values};
 use gsgtrack_lie::{LieGroup, SE3, SO3, Sim3};
-use gsgtrack_structure::testing::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
+use gsgtrack_structure::testing::{
+    Ellipsoid, PredictionNoise, displaced_node, look_at, make_edge, make_node,
+};
 use gsgtrack_structure::{
     ConnectionPolicy, GeometricParams, GeometricSolver, Pinhole, Pixel, StructureError,
     StructureGraph, StructureSnapshot, align_edge, optimize_current,
@@ -161,16 +163,7 @@ fn perturbed_scene() -> (StructureGraph, SE3<f64>, Vec<f32>) {
     let turn = SO3::exp(&(Vector3::new(0.6, -0.5, 0.62).normalize() * 5f64.to_radians()));
     let shift = Vector3::new(0.012, -0.01, 0.0124).normalize() * 0.02;
     let start = SE3::from_translation(shift) * truth * SE3::from_parts(turn, Vector3::zeros());
-    let rendered = make_node(2, start, k(), W, H, &e);
-    let mut cur = c.clone();
-    cur.cam_from_obj = start;
-    cur.depth = rendered
-        .depth
-        .iter()
-        .zip(&c.mask)
-        .map(|(&d, &m)| if m { d } else { 0.0 })
-        .collect();
-    g.add_node(cur).unwrap();
+    g.add_node(displaced_node(&c, start, &e)).unwrap();
     for (i, r) in [&a, &b].into_iter().enumerate() {
         let noise = PredictionNoise {
             scale: 1.3 + 0.5 * i as f64,

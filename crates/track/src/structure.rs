@@ -33,9 +33,10 @@ pub struct GeometricSummary {
     /// Error after.
     pub final_error: f64,
     /// The result was refused: it turned the keyframe further from the
-    /// tracked pose than any surviving edge does (see
-    /// [`GraphConfig::refuse_beyond_edges_deg`]); the keyframe kept the
-    /// tracked pose and its depth before the optimisation.
+    /// tracked pose than any surviving edge does, by more than
+    /// [`GraphConfig::refuse_beyond_edges_deg`] (see [`beyond_edges`]); the
+    /// keyframe kept the tracked pose and its depth before the
+    /// optimisation.
     #[serde(default)]
     pub refused: bool,
     /// The rotation between the optimised pose and the tracked one,
@@ -213,29 +214,31 @@ pub fn add_keyframe(
         // is not an error: the tracked pose and the render stay.
         if let Ok(rep) = optimize_current(graph, view.frame, &cfg.geometric) {
             let mut summary = GeometricSummary::from(&rep);
-            let optimised = graph.node(view.frame).map(|n| n.cam_from_obj);
             summary.farthest_edge_deg = farthest_edge_deg(&out.pruning);
-            if let Some(pose) = optimised {
-                summary.correction_deg = pose.rotation_distance(&tracked).to_degrees();
-            }
-            if let Some(pose) = optimised
-                && beyond_edges(&tracked, &pose, &out.pruning, cfg.refuse_beyond_edges_deg)
-            {
-                // The node goes back to the tracked pose and the depth it
-                // had, so that later edges are not placed by this result.
-                summary.refused = true;
-                if let Some(n) = graph.node_mut(view.frame) {
+            if let Some(n) = graph.node_mut(view.frame) {
+                summary.correction_deg = n.cam_from_obj.rotation_distance(&tracked).to_degrees();
+                summary.refused = beyond_edges(
+                    &tracked,
+                    &n.cam_from_obj,
+                    &out.pruning,
+                    cfg.refuse_beyond_edges_deg,
+                );
+                if summary.refused {
+                    // The node goes back to the tracked pose and the depth
+                    // it had, so that later edges are not placed by this
+                    // result; the keyframe keeps both.
                     n.cam_from_obj = tracked;
                     n.depth = out.depth.clone();
+                } else {
+                    out.cam_from_obj = n.cam_from_obj;
+                    out.depth = n.depth.clone();
+                    out.from_graph = true;
                 }
-                out.geometric = Some(summary);
-                return Ok(out);
             }
+            let refused = summary.refused;
             out.geometric = Some(summary);
-            if let Some(n) = graph.node(view.frame) {
-                out.cam_from_obj = n.cam_from_obj;
-                out.depth = n.depth.clone();
-                out.from_graph = true;
+            if refused {
+                return Ok(out);
             }
             if cfg.keep_tracked_translation && tracking_enabled {
                 // The graph fixes the rotation the photometric loss is
