@@ -90,14 +90,6 @@ pub fn pnp(a: PnpArgs) -> Result<()> {
             a.case.display()
         )
     })?;
-    if case.points_obj.len() != case.pixels.len() {
-        bail!(
-            "{}: {} points but {} pixels",
-            a.case.display(),
-            case.points_obj.len(),
-            case.pixels.len()
-        );
-    }
     let (pts, pix, cam, truth) = (
         case.points(),
         case.pixel_vectors(),
@@ -109,7 +101,9 @@ pub fn pnp(a: PnpArgs) -> Result<()> {
     let mut last = None;
     for _ in 0..a.repeat.max(1) {
         let t0 = Instant::now();
-        let r = pnp_ransac(&pts, &pix, &cam, &params)?;
+        // Mismatched or too few matches are refused by `pnp_ransac`.
+        let r =
+            pnp_ransac(&pts, &pix, &cam, &params).with_context(|| a.case.display().to_string())?;
         times.push(t0.elapsed().as_secs_f64() * 1e3);
         last = Some(r);
     }
