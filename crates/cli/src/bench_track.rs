@@ -17,7 +17,7 @@ pub struct TrackArgs {
     /// Frames per sequence.
     #[arg(long, default_value_t = 100)]
     frames: usize,
-    /// Objects (shipped glTF names in assets/ycb, or paths).
+    /// Objects (shipped names in assets/ycb, or paths of .gltf, .glb, .obj or .ply meshes).
     #[arg(
         long,
         value_delimiter = ',',

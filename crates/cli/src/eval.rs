@@ -18,10 +18,14 @@ pub struct Args {
     /// annotated_poses/).
     #[arg(long)]
     gt: PathBuf,
-    /// Object mesh (glTF) for ADD/ADD-S and Chamfer; without it, the
-    /// sequence's model_points.txt.
+    /// Object mesh for ADD/ADD-S and Chamfer: .gltf, .glb, .obj (with its
+    /// MTL) or .ply; without it, the sequence's model_points.txt.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// Factor on the mesh's coordinates to make them metres: 0.001 for a
+    /// model in millimetres (BOP's and YCB-Video's PLY models).
+    #[arg(long, default_value_t = 1.0, requires = "model")]
+    model_scale: f32,
     /// Report folder (created).
     #[arg(long)]
     out: PathBuf,
@@ -50,7 +54,10 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--auc-max must be positive, --rpe-delta at least 1, --chamfer-voxel not negative");
     }
     let gt = Sequence::open(&a.gt)?;
-    let model = GroundTruthModel::for_sequence(&a.gt, a.model.as_deref(), 50_000)?;
+    let model = match &a.model {
+        Some(m) => GroundTruthModel::from_mesh_file(m, a.model_scale, 50_000)?,
+        None => GroundTruthModel::for_sequence(&a.gt, None, 50_000)?,
+    };
     let pred = Prediction::open(&a.pred, &gt.frames)?;
     let opts = EvalOptions {
         align_first_frame: !a.no_align,

@@ -10,7 +10,7 @@ use gsgtrack_eval::synth::{Preset, SynthParams, Synthesizer};
 /// Arguments of the subcommand (its help text is on `Command` in main.rs).
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Textured mesh (glTF 2.0 with a PNG texture), e.g.
+    /// Textured mesh in metres (.gltf, .glb, .obj with its MTL, or .ply), e.g.
     /// assets/ycb/006_mustard_bottle_textured.gltf.
     #[arg(long)]
     object: PathBuf,
@@ -46,7 +46,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let mesh = Mesh::read_gltf(&a.object)?;
+    let mesh = Mesh::read(&a.object)?;
     let preset: Preset = a.preset.parse()?;
     let mut params = SynthParams::new(preset, a.frames, a.seed);
     params.width = a.width;

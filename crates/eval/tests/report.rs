@@ -26,7 +26,7 @@ fn tmp(tag: &str) -> PathBuf {
 }
 
 fn mesh() -> Mesh {
-    Mesh::read_gltf(
+    Mesh::read(
         &Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../assets/ycb/010_potted_meat_can_textured.gltf"),
     )

@@ -75,7 +75,7 @@ fn point_triangle(p: Vector3<f64>, a: Vector3<f64>, b: Vector3<f64>, c: Vector3<
 
 #[test]
 fn same_seed_same_bytes() {
-    let mesh = Mesh::read_gltf(&asset("010_potted_meat_can_textured.gltf")).unwrap();
+    let mesh = Mesh::read(&asset("010_potted_meat_can_textured.gltf")).unwrap();
     let (a, b) = (tmp("det-a"), tmp("det-b"));
     for d in [&a, &b] {
         Synthesizer::new(&mesh, small(Preset::Ho3d, 3, 9))
@@ -113,7 +113,7 @@ fn same_seed_same_bytes() {
 
 #[test]
 fn ground_truth_is_consistent() {
-    let mesh = Mesh::read_gltf(&asset("006_mustard_bottle_textured.gltf")).unwrap();
+    let mesh = Mesh::read(&asset("006_mustard_bottle_textured.gltf")).unwrap();
     let cents: Vec<[f64; 3]> = mesh
         .triangles
         .iter()
@@ -198,7 +198,7 @@ fn ground_truth_is_consistent() {
 
 #[test]
 fn ho3d_motion_matches_the_preset() {
-    let mesh = Mesh::read_gltf(&asset("006_mustard_bottle_textured.gltf")).unwrap();
+    let mesh = Mesh::read(&asset("006_mustard_bottle_textured.gltf")).unwrap();
     let synth = Synthesizer::new(&mesh, SynthParams::new(Preset::Ho3d, 60, 4)).unwrap();
     let poses = synth.poses();
     let steps: Vec<f64> = poses
@@ -234,7 +234,7 @@ fn ho3d_motion_matches_the_preset() {
 
 #[test]
 fn stop_go_motion_stops_reverses_and_changes_speed() {
-    let mesh = Mesh::read_gltf(&asset("006_mustard_bottle_textured.gltf")).unwrap();
+    let mesh = Mesh::read(&asset("006_mustard_bottle_textured.gltf")).unwrap();
     for seed in 0..4 {
         let params = SynthParams {
             motion: Motion::StopGo,
@@ -384,7 +384,7 @@ fn malformed_files_name_file_and_line() {
             .to_string()
             .contains("does not exist")
     );
-    let mesh = Mesh::read_gltf(&asset("010_potted_meat_can_textured.gltf")).unwrap();
+    let mesh = Mesh::read(&asset("010_potted_meat_can_textured.gltf")).unwrap();
     let s = d.join("seq");
     Synthesizer::new(&mesh, small(Preset::OnePose, 3, 1))
         .unwrap()

@@ -18,7 +18,7 @@ use crate::runner::RunOptions;
 /// What [`bench_track`] runs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BenchTrackSpec {
-    /// Objects: shipped glTF names in `assets/ycb`, or paths.
+    /// Objects: shipped names in `assets/ycb`, or paths of .gltf, .glb, .obj or .ply meshes.
     pub objects: Vec<String>,
     /// One sequence per object and seed.
     pub seeds: Vec<u64>,

@@ -33,11 +33,11 @@ pub fn mesh_path(name: &str) -> PathBuf {
     if p.is_file() { p } else { asset(name) }
 }
 
-/// Synthesises the sequence `params` describes of the glTF mesh at
+/// Synthesises the sequence `params` describes of the mesh (any format `Mesh::read` takes) at
 /// `mesh_path` into `dir` (BundleSDF layout); returns the mesh.
 pub fn synthesise(mesh_path: &Path, params: SynthParams, dir: &Path) -> Result<Mesh> {
-    let mesh = Mesh::read_gltf(mesh_path)
-        .with_context(|| format!("cannot read {}", mesh_path.display()))?;
+    let mesh =
+        Mesh::read(mesh_path).with_context(|| format!("cannot read {}", mesh_path.display()))?;
     let name = mesh_path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())

@@ -23,7 +23,8 @@ pub fn parse(target: &str, b: &[u8]) -> bool {
         "g2o" => G2oGraph::parse(&text(b), "input").is_ok(),
         "ply" => {
             let a = gsgtrack_splat::ply::from_bytes(b, "input").is_ok();
-            gsgtrack_splat::ply::read_vertex_table(b, "input").is_ok() || a
+            let m = Mesh::from_ply(b, here, &|_| Ok(Vec::new())).is_ok();
+            gsgtrack_splat::ply::read_vertex_table(b, "input").is_ok() || a || m
         }
         "config" => TrackerConfig::from_toml(&text(b), "input").is_ok(),
         "cam_k" => parse_cam_k(&text(b), here).is_ok(),
@@ -39,22 +40,27 @@ pub fn parse(target: &str, b: &[u8]) -> bool {
         "npz" => parse_npz(b, "input").is_ok(),
         "png" => decode_png(b, here).is_ok(),
         "jpeg" => decode_jpeg(b, here).is_ok(),
+        "gltf" if b.starts_with(b"glTF") => Mesh::from_gltf(b, here, &|_| Ok(Vec::new())).is_ok(),
         "gltf" => {
-            // The glTF JSON, a NUL, the bytes of every URI it names.
+            // The glTF JSON, a NUL, the bytes of every URI it names (or a
+            // whole .glb, above).
             let split = b.iter().position(|&c| c == 0).unwrap_or(b.len());
-            let (json, rest) = (
-                text(&b[..split]),
-                b.get(split + 1..).unwrap_or(&[]).to_vec(),
-            );
-            Mesh::from_gltf(&json, here, &move |_| Ok(rest.clone())).is_ok()
+            let (json, rest) = (&b[..split], b.get(split + 1..).unwrap_or(&[]).to_vec());
+            Mesh::from_gltf(json, here, &move |_| Ok(rest.clone())).is_ok()
+        }
+        "obj" => {
+            // The OBJ text, a NUL, the bytes of every file it names (MTL).
+            let split = b.iter().position(|&c| c == 0).unwrap_or(b.len());
+            let rest = b.get(split + 1..).unwrap_or(&[]).to_vec();
+            Mesh::from_obj(&b[..split], here, &move |_| Ok(rest.clone())).is_ok()
         }
         other => panic!("no parser named {other}"),
     }
 }
 
-pub const TARGETS: [&str; 12] = [
+pub const TARGETS: [&str; 13] = [
     "g2o", "ply", "config", "cam_k", "pose", "tum", "bop_csv", "bop_json", "npz", "png", "jpeg",
-    "gltf",
+    "gltf", "obj",
 ];
 
 fn text(b: &[u8]) -> String {

@@ -285,6 +285,26 @@ pub struct GroundTruthModel {
 }
 
 impl GroundTruthModel {
+    /// The object from a mesh file (any format [`Mesh::read`] takes),
+    /// its positions multiplied by `scale` (`0.001` for a model in
+    /// millimetres, as BOP's are): its vertices, and `surface_samples`
+    /// surface points for the Chamfer distance.
+    ///
+    /// [`Mesh::read`]: crate::synth::mesh::Mesh::read
+    pub fn from_mesh_file(
+        path: &Path,
+        scale: f32,
+        surface_samples: usize,
+    ) -> Result<Self, EvalError> {
+        if !(scale > 0.0 && scale.is_finite()) {
+            return Err(EvalError::Invalid(format!(
+                "mesh scale {scale} must be positive"
+            )));
+        }
+        let mesh = crate::synth::mesh::Mesh::read(path)?.scaled(scale);
+        Ok(model_from_mesh(&mesh, surface_samples))
+    }
+
     /// The object of a sequence: from the mesh when given (its vertices,
     /// and `surface_samples` surface points for the Chamfer distance),
     /// else from the sequence's `model_points.txt` (no Chamfer).
@@ -294,10 +314,7 @@ impl GroundTruthModel {
         surface_samples: usize,
     ) -> Result<Self, EvalError> {
         if let Some(m) = mesh {
-            return Ok(model_from_mesh(
-                &crate::synth::mesh::Mesh::read_gltf(m)?,
-                surface_samples,
-            ));
+            return Self::from_mesh_file(m, 1.0, surface_samples);
         }
         let p = seq_dir.join("model_points.txt");
         if !p.exists() {

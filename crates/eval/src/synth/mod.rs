@@ -279,17 +279,17 @@ fn table(center: [f32; 3], up: usize, height: f32, rng: &mut Rng) -> Mesh {
         }
     }
     let nv = positions.len();
-    Mesh {
+    Mesh::textured(
         positions,
-        normals: vec![n; nv],
+        vec![n; nv],
         uvs,
         triangles,
-        texture: Texture {
+        Texture {
             width: tw,
             height: th,
             rgb,
         },
-    }
+    )
 }
 
 /// The hand: a palm and four fingers reaching over the object from

@@ -120,7 +120,7 @@ pub fn draw_mesh(
         .for_each(|(band, ((rgb, depth), labels))| {
             let y0 = band * BAND;
             let y1 = (y0 + BAND).min(h);
-            for tri in &mesh.triangles {
+            for (ti, tri) in mesh.triangles.iter().enumerate() {
                 let [a, b, c] = tri.map(|i| i as usize);
                 if pc[a][2] <= 0.01 || pc[b][2] <= 0.01 || pc[c][2] <= 0.01 {
                     continue;
@@ -176,7 +176,7 @@ pub fn draw_mesh(
                         }
                         let nn = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1e-12);
                         let s = light.shade([n[0] / nn, n[1] / nn, n[2] / nn]);
-                        let col = mesh.texture.sample(uv[0], uv[1]);
+                        let col = mesh.color(ti, uv, [l0, l1, l2]);
                         depth[p] = z;
                         labels[p] = lbl;
                         for q in 0..3 {

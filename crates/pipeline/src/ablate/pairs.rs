@@ -39,7 +39,7 @@ pub(crate) fn finished(out: &Path, c: &ResolvedConfig, s: &ResolvedSequence) -> 
 pub(crate) fn ground_truth_model(s: &ResolvedSequence) -> Result<GroundTruthModel> {
     Ok(match &s.mesh {
         Some(m) => model_from_mesh(
-            &Mesh::read_gltf(m).with_context(|| format!("cannot read {}", m.display()))?,
+            &Mesh::read(m).with_context(|| format!("cannot read {}", m.display()))?,
             50_000,
         ),
         None => GroundTruthModel {

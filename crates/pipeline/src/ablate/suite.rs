@@ -232,7 +232,7 @@ pub(crate) fn resolve_sequence(
             }
             if mesh.is_none() && !dir.join("model_points.txt").is_file() {
                 bail!(
-                    "{where_}: {} has no model_points.txt; give 'model' (a glTF mesh)",
+                    "{where_}: {} has no model_points.txt; give 'model' (a .gltf, .glb, .obj or .ply mesh)",
                     dir.display()
                 );
             }

@@ -33,7 +33,7 @@ pub fn mustard_posed(
     occluder: bool,
     cfg: &TrackerConfig,
 ) -> (Vec<Frame>, SimulatedPrior, Vec<SE3<f64>>) {
-    let mesh = Mesh::read_gltf(
+    let mesh = Mesh::read(
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../assets/ycb/006_mustard_bottle_textured.gltf"),
     )
