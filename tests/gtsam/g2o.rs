@@ -317,3 +317,45 @@ fn huber_weighting_matches_live_gtsam() {
         );
     }
 }
+
+#[test]
+fn edge_only_2d_sets_match_live_gtsam() {
+    // The 2D fixtures with their VERTEX lines removed: GTSAM's readG2o
+    // chains the edges for initial values; so does our reader, and both
+    // solve to the same error.
+    let Some(py) = python() else { return };
+    let dir = std::env::temp_dir().join(format!("gsg-edge-only-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for name in ["w100_30.g2o", "intel.g2o"] {
+        let text = std::fs::read_to_string(fixture(name)).unwrap();
+        let edges: String = text
+            .lines()
+            .filter(|l| !l.starts_with("VERTEX"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        let file = dir.join(name);
+        std::fs::write(&file, edges).unwrap();
+        let ours = solve_g2o_file(&file, &G2oSolveOptions::default()).unwrap();
+        let g = gtsam(&py, &file, &["--optimizer", "lm"]);
+        let full = G2oGraph::read(fixture(name)).unwrap();
+        assert_eq!(ours.poses, full.vertices.len(), "{name}");
+        assert_eq!(ours.chained_vertices, ours.poses, "{name}");
+        assert_eq!(g["poses"].as_u64().unwrap() as usize, ours.poses, "{name}");
+        let g0 = g["initial_error"].as_f64().unwrap();
+        assert!(
+            close(ours.initial_error, g0, 1e-9),
+            "{name}: initial {} vs GTSAM {g0}",
+            ours.initial_error
+        );
+        let gf = g["final_error"].as_f64().unwrap();
+        assert!(
+            close(ours.final_error, gf, 1e-6),
+            "{name}: final {} vs GTSAM {gf}",
+            ours.final_error
+        );
+        eprintln!(
+            "{name} without vertices: initial {:.9} final {:.9} = GTSAM {g0:.9} / {gf:.9}",
+            ours.initial_error, ours.final_error
+        );
+    }
+}

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::ValueEnum;
+use gsgtrack_graph::g2o::G2oReadOptions;
 use gsgtrack_graph::g2o_solve::{G2oInit, G2oOptimizer, G2oSolveOptions, solve_g2o_file};
 
 /// Optimiser choice.
@@ -32,6 +33,11 @@ pub enum InitKind {
 /// id, at its initial value; variances 1e-4 translation and 1e-6 rotation
 /// in 3D, [1e-6, 1e-6, 1e-8] in 2D) and optimises. The error reported is
 /// GTSAM's graph.error: 0.5 * sum of squared whitened residuals.
+///
+/// As GTSAM's readG2o, vertices may stand anywhere in the file, and a
+/// vertex without a VERTEX line (edge-only files) starts where the edges
+/// chain it: an edge's missing source at the identity, its missing target
+/// at source * measurement, in file order.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The g2o file.
@@ -56,6 +62,12 @@ pub struct Args {
     /// problem has a free gauge).
     #[arg(long)]
     no_prior: bool,
+    /// Accept information matrices that are not positive definite, each
+    /// replaced by the nearest positive-definite matrix (eigenvalues raised
+    /// to 1e-9 of the largest); without it such a file is refused, naming
+    /// the line.
+    #[arg(long)]
+    nearest_pd_information: bool,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -73,6 +85,9 @@ pub fn run(args: Args) -> Result<()> {
         // Linearisation and factorisation use the global pool (--threads).
         threads: rayon::current_num_threads(),
         out: args.out.clone(),
+        read: G2oReadOptions {
+            nearest_positive_definite: args.nearest_pd_information,
+        },
     };
     let s = solve_g2o_file(&args.file, &opts)?;
     if args.json {
@@ -89,6 +104,23 @@ pub fn run(args: Args) -> Result<()> {
     );
     if s.init != G2oInit::File {
         println!("file error     {:.9}", s.file_error);
+    }
+    if s.chained_vertices > 0 {
+        println!(
+            "chained        {} vertices without a VERTEX line (initial values from the edges)",
+            s.chained_vertices
+        );
+    }
+    if !s.adjusted_information.is_empty() {
+        let lines: Vec<String> = s
+            .adjusted_information
+            .iter()
+            .map(|l| l.to_string())
+            .collect();
+        println!(
+            "information    nearest positive-definite matrix on line(s) {}",
+            lines.join(", ")
+        );
     }
     println!("initial error  {:.9}", s.initial_error);
     println!("final error    {:.9}", s.final_error);

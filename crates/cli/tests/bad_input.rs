@@ -350,11 +350,21 @@ fn solve_g2o_refuses_bad_graphs_without_writing_the_output() {
             .output()
             .unwrap()
     };
+    // An edge to a vertex without a VERTEX line is chained (GTSAM's rule);
+    // a FIX of a vertex nothing defines or reaches is not.
     let e = fails(
-        &solve("VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 5 1 0 0 1 0 0 1 0 1\n"),
+        &solve("VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 5 1 0 0 1 0 0 1 0 1\nFIX 6\n"),
         &out,
     );
-    assert!(e.contains("in.g2o:2") && e.contains("vertex 5"), "{e}");
+    assert!(e.contains("in.g2o:3") && e.contains("vertex 6"), "{e}");
+    let e = fails(
+        &solve("VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 5 1 0 0 1 2 0 1 0 1\n"),
+        &out,
+    );
+    assert!(
+        e.contains("in.g2o:2") && e.contains("positive definite"),
+        "{e}"
+    );
     let e = fails(&solve("VERTEX_SE2 0 0 0 nan\n"), &out);
     assert!(e.contains("in.g2o:1"), "{e}");
     let e = fails(&solve("VERTEX_SE3:QUAT 0 0 0 0 0 0 0\n"), &out);

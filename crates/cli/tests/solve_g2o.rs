@@ -77,14 +77,47 @@ fn gauss_newton_chordal_and_text_output() {
 fn bad_input_fails_with_the_file_and_line() {
     let dir = tmpdir("bad");
     let bad = dir.join("bad.g2o");
-    std::fs::write(&bad, "VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 7 1 0 0 1 0 0 1 0 1\n").unwrap();
+    std::fs::write(
+        &bad,
+        "VERTEX_SE2 0 0 0 0\nEDGE_SE2 0 7 1 0 0 1 0 0 1 0 1\nFIX 9\n",
+    )
+    .unwrap();
     let out = bin().args(["solve-g2o"]).arg(&bad).output().unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("bad.g2o:2") && err.contains("vertex 7 is not defined"),
+        err.contains("bad.g2o:3") && err.contains("vertex 9 is not defined"),
         "{err}"
     );
+    // Information that is not positive definite: refused with the line and
+    // the flag; accepted with it, the line reported.
+    std::fs::write(
+        &bad,
+        "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 100 200 0 100 0 400\n",
+    )
+    .unwrap();
+    let out = bin().args(["solve-g2o"]).arg(&bad).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad.g2o:3")
+            && err.contains("not positive definite")
+            && err.contains("--nearest-pd-information"),
+        "{err}"
+    );
+    let out = bin()
+        .args(["solve-g2o", "--json", "--nearest-pd-information"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["adjusted_information"], serde_json::json!([3]));
+    assert!(v["final_error"].as_f64().unwrap() < 1e-12, "{v}");
     let out = bin()
         .args(["solve-g2o", "/no/such/file.g2o"])
         .output()

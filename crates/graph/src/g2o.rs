@@ -13,6 +13,28 @@
 //!   triangle of the 6x6 information matrix in g2o's `[t, q]` order.
 //! * `FIX id [id ...]`: vertices held constant.
 //!
+//! **Vertices anywhere, or none.** As GTSAM's `readG2o`, vertices are read
+//! before edges wherever they stand in the file, and a vertex that no
+//! `VERTEX` line defines gets its initial value by chaining the edges in
+//! file order: an edge's missing source starts at the identity, its
+//! missing target at `source * measurement` (GTSAM's rule for 2D files;
+//! its 3D reader leaves such vertices without a value, so for 3D files the
+//! same rule is ours). Edge-only files, the form of many public 2D sets,
+//! therefore read as GTSAM reads them. [`G2oGraph::chained`] lists these
+//! vertices.
+//!
+//! **Information that is not positive definite** is refused by default
+//! with the line and the option that accepts it
+//! ([`G2oReadOptions::nearest_positive_definite`], `solve-g2o
+//! --nearest-pd-information`), which replaces the matrix by the nearest
+//! positive-definite one in the Frobenius norm: its eigenvalues raised to
+//! at least `1e-9` times the largest (listed in [`G2oGraph::adjusted`]).
+//! GTSAM 4.3 takes such a matrix as it is and whitens with the factor of
+//! Eigen's failed Cholesky decomposition, which is not a square root of it
+//! (for `[[100, 200, 0], [200, 100, 0], [0, 0, 400]]` it whitens with
+//! `[[10, 20, 0], [0, 100, 0], [0, 0, 400]]`, the unfactored remainder left
+//! in place): a figure there would not mean anything to match.
+//!
 //! **Information order.** g2o orders the 3D information `[t, q]`, where the
 //! rotation block refers to the quaternion's vector part. GTSAM's
 //! `readG2o` permutes it to its `[omega, v]` tangent order and uses the
@@ -25,7 +47,7 @@ use std::collections::HashSet;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use gsgtrack_lie::{SE2, SE3, SO3};
+use gsgtrack_lie::{LieGroup, SE2, SE3, SO3};
 use nalgebra::{DMatrix, Vector3};
 
 use crate::factor::{BetweenFactor, PriorFactor};
@@ -52,8 +74,8 @@ pub enum G2oError {
         /// What is wrong.
         message: String,
     },
-    /// The file has no vertices.
-    #[error("{0}: no vertices")]
+    /// The file has neither vertices nor edges.
+    #[error("{0}: no vertices and no edges")]
     Empty(String),
 }
 
@@ -84,12 +106,45 @@ pub struct G2oEdge {
 /// The contents of a g2o file.
 #[derive(Clone, Debug, Default)]
 pub struct G2oGraph {
-    /// Vertices in file order.
+    /// Vertices: the file's in file order, then the chained ones in the
+    /// order the edges reached them.
     pub vertices: Vec<(u64, G2oPose)>,
     /// Edges in file order.
     pub edges: Vec<G2oEdge>,
     /// Fixed vertex ids, in file order.
     pub fixed: Vec<u64>,
+    /// Vertices without a `VERTEX` line, initialised by chaining the edges
+    /// (see the module docs), in that order.
+    pub chained: Vec<u64>,
+    /// Lines whose information matrix was replaced by the nearest
+    /// positive-definite one ([`G2oReadOptions::nearest_positive_definite`]).
+    pub adjusted: Vec<usize>,
+}
+
+/// How [`G2oGraph::parse_with`] reads a file.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct G2oReadOptions {
+    /// Accept information matrices that are not positive definite,
+    /// replacing each by the nearest positive-definite matrix (eigenvalues
+    /// raised to at least `1e-9` times the largest); refused otherwise.
+    pub nearest_positive_definite: bool,
+}
+
+/// The nearest positive-definite matrix to the symmetric `m` (Frobenius
+/// norm, eigenvalues floored at `1e-9` times the largest), and its
+/// smallest eigenvalue before; `None` when no eigenvalue is positive.
+fn nearest_positive_definite(m: &DMatrix<f64>) -> Option<(DMatrix<f64>, f64)> {
+    let eig = nalgebra::SymmetricEigen::new(m.clone());
+    let max = eig.eigenvalues.max();
+    if !(max > 0.0) {
+        return None;
+    }
+    let min = eig.eigenvalues.min();
+    let floor = 1e-9 * max;
+    let d = DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(floor)));
+    let out = &eig.eigenvectors * d * eig.eigenvectors.transpose();
+    // Exactly symmetric (the product is only up to rounding).
+    Some(((&out + out.transpose()) * 0.5, min))
 }
 
 struct LineReader<'a> {
@@ -158,11 +213,20 @@ fn from_upper(n: usize, upper: &[f64]) -> DMatrix<f64> {
 }
 
 impl G2oGraph {
-    /// Parses g2o text; `origin` names it in errors.
+    /// Parses g2o text; `origin` names it in errors. Information matrices
+    /// that are not positive definite are refused; see
+    /// [`Self::parse_with`].
     pub fn parse(text: &str, origin: &str) -> Result<Self, G2oError> {
+        Self::parse_with(text, origin, &G2oReadOptions::default())
+    }
+
+    /// Parses g2o text under `opts`; `origin` names it in errors.
+    pub fn parse_with(text: &str, origin: &str, opts: &G2oReadOptions) -> Result<Self, G2oError> {
         let mut g = G2oGraph::default();
         let mut ids = HashSet::new();
         let mut is_3d: Option<bool> = None;
+        // FIX lines are checked once every vertex is known.
+        let mut fixes: Vec<(u64, usize)> = Vec::new();
         for (i, raw) in text.lines().enumerate() {
             let r = LineReader {
                 origin,
@@ -209,17 +273,10 @@ impl G2oGraph {
                         return Err(r.err(format!("{tag} needs two vertex ids")));
                     }
                     let (from, to) = (r.id(tag, rest[0])?, r.id(tag, rest[1])?);
-                    for v in [from, to] {
-                        if !ids.contains(&v) {
-                            return Err(r.err(format!(
-                                "{tag} {from} {to}: vertex {v} is not defined above this line"
-                            )));
-                        }
-                    }
                     if from == to {
                         return Err(r.err(format!("{tag} connects vertex {from} to itself")));
                     }
-                    let (measurement, information) = if tag == "EDGE_SE3:QUAT" {
+                    let (measurement, mut information) = if tag == "EDGE_SE3:QUAT" {
                         let v = r.numbers(tag, &rest[2..], 7 + 21)?;
                         (G2oPose::SE3(r.se3(tag, &v[..7])?), from_upper(6, &v[7..]))
                     } else {
@@ -229,8 +286,28 @@ impl G2oGraph {
                             from_upper(3, &v[3..]),
                         )
                     };
-                    NoiseModel::from_information(&information)
-                        .map_err(|e| r.err(format!("{tag} {from} {to}: {e}")))?;
+                    if let Err(e) = NoiseModel::from_information(&information) {
+                        let nearest = nearest_positive_definite(&information);
+                        match nearest {
+                            Some((m, _)) if opts.nearest_positive_definite => {
+                                information = m;
+                                g.adjusted.push(i + 1);
+                            }
+                            Some((_, min)) => {
+                                return Err(r.err(format!(
+                                    "{tag} {from} {to}: {e} (smallest eigenvalue {min:.3e}); \
+                                     `solve-g2o --nearest-pd-information` \
+                                     (G2oReadOptions::nearest_positive_definite) uses the \
+                                     nearest positive-definite matrix instead"
+                                )));
+                            }
+                            None => {
+                                return Err(r.err(format!(
+                                    "{tag} {from} {to}: {e}; no eigenvalue is positive"
+                                )));
+                            }
+                        }
+                    }
                     g.edges.push(G2oEdge {
                         from,
                         to,
@@ -244,13 +321,7 @@ impl G2oGraph {
                         return Err(r.err("FIX needs at least one vertex id"));
                     }
                     for f in rest {
-                        let id = r.id(tag, f)?;
-                        if !ids.contains(&id) {
-                            return Err(r.err(format!(
-                                "FIX {id}: vertex {id} is not defined above this line"
-                            )));
-                        }
-                        g.fixed.push(id);
+                        fixes.push((r.id(tag, f)?, i + 1));
                     }
                 }
                 other => {
@@ -261,20 +332,61 @@ impl G2oGraph {
                 }
             }
         }
-        if g.vertices.is_empty() {
+        if g.vertices.is_empty() && g.edges.is_empty() {
             return Err(G2oError::Empty(origin.to_string()));
+        }
+        g.chain_missing_vertices(&mut ids);
+        for (id, line) in fixes {
+            if !ids.contains(&id) {
+                return Err(G2oError::Parse {
+                    origin: origin.to_string(),
+                    line,
+                    message: format!("FIX {id}: vertex {id} is not defined and no edge reaches it"),
+                });
+            }
+            g.fixed.push(id);
         }
         Ok(g)
     }
 
-    /// Reads a g2o file.
+    /// Gives every vertex that no `VERTEX` line defines a value by chaining
+    /// the edges in file order (see the module docs).
+    fn chain_missing_vertices(&mut self, ids: &mut HashSet<u64>) {
+        let mut poses: std::collections::HashMap<u64, G2oPose> =
+            self.vertices.iter().copied().collect();
+        for e in &self.edges {
+            for (id, is_target) in [(e.from, false), (e.to, true)] {
+                if ids.contains(&id) {
+                    continue;
+                }
+                let pose = match (is_target, e.measurement, poses.get(&e.from)) {
+                    (true, G2oPose::SE2(z), Some(G2oPose::SE2(p))) => G2oPose::SE2(p.compose(&z)),
+                    (true, G2oPose::SE3(z), Some(G2oPose::SE3(p))) => G2oPose::SE3(p.compose(&z)),
+                    (_, G2oPose::SE2(_), _) => G2oPose::SE2(SE2::identity()),
+                    (_, G2oPose::SE3(_), _) => G2oPose::SE3(SE3::identity()),
+                };
+                ids.insert(id);
+                poses.insert(id, pose);
+                self.vertices.push((id, pose));
+                self.chained.push(id);
+            }
+        }
+    }
+
+    /// Reads a g2o file (information that is not positive definite
+    /// refused).
     pub fn read(path: impl AsRef<Path>) -> Result<Self, G2oError> {
+        Self::read_with(path, &G2oReadOptions::default())
+    }
+
+    /// Reads a g2o file under `opts`.
+    pub fn read_with(path: impl AsRef<Path>, opts: &G2oReadOptions) -> Result<Self, G2oError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|source| G2oError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        Self::parse(&text, &path.display().to_string())
+        Self::parse_with(&text, &path.display().to_string(), opts)
     }
 
     /// Whether the graph is 3D.

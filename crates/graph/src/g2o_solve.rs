@@ -9,7 +9,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::GraphError;
-use crate::g2o::{G2oError, G2oGraph};
+use crate::g2o::{G2oError, G2oGraph, G2oReadOptions};
 use crate::init::chordal_initialization;
 use crate::linear::SparseCholesky;
 use crate::optimizer::{
@@ -57,6 +57,8 @@ pub struct G2oSolveOptions {
     pub threads: usize,
     /// Write the optimised graph here (g2o, atomically).
     pub out: Option<PathBuf>,
+    /// How the file is read (information that is not positive definite).
+    pub read: G2oReadOptions,
 }
 
 impl Default for G2oSolveOptions {
@@ -68,6 +70,7 @@ impl Default for G2oSolveOptions {
             gtsam_prior: true,
             threads: rayon::current_num_threads(),
             out: None,
+            read: G2oReadOptions::default(),
         }
     }
 }
@@ -104,6 +107,12 @@ pub struct G2oSolveSummary {
     pub threads: usize,
     /// Vertices.
     pub poses: usize,
+    /// Vertices without a `VERTEX` line, initialised by chaining the edges
+    /// (GTSAM's rule for edge-only files).
+    pub chained_vertices: usize,
+    /// Lines whose information matrix was replaced by the nearest
+    /// positive-definite one.
+    pub adjusted_information: Vec<usize>,
     /// Factors (edges plus the prior).
     pub factors: usize,
     /// Scalar unknowns.
@@ -150,7 +159,7 @@ pub fn solve_g2o_file(
     opts: &G2oSolveOptions,
 ) -> Result<G2oSolveSummary, G2oSolveError> {
     let t_parse = Instant::now();
-    let g2o = G2oGraph::read(path)?;
+    let g2o = G2oGraph::read_with(path, &opts.read)?;
     let (mut graph, file_values) = g2o.to_factor_graph()?;
     let parse_seconds = t_parse.elapsed().as_secs_f64();
     let anchor = if opts.gtsam_prior {
@@ -199,6 +208,8 @@ pub fn solve_g2o_file(
         init: opts.init,
         threads: opts.threads,
         poses: g2o.vertices.len(),
+        chained_vertices: g2o.chained.len(),
+        adjusted_information: g2o.adjusted.clone(),
         factors: graph.len(),
         unknowns: report.unknowns,
         file_error,

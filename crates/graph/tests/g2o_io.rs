@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
 use gsgtrack_graph::Key;
-use gsgtrack_graph::g2o::{G2oGraph, G2oPose};
+use gsgtrack_graph::g2o::{G2oGraph, G2oPose, G2oReadOptions};
 use gsgtrack_graph::init::chordal_initialization;
 use gsgtrack_graph::optimizer::{LevenbergMarquardt, Optimizer};
 use gsgtrack_lie::{LieGroup, SE2, SE3};
@@ -86,11 +86,6 @@ fn malformed_input_names_the_line() {
             format!("{v}EDGE_SE2 0 1 1 0 x {info}\n"),
             "bad.g2o:3",
             "'x' is not a number",
-        ),
-        (
-            format!("{v}EDGE_SE2 0 5 1 0 0 {info}\n"),
-            "bad.g2o:3",
-            "vertex 5 is not defined",
         ),
         (
             format!("{v}EDGE_SE2 0 1 1 0 0 1 2 0 1 0 1\n"),
@@ -185,7 +180,7 @@ fn information_is_used_in_our_tangent_order() {
             information: info,
             line: 0,
         }],
-        fixed: vec![],
+        ..Default::default()
     };
     let g = G2oGraph::parse(&g.to_g2o_string(), "rt").unwrap();
     let (graph, values) = g.to_factor_graph().unwrap();
@@ -275,4 +270,108 @@ fn chordal_initialisation_recovers_consistent_graphs_and_helps_lm() {
         r.final_error
     );
     let _ = Vector3::<f64>::zeros();
+}
+
+#[test]
+fn edge_only_files_chain_the_edges_as_gtsam_does() {
+    // GTSAM's rule, in file order: a missing source starts at the identity,
+    // a missing target at source * measurement. Vertex 2 is defined below
+    // the edges that use it: its VERTEX line wins, wherever it stands.
+    let info = "100 0 0 100 0 400";
+    let text = format!(
+        "EDGE_SE2 0 1 1 0.1 0.2 {info}\nEDGE_SE2 1 2 1 -0.1 0.1 {info}\nEDGE_SE2 2 3 0.9 0.2 0.3 {info}\n\
+         EDGE_SE2 5 4 0.5 0.5 0.5 {info}\nVERTEX_SE2 2 7 7 0\nFIX 5\n"
+    );
+    let g = G2oGraph::parse(&text, "edges").unwrap();
+    assert_eq!(g.chained, vec![0, 1, 3, 5, 4]);
+    assert_eq!(g.fixed, vec![5]);
+    let pose = |id: u64| match g.vertices.iter().find(|v| v.0 == id).unwrap().1 {
+        G2oPose::SE2(p) => p,
+        G2oPose::SE3(_) => unreachable!(),
+    };
+    let z01 = SE2::new(1.0, 0.1, 0.2);
+    assert!(pose(0).log().norm() < 1e-15);
+    assert!(pose(1).compose(&z01.inverse()).log().norm() < 1e-12);
+    assert!(
+        pose(2)
+            .compose(&SE2::new(7.0, 7.0, 0.0).inverse())
+            .log()
+            .norm()
+            < 1e-12
+    );
+    let p3 = SE2::new(7.0, 7.0, 0.0).compose(&SE2::new(0.9, 0.2, 0.3));
+    assert!(pose(3).compose(&p3.inverse()).log().norm() < 1e-12);
+    assert!(pose(5).log().norm() < 1e-15);
+    assert!(
+        pose(4)
+            .compose(&SE2::new(0.5, 0.5, 0.5).inverse())
+            .log()
+            .norm()
+            < 1e-12
+    );
+    // The chained start is consistent with the chain: those edges have no
+    // error; the factor graph holds every vertex.
+    let (graph, values) = g.to_factor_graph().unwrap();
+    assert_eq!(values.len(), 6);
+    assert!(graph.error(&values).unwrap() > 0.0);
+
+    // 3D: the same rule.
+    let info6 = "100 0 0 0 0 0 100 0 0 0 0 100 0 0 0 100 0 0 100 0 100";
+    let g3 = G2oGraph::parse(
+        &format!("EDGE_SE3:QUAT 0 1 1 0 0 0 0 0.0998334 0.995004 {info6}\n"),
+        "3d",
+    )
+    .unwrap();
+    let (graph, values) = g3.to_factor_graph().unwrap();
+    assert!(graph.error(&values).unwrap() < 1e-20);
+    assert_eq!(g3.chained, vec![0, 1]);
+}
+
+#[test]
+fn indefinite_information_is_refused_or_replaced_by_the_nearest_pd_matrix() {
+    let text = "VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nEDGE_SE2 0 1 1 0 0 100 200 0 100 0 400\n";
+    let e = G2oGraph::parse(text, "ind.g2o").unwrap_err().to_string();
+    assert!(
+        e.starts_with("ind.g2o:3")
+            && e.contains("not positive definite")
+            && e.contains("-1.000e2")
+            && e.contains("--nearest-pd-information"),
+        "{e}"
+    );
+    let opts = G2oReadOptions {
+        nearest_positive_definite: true,
+    };
+    let g = G2oGraph::parse_with(text, "ind.g2o", &opts).unwrap();
+    assert_eq!(g.adjusted, vec![3]);
+    // Eigenvalues 300 on (1, 1) / sqrt 2, -100 on (1, -1) / sqrt 2, 400 on
+    // z: -100 is raised to 1e-9 * 400.
+    let m = &g.edges[0].information;
+    let f = 4e-7;
+    let want = DMatrix::from_row_slice(
+        3,
+        3,
+        &[
+            150.0 + f / 2.0,
+            150.0 - f / 2.0,
+            0.0,
+            150.0 - f / 2.0,
+            150.0 + f / 2.0,
+            0.0,
+            0.0,
+            0.0,
+            400.0,
+        ],
+    );
+    assert!((m - &want).amax() < 1e-9, "{m}");
+    assert_eq!(m, &m.transpose());
+    g.to_factor_graph().unwrap();
+    // A matrix with no positive eigenvalue cannot be mended.
+    let neg = text.replace("100 200 0 100 0 400", "-1 0 0 -1 0 -1");
+    let e = G2oGraph::parse_with(&neg, "neg.g2o", &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("neg.g2o:3") && e.contains("no eigenvalue is positive"),
+        "{e}"
+    );
 }
