@@ -27,8 +27,11 @@ pub struct Args {
     /// Output folder (created).
     #[arg(long)]
     pub out: PathBuf,
-    /// Pair prior: `simulated` (from the sequence's ground truth) or
-    /// `file:DIR` (pairs precomputed by scripts/dust3r_pairs.py).
+    /// Pair prior: `simulated` (from the sequence's ground truth),
+    /// `file:DIR` (pairs precomputed by scripts/dust3r_pairs.py) or
+    /// `worker:COMMAND` (a subprocess asked for each pair as the tracker
+    /// needs it, protocol gsgtrack-prior/1: e.g. `worker:python
+    /// scripts/dust3r_worker.py --weights W`).
     #[arg(long, default_value = "simulated", value_parser = parse_prior)]
     pub prior: PriorChoice,
     /// Continue from OUT/checkpoint.bin (same configuration and sequence).

@@ -56,7 +56,7 @@ pub struct RunReport {
     pub propagated_mask_iou: Option<f64>,
     /// Every frame's result.
     pub per_frame: Vec<FrameResult>,
-    /// The pair prior (`simulated` or `file:DIR`).
+    /// The pair prior (`simulated`, `file:DIR` or `worker:COMMAND`).
     pub prior: String,
     /// Frames recovered by relocalisation.
     pub relocalisations: usize,

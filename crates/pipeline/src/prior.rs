@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::str::FromStr;
 
 use gsgtrack_eval::io::Sequence;
-use gsgtrack_track::prior::{FilePrior, GroundTruthFrame, PairPrior, SimulatedPrior};
+use gsgtrack_track::prior::{FilePrior, GroundTruthFrame, PairPrior, SimulatedPrior, WorkerPrior};
 use gsgtrack_track::{TrackError, TrackerConfig};
 
 use crate::error::{PipelineError, Result};
@@ -18,6 +18,10 @@ pub enum PriorChoice {
     Simulated,
     /// Pairs precomputed offline (`scripts/dust3r_pairs.py`) in this folder.
     File(PathBuf),
+    /// A subprocess asked for each pair online (protocol
+    /// `gsgtrack-prior/1`, [`gsgtrack_track::prior::WorkerPrior`]), this
+    /// shell command.
+    Worker(String),
 }
 
 impl PriorChoice {
@@ -61,6 +65,10 @@ impl PriorChoice {
                 )?))
             }
             Self::File(dir) => Ok(Box::new(FilePrior::new(dir)?)),
+            Self::Worker(command) => Ok(Box::new(WorkerPrior::spawn(
+                command,
+                std::time::Duration::from_secs_f64(cfg.prior.worker_timeout_s),
+            )?)),
         }
     }
 }
@@ -68,15 +76,17 @@ impl PriorChoice {
 impl FromStr for PriorChoice {
     type Err = PipelineError;
 
-    /// `simulated` or `file:DIR`.
+    /// `simulated`, `file:DIR` or `worker:COMMAND`.
     fn from_str(s: &str) -> Result<Self> {
         if s == "simulated" {
             Ok(Self::Simulated)
         } else if let Some(dir) = s.strip_prefix("file:") {
             Ok(Self::File(PathBuf::from(dir)))
+        } else if let Some(cmd) = s.strip_prefix("worker:").filter(|c| !c.trim().is_empty()) {
+            Ok(Self::Worker(cmd.to_string()))
         } else {
             Err(PipelineError::Invalid(format!(
-                "--prior must be 'simulated' or 'file:DIR', got '{s}'"
+                "--prior must be 'simulated', 'file:DIR' or 'worker:COMMAND', got '{s}'"
             )))
         }
     }
@@ -88,6 +98,7 @@ impl fmt::Display for PriorChoice {
         match self {
             Self::Simulated => write!(f, "simulated"),
             Self::File(dir) => write!(f, "file:{}", dir.display()),
+            Self::Worker(command) => write!(f, "worker:{command}"),
         }
     }
 }

@@ -83,7 +83,7 @@ pub fn validate_sequence(
                     "{} is missing ({})",
                     d.display(),
                     if simulated {
-                        "the simulated prior is made from the sequence's depth and poses; use --prior file:DIR for a sequence without them"
+                        "the simulated prior is made from the sequence's depth and poses; use --prior file:DIR or worker:COMMAND for a sequence without them"
                     } else {
                         "scale.source = \"first_frame_depth\" needs the first frame's depth; or set scale.source = \"object_diameter\""
                     }
@@ -104,7 +104,7 @@ pub fn validate_sequence(
                     "{} is missing ({})",
                     p.display(),
                     if simulated {
-                        "the simulated prior needs the ground-truth poses; use --prior file:DIR for a sequence without them"
+                        "the simulated prior needs the ground-truth poses; use --prior file:DIR or worker:COMMAND for a sequence without them"
                     } else {
                         "tracking.method = \"given\" maps every frame at its pose in annotated_poses/"
                     }

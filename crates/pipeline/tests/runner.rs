@@ -270,7 +270,15 @@ fn bad_sequences_are_refused_before_anything_is_written() {
     assert!(!out.exists());
     assert!("file:pairs".parse::<PriorChoice>().unwrap() == PriorChoice::File("pairs".into()));
     let e = "dust3r".parse::<PriorChoice>().unwrap_err().to_string();
-    assert!(e.contains("'simulated' or 'file:DIR'"), "{e}");
+    assert!(
+        e.contains("'simulated', 'file:DIR' or 'worker:COMMAND'"),
+        "{e}"
+    );
+    assert!(
+        "worker:python w.py --x".parse::<PriorChoice>().unwrap()
+            == PriorChoice::Worker("python w.py --x".into())
+    );
+    assert!("worker: ".parse::<PriorChoice>().is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

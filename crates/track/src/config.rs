@@ -20,12 +20,24 @@ pub use crate::structure::{GraphConfig, tracker_chain};
 pub use crate::tracking::{TrackingConfig, TrackingMethod};
 
 /// The pair prior's settings.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PriorConfig {
     /// The simulated prior's profile (the reference profile of `docs/ARCHITECTURE.md` by
     /// default).
     pub simulated: SimulatedProfile,
+    /// Seconds a `worker:` prior may take for its greeting or one pair
+    /// before the run stops with an error naming the pair.
+    pub worker_timeout_s: f64,
+}
+
+impl Default for PriorConfig {
+    fn default() -> Self {
+        Self {
+            simulated: SimulatedProfile::default(),
+            worker_timeout_s: 600.0,
+        }
+    }
 }
 
 /// Everything.
@@ -165,6 +177,7 @@ impl TrackerConfig {
             ));
         }
         nonneg("crop.margin", self.crop.margin)?;
+        pos("prior.worker_timeout_s", self.prior.worker_timeout_s)?;
         if self.init.grid < 2 {
             return Err(format!(
                 "init.grid must be at least 2, got {}",

@@ -74,7 +74,7 @@ pub(crate) struct SequenceSpec {
     /// model_points.txt).
     #[serde(default)]
     pub(crate) model: Option<PathBuf>,
-    /// Pair prior: `simulated` or `file:DIR`.
+    /// Pair prior: `simulated`, `file:DIR` or `worker:COMMAND`.
     #[serde(default = "default_prior")]
     pub(crate) prior: String,
 }

@@ -38,7 +38,7 @@ fn u32_at(b: &[u8], o: usize) -> Option<u32> {
 }
 
 /// Parses one `.npy` payload (float32 / float64, little-endian, C order).
-fn parse_npy(b: &[u8], what: &str) -> Result<NpyArray, String> {
+pub(super) fn parse_npy(b: &[u8], what: &str) -> Result<NpyArray, String> {
     if b.len() < 10 || &b[..6] != b"\x93NUMPY" {
         return Err(format!("{what}: not an .npy array"));
     }

@@ -1,18 +1,22 @@
 //! Pair priors (step 2 of `docs/ARCHITECTURE.md`): a generalized stereo network's dense
 //! pointmaps for an image pair, behind the [`PairPrior`] trait.
 //!
-//! DUSt3R's official weights cannot be downloaded here, so two priors are
+//! DUSt3R's official weights cannot be downloaded here, so three priors are
 //! provided: [`SimulatedPrior`] (for synthetic sequences, from their ground
-//! truth, with DUSt3R-like noise and failures) and [`FilePrior`] (pairs
-//! computed offline by `scripts/dust3r_pairs.py` with the real model).
+//! truth, with DUSt3R-like noise and failures), [`FilePrior`] (pairs
+//! computed offline by `scripts/dust3r_pairs.py` with the real model) and
+//! [`WorkerPrior`] (a subprocess asked online, e.g.
+//! `scripts/dust3r_worker.py`).
 
 mod file;
 mod simulated;
+mod worker;
 
-pub use file::{FilePrior, NPZ_MEMBER_MAX_BYTES, parse_npz, read_npz};
+pub use file::{FilePrior, NPZ_MEMBER_MAX_BYTES, NpyArray, parse_npz, read_npz};
 pub use simulated::{
     GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior, SimulatedProfile,
 };
+pub use worker::{WORKER_PROTOCOL, WorkerPrior, encode_reply, npy_bytes};
 
 use crate::TrackError;
 use crate::frame::View;
