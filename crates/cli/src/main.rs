@@ -6,6 +6,7 @@ mod ablate;
 mod bench;
 mod bench_geometry;
 mod bench_track;
+mod convert;
 mod demo;
 mod eval;
 mod run;
@@ -87,6 +88,12 @@ enum Command {
     /// Benchmarks (not tests): timings of the building blocks.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// Convert a dataset's layout to a sequence folder for `run` and
+    /// `eval`: BOP scenes (cam_R_m2c row-major, cam_t_m2c in mm, depth
+    /// scaled by depth_scale to mm, the object's mask_visib/; writes
+    /// bop.json so results_bop.csv carries the scene and object ids).
+    /// BOP models are in millimetres: evaluate with --model-scale 0.001.
+    Convert(convert::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -113,6 +120,7 @@ fn main() -> std::process::ExitCode {
         Command::Synth(args) => synth::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Ablate(args) => ablate::run(args),
+        Command::Convert(args) => convert::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -9,7 +9,8 @@
 //!   do-nothing peer;
 //! - [`bench`]: `gsgtrack bench track`'s sweep over objects and seeds;
 //! - [`ablate`]: suites of (configuration, sequence) pairs run in parallel,
-//!   resumable, tabulated.
+//!   resumable, tabulated;
+//! - [`convert`]: dataset layouts (BOP scenes) to the sequence layout.
 //!
 //! ```no_run
 //! use gsgtrack_pipeline::{PriorChoice, RunOptions, track_sequence};
@@ -25,6 +26,7 @@
 pub mod ablate;
 pub mod bench;
 pub mod checkpoint;
+pub mod convert;
 pub mod error;
 pub mod flow;
 pub mod outputs;

@@ -5,7 +5,7 @@
 //! OUT/model.ply                      the 3DGS model (object frame)
 //! OUT/points.ply                     fused keyframe depths (confidence > 2), 5 mm voxels
 //! OUT/trajectory_obj_from_cam.tum    TUM trajectory (timestamps from the frame names, Sequence::timestamps)
-//! OUT/results_bop.csv                BOP results (image ids: the frame names' numbers)
+//! OUT/results_bop.csv                BOP results (image ids: the frame names' numbers; scene and object ids from SEQ/bop.json, else 0 and 1)
 //! OUT/renders/NAME.png               the model at the ground-truth views, when the sequence has poses
 //! OUT/masks/NAME.png                 the propagated object masks (MaskSource::Propagate)
 //! OUT/run.json                       RunReport: configuration, timings, per-frame results
@@ -139,13 +139,17 @@ pub fn write_reconstruction(rec: &Reconstruction, seq: &Sequence, out: &Path) ->
         })
         .collect();
     write_tum(&out.join("trajectory_obj_from_cam.tum"), &tum)?;
+    // A converted BOP scene names its scene and object (convert.rs);
+    // otherwise scene 0, object 1.
+    let bop_ids = crate::convert::BopIds::read(&seq.dir)?;
+    let (scene_id, obj_id) = bop_ids.map_or((0, 1), |b| (b.scene_id, b.obj_id));
     let bop: Vec<BopResult> = rec
         .results
         .iter()
         .map(|r| BopResult {
-            scene_id: 0,
+            scene_id,
             im_id: ids.get(r.frame).copied().unwrap_or(r.frame as u32),
-            obj_id: 1,
+            obj_id,
             score: r.iou,
             cam_from_obj: r.cam_from_obj,
             time: r.seconds.total,

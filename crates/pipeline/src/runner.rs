@@ -105,6 +105,13 @@ pub fn track_sequence(
     let (prior_choice, resume, limit, progress) =
         (&opts.prior, opts.resume, opts.limit, opts.progress);
     let prior_spec = prior_choice.to_string();
+    if crate::convert::is_bop_scene(seq_dir) {
+        bail!(
+            "{} is a BOP scene folder; convert it first: gsgtrack convert --from bop --in {} --out SEQ [--obj-id N]",
+            seq_dir.display(),
+            seq_dir.display()
+        );
+    }
     let seq = Sequence::open(seq_dir)?;
     let n = limit.map_or(seq.len(), |l| l.min(seq.len()));
     if n == 0 {
