@@ -3,7 +3,8 @@
 #   GSGTRACK_PYTHON  a Python with the pinned gtsam, numpy and Pillow (scripts/requirements.txt),
 #                    in .venv/ unless GSGTRACK_PYTHON is already set.
 # and installs a Vulkan driver for the wgpu backend's tests when there is none:
-#   Mesa's lavapipe (software Vulkan) from mesa-vulkan-drivers + libvulkan1.
+#   Mesa's lavapipe (software Vulkan) from mesa-vulkan-drivers + libvulkan1,
+# and ffmpeg for the video-input tests (`run --video`) when it is missing.
 # Outside CI a failed install only warns (the cross-check tests then say they
 # are skipped); with CI=true it is an error.
 
@@ -45,5 +46,20 @@ _gsg_setup_vulkan() {
         || _gsg_fail "apt-get install mesa-vulkan-drivers libvulkan1 failed"
 }
 
+_gsg_setup_ffmpeg() {
+    if command -v ffmpeg >/dev/null && command -v ffprobe >/dev/null; then
+        return 0
+    fi
+    echo "setup: installing ffmpeg for the video-input tests" >&2
+    local sudo=""
+    if [ "$(id -u)" != 0 ]; then
+        sudo="sudo -n"
+    fi
+    local install="$sudo apt-get install -y --no-install-recommends ffmpeg"
+    { $install >/dev/null || { $sudo apt-get update >/dev/null && $install >/dev/null; }; } \
+        || _gsg_fail "apt-get install ffmpeg failed"
+}
+
 _gsg_setup_python
 _gsg_setup_vulkan
+_gsg_setup_ffmpeg

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
+use gsgtrack_pipeline::video::{VideoOptions, decode_video};
 use gsgtrack_pipeline::{MaskSource, PriorChoice, RunOptions, track_sequence};
 use gsgtrack_splat::Backend;
 use gsgtrack_track::TrackerConfig;
@@ -22,8 +23,16 @@ pub struct Args {
     /// order), masks/ (or only the first frame's: --mask), cam_K.txt (and
     /// depth/, annotated_poses/ for the simulated prior and the first-frame
     /// scale).
-    #[arg(long)]
-    pub seq: PathBuf,
+    #[arg(long, required_unless_present = "video")]
+    pub seq: Option<PathBuf>,
+    /// A video file instead of --seq: decoded by ffmpeg into OUT/input/
+    /// (every frame, with its presentation time), with --intrinsics and
+    /// --mask (the first frame's mask; later ones are propagated).
+    #[arg(long, conflicts_with = "seq", requires_all = ["intrinsics", "mask"])]
+    pub video: Option<PathBuf>,
+    /// The camera of --video: a cam_K.txt (3x3, OpenCV convention).
+    #[arg(long, requires = "video", value_name = "cam_K.txt")]
+    pub intrinsics: Option<PathBuf>,
     /// Output folder (created).
     #[arg(long)]
     pub out: PathBuf,
@@ -136,7 +145,25 @@ pub fn run(a: Args) -> Result<()> {
             MaskSource::PerFrame
         },
     };
-    let s = track_sequence(&cfg, &a.seq, &a.out, &opts)?;
+    let seq = match (&a.seq, &a.video, &a.intrinsics) {
+        (Some(seq), _, _) => seq.clone(),
+        (None, Some(video), Some(k)) => {
+            let dir = a.out.join("input");
+            let v = decode_video(
+                video,
+                k,
+                &dir,
+                &VideoOptions {
+                    max_frames: a.frames,
+                    ..VideoOptions::default()
+                },
+            )?;
+            eprintln!("video: {} frames in {}", v.frames, dir.display());
+            dir
+        }
+        _ => anyhow::bail!("give --seq, or --video with --intrinsics and --mask"),
+    };
+    let s = track_sequence(&cfg, &seq, &a.out, &opts)?;
     println!(
         "tracked {} frames ({} keyframes) at {:.2} fps into {}",
         s.frames,

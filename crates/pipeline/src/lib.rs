@@ -10,7 +10,8 @@
 //! - [`bench`]: `gsgtrack bench track`'s sweep over objects and seeds;
 //! - [`ablate`]: suites of (configuration, sequence) pairs run in parallel,
 //!   resumable, tabulated;
-//! - [`convert`]: dataset layouts (BOP scenes) to the sequence layout.
+//! - [`convert`]: dataset layouts (BOP scenes) to the sequence layout;
+//! - [`video`]: a video decoded (ffmpeg) into a sequence folder.
 //!
 //! ```no_run
 //! use gsgtrack_pipeline::{PriorChoice, RunOptions, track_sequence};
@@ -33,6 +34,7 @@ pub mod outputs;
 pub mod prior;
 pub mod runner;
 pub mod sequence;
+pub mod video;
 
 pub use error::{Context, PipelineError, Result};
 pub use prior::PriorChoice;

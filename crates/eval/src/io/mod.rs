@@ -7,7 +7,8 @@ pub mod sequence;
 pub mod text;
 
 pub use sequence::{
-    BopFrame, Sequence, SequenceWriter, parse_bop_scene, read_bop_scene, write_bop_scene,
+    BopFrame, Sequence, SequenceWriter, TIMESTAMPS_FILE, parse_bop_scene, read_bop_scene,
+    write_bop_scene,
 };
 pub use text::{
     BopResult, read_bop_csv, read_cam_k, read_pose, read_tum, write_bop_csv, write_cam_k,

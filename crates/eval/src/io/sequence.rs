@@ -47,7 +47,14 @@ pub struct Sequence {
     pub width: usize,
     /// Image height.
     pub height: usize,
+    /// Each frame's time in seconds from `timestamps.txt` (one number per
+    /// line, in frame order), when the folder has one (`run --video`
+    /// writes it from the video's presentation times).
+    pub times: Option<Vec<f64>>,
 }
+
+/// The file of [`Sequence::times`].
+pub const TIMESTAMPS_FILE: &str = "timestamps.txt";
 
 /// Compares file stems in natural order: the stems are cut into runs of
 /// digits and runs of other characters, compared run by run; digit runs
@@ -128,6 +135,39 @@ fn image_files(dir: &Path) -> Result<Vec<(String, PathBuf)>, EvalError> {
     Ok(files)
 }
 
+/// `timestamps.txt`: one finite number per non-empty line, as many as
+/// there are frames; `None` without the file.
+fn read_times(path: &Path, frames: usize) -> Result<Option<Vec<f64>>, EvalError> {
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| EvalError::io(path, e))?;
+    let mut t = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.is_empty() {
+            continue;
+        }
+        let v: f64 = l
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| EvalError::Parse {
+                path: path.display().to_string(),
+                line: i + 1,
+                message: format!("'{l}' is not a time in seconds"),
+            })?;
+        t.push(v);
+    }
+    if t.len() != frames {
+        return Err(EvalError::io(
+            path,
+            format!("{} times for {frames} frames in rgb/", t.len()),
+        ));
+    }
+    Ok(Some(t))
+}
+
 /// A stem that is a decimal number with a point (`1305031102.175304`).
 fn decimal_seconds(f: &str) -> Option<f64> {
     let ok = f.matches('.').count() == 1 && f.bytes().all(|c| c.is_ascii_digit() || c == b'.');
@@ -138,6 +178,8 @@ fn decimal_seconds(f: &str) -> Option<f64> {
 /// Where [`Sequence::timestamps`] took the times from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TimestampSource {
+    /// The folder's `timestamps.txt`.
+    File,
     /// Every name is an integer of 16 digits or more: nanoseconds.
     Nanoseconds,
     /// Every name is a decimal number with a point: seconds.
@@ -164,7 +206,8 @@ impl Sequence {
             return Err(EvalError::io(&rgb, "no .png, .jpg or .jpeg frames"));
         }
         let (width, height, _, _) = super::image::image_header(&files[0].1)?;
-        let (frames, rgb_files) = files.into_iter().unzip();
+        let (frames, rgb_files): (Vec<String>, Vec<PathBuf>) = files.into_iter().unzip();
+        let times = read_times(&dir.join(TIMESTAMPS_FILE), frames.len())?;
         Ok(Self {
             dir,
             frames,
@@ -172,12 +215,16 @@ impl Sequence {
             intrinsics,
             width,
             height,
+            times,
         })
     }
 
-    /// Each frame's time in seconds, from its name (see
-    /// [`TimestampSource`]), and where it came from.
+    /// Each frame's time in seconds, from `timestamps.txt` or else its name
+    /// (see [`TimestampSource`]), and where it came from.
     pub fn timestamps(&self) -> (Vec<f64>, TimestampSource) {
+        if let Some(t) = &self.times {
+            return (t.clone(), TimestampSource::File);
+        }
         let digits = |f: &String| !f.is_empty() && f.bytes().all(|c| c.is_ascii_digit());
         if self.frames.iter().all(|f| digits(f) && f.len() >= 16) {
             let t = self
