@@ -10,6 +10,7 @@ mod convert;
 mod demo;
 mod eval;
 mod run;
+mod serve_prior;
 mod solve_g2o;
 mod synth;
 
@@ -94,6 +95,12 @@ enum Command {
     /// bop.json so results_bop.csv carries the scene and object ids).
     /// BOP models are in millimetres: evaluate with --model-scale 0.001.
     Convert(convert::Args),
+    /// Serve the simulated prior of a sequence's ground truth as a pair
+    /// prior worker (protocol gsgtrack-prior/1 on stdin and stdout), for
+    /// `run --prior "worker:gsgtrack serve-prior --seq SEQ"`: the real-data
+    /// path (a video, propagated masks, an online worker) end to end on a
+    /// synthetic sequence.
+    ServePrior(serve_prior::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -121,6 +128,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(args) => eval::run(args),
         Command::Ablate(args) => ablate::run(args),
         Command::Convert(args) => convert::run(args),
+        Command::ServePrior(args) => serve_prior::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

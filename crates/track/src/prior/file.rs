@@ -112,7 +112,18 @@ pub(super) fn parse_npy(b: &[u8], what: &str) -> Result<NpyArray, String> {
                 .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
                 .collect()
         }
-        other => return Err(format!("{what}: dtype {other} (expected <f4 or <f8)")),
+        // Bytes and booleans (the worker protocol's images and masks).
+        "|u1" | "|b1" => {
+            if body.len() < n {
+                return Err(format!("{what}: {} bytes for {n} byte values", body.len()));
+            }
+            body[..n].iter().map(|&b| f64::from(b)).collect()
+        }
+        other => {
+            return Err(format!(
+                "{what}: dtype {other} (expected <f4, <f8, |u1 or |b1)"
+            ));
+        }
     };
     Ok(NpyArray { shape, data })
 }

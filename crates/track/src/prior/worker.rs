@@ -149,9 +149,11 @@ fn read_npy(r: &mut impl Read, what: &str) -> Result<NpyArray, String> {
         4
     } else if text.contains("'<f8'") {
         8
+    } else if text.contains("'|u1'") || text.contains("'|b1'") {
+        1
     } else {
         return Err(format!(
-            "{what}: dtype in '{}' (expected <f4 or <f8)",
+            "{what}: dtype in '{}' (expected <f4, <f8, |u1 or |b1)",
             text.trim()
         ));
     };
@@ -416,6 +418,101 @@ impl PairPrior for WorkerPrior {
             confidence_v: conf(&arrays[3]),
         })
     }
+}
+
+/// Serves `prior` over the protocol, as a worker does: the greeting (with
+/// `name`), then one reply per request read from `input`, until it ends.
+/// A request the prior cannot answer gets `ok: false` with the reason
+/// (the tracker then stops, naming the pair); a malformed request ends
+/// the loop with an error. `gsgtrack serve-prior` serves the simulated
+/// prior this way, so the real-data path (video, propagated masks, a
+/// worker) runs end to end on synthetic sequences. Images arrive as 8-bit
+/// RGB, so a prior that reads the colours sees them quantised.
+pub fn serve(
+    prior: &mut dyn PairPrior,
+    name: &str,
+    input: impl Read,
+    mut output: impl Write,
+) -> Result<usize, TrackError> {
+    let io = |e: std::io::Error| TrackError::Prior(format!("serve: {e}"));
+    let greeting = serde_json::json!({"protocol": WORKER_PROTOCOL, "name": name});
+    writeln!(output, "{greeting}").map_err(io)?;
+    output.flush().map_err(io)?;
+    let mut r = BufReader::new(input);
+    let mut served = 0;
+    loop {
+        let mut line = String::new();
+        if r.read_line(&mut line).map_err(io)? == 0 {
+            return Ok(served);
+        }
+        let bad = |m: String| TrackError::Prior(format!("serve: request {}: {m}", served + 1));
+        let head: serde_json::Value =
+            serde_json::from_str(line.trim()).map_err(|e| bad(format!("not JSON ({e})")))?;
+        let mut views = Vec::with_capacity(2);
+        for (k, tag) in ["u", "v"].iter().enumerate() {
+            views.push(request_view(&head["views"][k], tag, &mut r).map_err(&bad)?);
+        }
+        let (u, v) = (&views[0], &views[1]);
+        let reply = match prior.infer(u, v) {
+            Ok(p) => encode_reply(
+                (u.frame, v.frame),
+                (u.width(), u.height()),
+                (v.width(), v.height()),
+                &p,
+            ),
+            Err(e) => {
+                let msg = serde_json::json!({"pair": [u.frame, v.frame], "ok": false, "error": e.to_string()});
+                format!("{msg}\n").into_bytes()
+            }
+        };
+        output.write_all(&reply).map_err(io)?;
+        output.flush().map_err(io)?;
+        served += 1;
+    }
+}
+
+/// One view of a request: its JSON description and its two arrays.
+fn request_view(j: &serde_json::Value, tag: &str, r: &mut impl Read) -> Result<View, String> {
+    let num = |key: &str| {
+        j[key]
+            .as_f64()
+            .ok_or_else(|| format!("view {tag} has no '{key}'"))
+    };
+    let arr = |key: &str, n: usize| -> Result<Vec<f64>, String> {
+        let a: Vec<f64> = j[key]
+            .as_array()
+            .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
+            .unwrap_or_default();
+        if a.len() == n {
+            Ok(a)
+        } else {
+            Err(format!("view {tag}: '{key}' needs {n} numbers"))
+        }
+    };
+    let (w, h) = (num("width")? as usize, num("height")? as usize);
+    let (kk, crop) = (arr("K", 9)?, arr("crop", 3)?);
+    let rgb = read_npy(r, &format!("rgb_{tag}"))?;
+    let mask = read_npy(r, &format!("mask_{tag}"))?;
+    if rgb.shape != [h, w, 3] || mask.shape != [h, w] {
+        return Err(format!(
+            "view {tag}: rgb {:?} and mask {:?} for a {w} x {h} view",
+            rgb.shape, mask.shape
+        ));
+    }
+    Ok(View {
+        frame: num("frame")? as usize,
+        crop: crate::crop::Crop {
+            x0: crop[0],
+            y0: crop[1],
+            scale: crop[2],
+            width: w,
+            height: h,
+        },
+        intrinsics: gsgtrack_structure::Pinhole::new(kk[0], kk[4], kk[2], kk[5]),
+        rgb: rgb.data.iter().map(|&c| c as f32 / 255.0).collect(),
+        mask: mask.data.iter().map(|&m| m != 0.0).collect(),
+        occluder: None,
+    })
 }
 
 impl Drop for WorkerPrior {
