@@ -5,6 +5,7 @@
 //! OUT/model.ply                      the 3DGS model (object frame)
 //! OUT/points.ply                     fused keyframe depths (confidence > 2), 5 mm voxels
 //! OUT/trajectory_obj_from_cam.tum    TUM trajectory (timestamps from the frame names, Sequence::timestamps)
+//! OUT/transforms.json                the keyframes as a nerfstudio dataset (write_transforms_json)
 //! OUT/results_bop.csv                BOP results (image ids: the frame names' numbers; scene and object ids from SEQ/bop.json, else 0 and 1)
 //! OUT/renders/NAME.png               the model at the ground-truth views, when the sequence has poses
 //! OUT/masks/NAME.png                 the propagated object masks (MaskSource::Propagate)
@@ -114,6 +115,78 @@ pub fn render_estimated_views<R: Renderer>(
             &img.rgb,
         )?;
     }
+    Ok(())
+}
+
+/// Writes `OUT/transforms.json`, the keyframes as a nerfstudio / instant-ngp
+/// dataset (`camera_model` `OPENCV` without distortion, `fl_x`, `fl_y`,
+/// `cx`, `cy` with pixel centres at +0.5 as COLMAP and nerfstudio take
+/// them, `w`, `h`; per keyframe `file_path` (the frame's absolute path),
+/// `mask_path` (the object mask used: the propagated `OUT/masks/` one or
+/// the sequence's, when it exists) and `transform_matrix`: camera-to-object
+/// in OpenGL axes (x right, y up, z back), i.e. `cam_from_obj^-1 *
+/// diag(1, -1, -1, 1)`). The object frame is the world: any NeRF or 3DGS
+/// trainer can refit the object from the tracked keyframes.
+pub fn write_transforms_json(
+    keyframes: &[(usize, SE3<f64>)],
+    seq: &Sequence,
+    out: &Path,
+) -> Result<()> {
+    let k = &seq.intrinsics;
+    let abs = |p: &Path| {
+        std::fs::canonicalize(p)
+            .unwrap_or_else(|_| p.to_path_buf())
+            .display()
+            .to_string()
+    };
+    let frames: Vec<serde_json::Value> = keyframes
+        .iter()
+        .filter_map(|(i, pose)| {
+            let name = seq.frames.get(*i)?;
+            let m = pose.inverse().to_matrix4();
+            // OpenCV camera axes to OpenGL's: flip y and z.
+            let rows: Vec<Vec<f64>> = (0..4)
+                .map(|r| {
+                    (0..4)
+                        .map(|c| {
+                            if (c == 1 || c == 2) && r < 3 {
+                                -m[(r, c)]
+                            } else {
+                                m[(r, c)]
+                            }
+                        })
+                        .collect()
+                })
+                .collect();
+            let mut f = serde_json::json!({
+                "file_path": abs(&seq.rgb_files[*i]),
+                "transform_matrix": rows,
+                "frame": name,
+            });
+            let mask = [out.join("masks"), seq.dir.join("masks")]
+                .into_iter()
+                .map(|d| d.join(format!("{name}.png")))
+                .find(|p| p.is_file());
+            if let Some(m) = mask {
+                f["mask_path"] = serde_json::Value::String(abs(&m));
+            }
+            Some(f)
+        })
+        .collect();
+    let doc = serde_json::json!({
+        "camera_model": "OPENCV",
+        "fl_x": f64::from(k.fx),
+        "fl_y": f64::from(k.fy),
+        "cx": f64::from(k.cx),
+        "cy": f64::from(k.cy),
+        "w": seq.width,
+        "h": seq.height,
+        "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0,
+        "frames": frames,
+    });
+    let text = serde_json::to_string_pretty(&doc)
+        .map_err(|e| crate::error::PipelineError::Invalid(e.to_string()))?;
+    write_atomic(&out.join("transforms.json"), &text)?;
     Ok(())
 }
 

@@ -240,6 +240,13 @@ pub fn track_sequence(
             .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
     }
     render_estimated_views(&mut tracker, &seq, out)?;
+    let kf: Vec<(usize, _)> = tracker
+        .keyframes()
+        .as_slice()
+        .iter()
+        .map(|k| (k.view.frame, k.cam_from_obj))
+        .collect();
+    crate::outputs::write_transforms_json(&kf, &seq, out)?;
     let rec = tracker.finish();
     write_reconstruction(&rec, &seq, out)?;
     let keyframes = rec.results.iter().filter(|r| r.keyframe).count();

@@ -98,6 +98,27 @@ fn a_stopped_and_resumed_run_writes_what_an_uninterrupted_one_does() {
         report.keyframes,
         report.per_frame.iter().filter(|r| r.keyframe).count()
     );
+    // transforms.json: every keyframe, rigid camera-to-object matrices in
+    // OpenGL axes (the camera looks down -z: the object lies at negative
+    // z in every keyframe's camera), the sequence's intrinsics and files.
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(full.join("transforms.json")).unwrap())
+            .unwrap();
+    let frames = t["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), report.keyframes);
+    let k = gsgtrack_eval::io::text::read_cam_k(&seq.join("cam_K.txt")).unwrap();
+    assert_eq!(t["fl_x"].as_f64().unwrap(), f64::from(k.fx));
+    for f in frames {
+        let m: Vec<Vec<f64>> = serde_json::from_value(f["transform_matrix"].clone()).unwrap();
+        let r = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+        assert!((r.transpose() * r - nalgebra::Matrix3::identity()).amax() < 1e-9);
+        assert!((r.determinant() - 1.0).abs() < 1e-9);
+        assert_eq!(m[3], vec![0.0, 0.0, 0.0, 1.0]);
+        let origin = r.transpose() * -nalgebra::Vector3::new(m[0][3], m[1][3], m[2][3]);
+        assert!(origin.z < -0.1, "object at {origin} in the camera");
+        assert!(Path::new(f["file_path"].as_str().unwrap()).is_file());
+        assert!(Path::new(f["mask_path"].as_str().unwrap()).is_file());
+    }
     // The tracker against the do-nothing peer, on a 10-frame sequence:
     // both evaluated the same way; holding the first pose still loses.
     let still = standing_still(&seq, &dir.join("still"), &model).unwrap();
