@@ -383,3 +383,89 @@ fn ycb_gltf_asset_reads_by_extension_and_scales() {
     let mm = m.clone().scaled(1000.0);
     assert!((mm.diameter() / m.diameter() - 1000.0).abs() < 1e-2);
 }
+
+#[test]
+fn the_surface_of_a_sphere_of_gaussians_is_one_closed_outer_sphere() {
+    use gsgtrack_splat::GaussianModel;
+    use gsgtrack_splat::surface::extract_surface;
+    // 2,000 flat-ish Gaussians on a sphere of radius 0.1 (a shell, as the
+    // tracker's surface Gaussians are), red on top, blue below.
+    let mut model = GaussianModel::new(0).unwrap();
+    let n = 2000;
+    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+    for i in 0..n {
+        let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+        let r = (1.0 - z * z).sqrt();
+        let p = [
+            r * (golden * i as f32).cos(),
+            r * (golden * i as f32).sin(),
+            z,
+        ];
+        let colour = if z > 0.0 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 0.0, 1.0]
+        };
+        model.push(
+            p.map(|v| 0.1 * v),
+            [1.0, 0.0, 0.0, 0.0],
+            [0.006; 3],
+            0.9,
+            colour,
+        );
+    }
+    // A floater 5 cm off the sphere: its own blob, dropped with the
+    // largest component.
+    model.push(
+        [0.0, 0.0, 0.15],
+        [1.0, 0.0, 0.0, 0.0],
+        [0.008; 3],
+        0.9,
+        [0.0, 1.0, 0.0],
+    );
+    let all = extract_surface(&model, 0.004, 0.5, 256);
+    let s = all.largest_component();
+    assert!(s.triangles.len() > 1000, "{} triangles", s.triangles.len());
+    assert!(all.positions.iter().any(|p| p[2] > 0.14) && all.triangles.len() > s.triangles.len());
+    // One outer surface: vertices at the shell's outside (radius 0.1 plus
+    // under two sigma), none on its inner side.
+    for p in &s.positions {
+        let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        assert!(r > 0.1 && r < 0.115, "vertex at radius {r}");
+    }
+    // Closed and outward: every edge in exactly two triangles, opposite
+    // ways; the signed volume that of the sphere.
+    let mut edges = std::collections::HashMap::new();
+    let mut volume = 0.0f64;
+    for t in &s.triangles {
+        for k in 0..3 {
+            *edges.entry((t[k], t[(k + 1) % 3])).or_insert(0) += 1;
+        }
+        let [a, b, c] = t.map(|i| s.positions[i as usize].map(f64::from));
+        volume += (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+            + a[2] * (b[0] * c[1] - b[1] * c[0]))
+            / 6.0;
+    }
+    for (&(a, b), &k) in &edges {
+        assert_eq!((k, edges.get(&(b, a))), (1, Some(&1)), "edge {a}-{b}");
+    }
+    let sphere = |r: f64| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+    assert!(
+        volume > sphere(0.1) && volume < sphere(0.115),
+        "volume {volume}"
+    );
+    // Colours follow the Gaussians'; the PLY reads back as a mesh.
+    for (p, c) in s.positions.iter().zip(&s.colors) {
+        if p[2] > 0.03 {
+            assert!(c[0] > 0.9 && c[2] < 0.1, "{c:?} at {p:?}");
+        }
+    }
+    let d = tmp("surface");
+    gsgtrack_splat::ply::write_mesh(d.join("s.ply"), &s.positions, &s.colors, &s.triangles)
+        .unwrap();
+    let m = Mesh::read(&d.join("s.ply")).unwrap();
+    assert_eq!(
+        (m.positions, m.triangles),
+        (s.positions.clone(), s.triangles.clone())
+    );
+}

@@ -3,6 +3,7 @@
 //! ```text
 //! OUT/poses/NAME.txt                 4x4 cam_from_obj per frame (written as tracked)
 //! OUT/model.ply                      the 3DGS model (object frame)
+//! OUT/model_mesh.ply                the model's outer surface (gsgtrack_splat::surface), its largest part, vertex colours
 //! OUT/points.ply                     fused keyframe depths (confidence > 2), 5 mm voxels
 //! OUT/trajectory_obj_from_cam.tum    TUM trajectory (timestamps from the frame names, Sequence::timestamps)
 //! OUT/transforms.json                the keyframes as a nerfstudio dataset (write_transforms_json)
@@ -197,6 +198,17 @@ pub fn write_reconstruction(rec: &Reconstruction, seq: &Sequence, out: &Path) ->
     let (times, _) = seq.timestamps();
     let ids = seq.image_ids();
     gsgtrack_splat::ply::write(&rec.model, out.join("model.ply"))?;
+    // The outer surface of the model's density (1/128 of its diameter),
+    // its largest part (floaters' blobs dropped).
+    let voxel = (rec.diameter / 128.0).max(1e-4) as f32;
+    let surface =
+        gsgtrack_splat::surface::extract_surface(&rec.model, voxel, 0.5, 192).largest_component();
+    gsgtrack_splat::ply::write_mesh(
+        out.join("model_mesh.ply"),
+        &surface.positions,
+        &surface.colors,
+        &surface.triangles,
+    )?;
     let fused = voxel_downsample(&rec.fused_points, 0.005);
     let fused_f32: Vec<[f32; 3]> = fused
         .iter()

@@ -98,6 +98,16 @@ fn a_stopped_and_resumed_run_writes_what_an_uninterrupted_one_does() {
         report.keyframes,
         report.per_frame.iter().filter(|r| r.keyframe).count()
     );
+    // model_mesh.ply: the model's surface, readable as a mesh, about the
+    // object's size (the bottle: 0.22 m across).
+    let mesh_out = gsgtrack_eval::synth::mesh::Mesh::read(&full.join("model_mesh.ply")).unwrap();
+    assert!(
+        mesh_out.triangles.len() > 100,
+        "{} triangles",
+        mesh_out.triangles.len()
+    );
+    let d = mesh_out.diameter();
+    assert!(d > 0.1 && d < 0.5, "mesh diameter {d}");
     // transforms.json: every keyframe, rigid camera-to-object matrices in
     // OpenGL axes (the camera looks down -z: the object lies at negative
     // z in every keyframe's camera), the sequence's intrinsics and files.

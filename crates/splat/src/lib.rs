@@ -34,6 +34,7 @@ mod renderer;
 /// The seeded generator, from `gsgtrack-lie` (re-exported for existing users).
 pub use gsgtrack_lie::rng;
 pub mod sh;
+pub mod surface;
 
 pub use adam::{Adam, LearningRates};
 pub use backend::Backend;

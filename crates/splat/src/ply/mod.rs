@@ -225,6 +225,48 @@ pub fn write_points(
     gsgtrack_geom::io::write_atomic(path, &out).map_err(|e| err(&p, e.to_string()))
 }
 
+/// Writes a triangle mesh with vertex colours (binary little-endian:
+/// `x y z` floats, `red green blue` bytes, `vertex_indices` as a list of
+/// int), atomically; MeshLab, Blender and [`read_ply`] open it.
+pub fn write_mesh(
+    path: impl AsRef<Path>,
+    positions: &[[f32; 3]],
+    colors: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+) -> Result<(), SplatError> {
+    let path = path.as_ref();
+    let p = path.display().to_string();
+    let mut out = Vec::new();
+    let _ = writeln!(
+        out,
+        "ply\nformat binary_little_endian 1.0\ncomment gsgtrack-rs surface mesh\nelement vertex {}",
+        positions.len()
+    );
+    let _ = writeln!(
+        out,
+        "property float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue"
+    );
+    let _ = writeln!(
+        out,
+        "element face {}\nproperty list uchar int vertex_indices\nend_header",
+        triangles.len()
+    );
+    for (i, q) in positions.iter().enumerate() {
+        for v in q {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        let c = colors.get(i).copied().unwrap_or([0.5; 3]);
+        out.extend(c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
+    }
+    for t in triangles {
+        out.push(3);
+        for v in t {
+            out.extend_from_slice(&(*v as i32).to_le_bytes());
+        }
+    }
+    gsgtrack_geom::io::write_atomic(path, &out).map_err(|e| err(&p, e.to_string()))
+}
+
 /// Reads a 3DGS PLY file.
 pub fn read(path: impl AsRef<Path>) -> Result<GaussianModel, SplatError> {
     let path = path.as_ref();
