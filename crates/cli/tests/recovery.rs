@@ -194,7 +194,8 @@ max_gaussians = 1000
 "#;
 
 /// Peak resident memory stays under this over 1,000 frames (measured:
-/// about 16 MiB with 16 keyframes kept, 41 MiB when all 1,000 are kept).
+/// about 21.5 MiB with 16 keyframes kept, 62 MiB when all 1,000 are kept,
+/// the final mesh extraction's voxel grid included).
 const PEAK_MIB: f64 = 32.0;
 
 #[test]

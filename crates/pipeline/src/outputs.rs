@@ -198,11 +198,12 @@ pub fn write_reconstruction(rec: &Reconstruction, seq: &Sequence, out: &Path) ->
     let (times, _) = seq.timestamps();
     let ids = seq.image_ids();
     gsgtrack_splat::ply::write(&rec.model, out.join("model.ply"))?;
-    // The outer surface of the model's density (1/128 of its diameter),
-    // its largest part (floaters' blobs dropped).
-    let voxel = (rec.diameter / 128.0).max(1e-4) as f32;
+    // The outer surface of the model's density (voxels of 1/100 of its
+    // diameter, at most 112 a side: about 7 MB), its largest part
+    // (floaters' blobs dropped).
+    let voxel = (rec.diameter / 100.0).max(1e-4) as f32;
     let surface =
-        gsgtrack_splat::surface::extract_surface(&rec.model, voxel, 0.5, 192).largest_component();
+        gsgtrack_splat::surface::extract_surface(&rec.model, voxel, 0.5, 112).largest_component();
     gsgtrack_splat::ply::write_mesh(
         out.join("model_mesh.ply"),
         &surface.positions,

@@ -108,14 +108,16 @@ pub fn extract_surface(
         [0, 1, 2].map(|k| ((hi[k] + 1.5 * voxel - lo[k]) / voxel).ceil() as usize + 1);
     let idx = |x: usize, y: usize, z: usize| (z * dims[1] + y) * dims[0] + x;
     let total = dims[0] * dims[1] * dims[2];
-    let mut density = vec![0.0f32; total];
-    let mut color = vec![[0.0f32; 3]; total];
-    // Samples at voxel centres.
+    // Samples at voxel centres. Memory: the density and one flag byte per
+    // voxel; colours only for the voxels next to the surface (a second
+    // pass), vertices only for the surface's cells.
     let centre = |i: usize, k: usize| lo[k] + (i as f32 + 0.5) * voxel;
-    for g in 0..n {
+    // Calls `f(voxel, weight)` for every voxel within 3 sigma of Gaussian
+    // `g` (weight = opacity * the Gaussian's value there).
+    let splat = |g: usize, f: &mut dyn FnMut(usize, f32)| {
         let a = model.opacity(g);
         if a < 1e-3 {
-            continue;
+            return;
         }
         let [w, x, y, z] = model.rotations[g];
         let q = (w * w + x * x + y * y + z * z).sqrt();
@@ -159,22 +161,21 @@ pub fn extract_surface(
                         let l = r[0][c] * d[0] + r[1][c] * d[1] + r[2][c] * d[2];
                         e += l * l * inv[c];
                     }
-                    if e > 9.0 {
-                        continue;
-                    }
-                    let v = a * (-0.5 * e).exp();
-                    let i = idx(xi, yi, zi);
-                    density[i] += v;
-                    for c in 0..3 {
-                        color[i][c] += v * model.colors[g][c];
+                    if e <= 9.0 {
+                        f(idx(xi, yi, zi), a * (-0.5 * e).exp());
                     }
                 }
             }
         }
+    };
+    let mut density = vec![0.0f32; total];
+    for g in 0..n {
+        splat(g, &mut |i, v| density[i] += v);
     }
-    // The exterior: flood from the border through voxels below iso.
+    // The exterior: flood from the border through voxels below iso,
+    // breadth first (the queue holds a front, not the whole exterior).
     let mut outside = vec![false; total];
-    let mut stack = Vec::new();
+    let mut stack = std::collections::VecDeque::new();
     for z in 0..dims[2] {
         for y in 0..dims[1] {
             for x in 0..dims[0] {
@@ -186,17 +187,23 @@ pub fn extract_surface(
                     || z + 1 == dims[2];
                 if border && density[idx(x, y, z)] < iso {
                     outside[idx(x, y, z)] = true;
-                    stack.push((x, y, z));
+                    stack.push_back(idx(x, y, z) as u32);
                 }
             }
         }
     }
-    while let Some((x, y, z)) = stack.pop() {
+    while let Some(i) = stack.pop_front() {
+        let i = i as usize;
+        let (x, y, z) = (
+            i % dims[0],
+            (i / dims[0]) % dims[1],
+            i / (dims[0] * dims[1]),
+        );
         let mut visit = |x: usize, y: usize, z: usize| {
             let i = idx(x, y, z);
             if !outside[i] && density[i] < iso {
                 outside[i] = true;
-                stack.push((x, y, z));
+                stack.push_back(i as u32);
             }
         };
         if x > 0 {
@@ -218,12 +225,41 @@ pub fn extract_surface(
             visit(x, y, z + 1);
         }
     }
+    // Colours of the inside voxels next to the exterior (26-neighbours):
+    // the corners that colour the surface's vertices.
+    let inside = |x: usize, y: usize, z: usize| !outside[idx(x, y, z)];
+    let mut color: std::collections::HashMap<usize, [f32; 3]> = std::collections::HashMap::new();
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                if !inside(x, y, z) {
+                    continue;
+                }
+                let near = (z.saturating_sub(1)..(z + 2).min(dims[2])).any(|zz| {
+                    (y.saturating_sub(1)..(y + 2).min(dims[1])).any(|yy| {
+                        (x.saturating_sub(1)..(x + 2).min(dims[0])).any(|xx| !inside(xx, yy, zz))
+                    })
+                });
+                if near {
+                    color.insert(idx(x, y, z), [0.0; 3]);
+                }
+            }
+        }
+    }
+    for g in 0..n {
+        splat(g, &mut |i, v| {
+            if let Some(c) = color.get_mut(&i) {
+                for (k, ck) in c.iter_mut().enumerate() {
+                    *ck += v * model.colors[g][k];
+                }
+            }
+        });
+    }
     // Surface nets on the dual grid: a "cell" joins 8 voxel centres; it
     // gets a vertex when its corners are neither all outside nor all in.
-    let inside = |x: usize, y: usize, z: usize| !outside[idx(x, y, z)];
     let cdims = [dims[0] - 1, dims[1] - 1, dims[2] - 1];
     let cidx = |x: usize, y: usize, z: usize| (z * cdims[1] + y) * cdims[0] + x;
-    let mut vertex = vec![u32::MAX; cdims[0] * cdims[1] * cdims[2]];
+    let mut vertex: std::collections::HashMap<usize, u32> = std::collections::HashMap::new();
     let mut out = SurfaceMesh::default();
     const CORNERS: [[usize; 3]; 8] = [
         [0, 0, 0],
@@ -295,12 +331,12 @@ pub fn extract_surface(
                     if i {
                         let j = idx(p[0], p[1], p[2]);
                         for q in 0..3 {
-                            col[q] += color[j][q];
+                            col[q] += color.get(&j).map_or(0.0, |c| c[q]);
                         }
                         wsum += density[j];
                     }
                 }
-                vertex[cidx(x, y, z)] = out.positions.len() as u32;
+                vertex.insert(cidx(x, y, z), out.positions.len() as u32);
                 out.positions.push(sum.map(|v| v / k));
                 out.colors.push(col.map(|v| {
                     if wsum > 0.0 {
@@ -336,7 +372,10 @@ pub fn extract_surface(
                         let mut p = [x, y, z];
                         p[u] -= du;
                         p[v] -= dv;
-                        vertex[cidx(p[0], p[1], p[2])]
+                        vertex
+                            .get(&cidx(p[0], p[1], p[2]))
+                            .copied()
+                            .unwrap_or(u32::MAX)
                     };
                     let q = [cell(1, 1), cell(0, 1), cell(0, 0), cell(1, 0)];
                     if q.contains(&u32::MAX) {
