@@ -82,5 +82,18 @@ macro_rules! never_panics {
 }
 
 never_panics!(
-    g2o, ply, config, cam_k, pose, tum, bop_csv, bop_json, npz, png, jpeg, gltf, obj
+    g2o,
+    ply,
+    config,
+    cam_k,
+    pose,
+    tum,
+    bop_csv,
+    bop_json,
+    npz,
+    png,
+    jpeg,
+    gltf,
+    obj,
+    worker_reply
 );

@@ -48,6 +48,7 @@ pub fn parse(target: &str, b: &[u8]) -> bool {
             let (json, rest) = (&b[..split], b.get(split + 1..).unwrap_or(&[]).to_vec());
             Mesh::from_gltf(json, here, &move |_| Ok(rest.clone())).is_ok()
         }
+        "worker_reply" => gsgtrack_track::prior::decode_reply(b).is_ok(),
         "obj" => {
             // The OBJ text, a NUL, the bytes of every file it names (MTL).
             let split = b.iter().position(|&c| c == 0).unwrap_or(b.len());
@@ -58,9 +59,21 @@ pub fn parse(target: &str, b: &[u8]) -> bool {
     }
 }
 
-pub const TARGETS: [&str; 13] = [
-    "g2o", "ply", "config", "cam_k", "pose", "tum", "bop_csv", "bop_json", "npz", "png", "jpeg",
-    "gltf", "obj",
+pub const TARGETS: [&str; 14] = [
+    "g2o",
+    "ply",
+    "config",
+    "cam_k",
+    "pose",
+    "tum",
+    "bop_csv",
+    "bop_json",
+    "npz",
+    "png",
+    "jpeg",
+    "gltf",
+    "obj",
+    "worker_reply",
 ];
 
 fn text(b: &[u8]) -> String {

@@ -16,7 +16,7 @@ pub use file::{FilePrior, NPZ_MEMBER_MAX_BYTES, NpyArray, parse_npz, read_npz};
 pub use simulated::{
     GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior, SimulatedProfile,
 };
-pub use worker::{WORKER_PROTOCOL, WorkerPrior, encode_reply, npy_bytes, serve};
+pub use worker::{WORKER_PROTOCOL, WorkerPrior, decode_reply, encode_reply, npy_bytes, serve};
 
 use crate::TrackError;
 use crate::frame::View;

@@ -191,32 +191,45 @@ fn read_messages(out: impl Read, tx: std::sync::mpsc::Sender<Message>) {
     let mut r = BufReader::new(out);
     let mut first = true;
     loop {
-        let mut line = String::new();
-        let msg = match r.read_line(&mut line) {
-            Ok(0) => Err("the worker closed its output (exited?)".to_string()),
-            Err(e) => Err(format!("cannot read the worker's output: {e}")),
-            Ok(_) => match serde_json::from_str::<serde_json::Value>(line.trim()) {
-                Err(_) => Err(format!(
-                    "expected a JSON line, the worker wrote '{}' (its stdout must carry the protocol only; log to stderr)",
-                    line.trim().chars().take(200).collect::<String>()
-                )),
-                Ok(v) if !first && v["ok"] == serde_json::Value::Bool(true) => {
-                    let names = ["pts_u", "pts_v", "conf_u", "conf_v"];
-                    names
-                        .iter()
-                        .map(|n| read_npy(&mut r, n))
-                        .collect::<Result<Vec<_>, _>>()
-                        .map(|a| (v, a))
-                }
-                Ok(v) => Ok((v, Vec::new())),
-            },
-        };
+        let msg = read_message(&mut r, first);
         first = false;
         let stop = msg.is_err();
         if tx.send(msg).is_err() || stop {
             return;
         }
     }
+}
+
+/// One message from the worker's output: a JSON line, and after a reply
+/// with `ok: true` (not the greeting) its four arrays.
+fn read_message(r: &mut impl BufRead, greeting: bool) -> Message {
+    let mut line = String::new();
+    match r.read_line(&mut line) {
+        Ok(0) => Err("the worker closed its output (exited?)".to_string()),
+        Err(e) => Err(format!("cannot read the worker's output: {e}")),
+        Ok(_) => match serde_json::from_str::<serde_json::Value>(line.trim()) {
+            Err(_) => Err(format!(
+                "expected a JSON line, the worker wrote '{}' (its stdout must carry the protocol only; log to stderr)",
+                line.trim().chars().take(200).collect::<String>()
+            )),
+            Ok(v) if !greeting && v["ok"] == serde_json::Value::Bool(true) => {
+                let names = ["pts_u", "pts_v", "conf_u", "conf_v"];
+                names
+                    .iter()
+                    .map(|n| read_npy(r, n))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map(|a| (v, a))
+            }
+            Ok(v) => Ok((v, Vec::new())),
+        },
+    }
+}
+
+/// Decodes one reply message from its bytes, as the tracker reads it from
+/// a worker's output (the JSON line and, after `ok: true`, the four
+/// arrays): the entry point of the fuzz target `worker_reply`.
+pub fn decode_reply(bytes: &[u8]) -> Result<(serde_json::Value, Vec<NpyArray>), String> {
+    read_message(&mut std::io::Cursor::new(bytes), false)
 }
 
 /// A [`PairPrior`] served by a subprocess speaking `gsgtrack-prior/1` (see
