@@ -29,38 +29,11 @@ requirements (torch). `--self-test` checks the canvas geometry with numpy
 alone (the test suite runs it).
 """
 import argparse
-import io
-import json
 import sys
 
 import numpy as np
 
-PROTOCOL = "gsgtrack-prior/1"
-
-
-class Exact:
-    """read(n) returns exactly n bytes (numpy's .npy reader never seeks)."""
-
-    def __init__(self, raw):
-        self.raw = raw
-
-    def read(self, n):
-        out = b""
-        while len(out) < n:
-            chunk = self.raw.read(n - len(out))
-            if not chunk:
-                break
-            out += chunk
-        return out
-
-
-def write_message(out, head, arrays=()):
-    out.write((json.dumps(head) + "\n").encode())
-    for a in arrays:
-        b = io.BytesIO()
-        np.save(b, np.ascontiguousarray(a))
-        out.write(b.getvalue())
-    out.flush()
+from worker_protocol import PROTOCOL, Exact, read_request, write_message
 
 
 def canvas_placement(h, w, canvas_h, canvas_w):
@@ -173,11 +146,10 @@ def main():
     inp, out = Exact(sys.stdin.buffer), sys.stdout.buffer
     write_message(out, {"protocol": PROTOCOL, "name": f"DUSt3R {args.weights} at {canvas_w}x{canvas_h}"})
     while True:
-        line = inp.raw.readline()
-        if not line:
+        req = read_request(inp)
+        if req is None:
             return 0
-        head = json.loads(line)
-        rgb_u, _mask_u, rgb_v, _mask_v = [np.lib.format.read_array(inp) for _ in range(4)]
+        head, (rgb_u, _mask_u, rgb_v, _mask_v) = req
         u, v = head["pair"]
         try:
             views = []

@@ -4,8 +4,8 @@ answers from recorded replies: DIR/UUUUUU_VVVVVV.reply, each a reply
 message in its wire form (the JSON line and the four .npy arrays, as
 `gsgtrack_track::prior::encode_reply` writes it).
 
-It is the protocol's reference in a few lines (see `io_*` below, and
-crates/track/src/prior/worker.rs for the specification) and the worker of
+It is the protocol's reference in a few lines (with worker_protocol.py,
+and crates/track/src/prior/worker.rs for the specification) and the worker of
 the protocol test, which records the simulated prior's replies and checks
 that a run through this worker gives the same poses bit for bit. A real
 worker (scripts/dust3r_worker.py) differs only in `predict`.
@@ -16,53 +16,13 @@ The --*-at options make it misbehave on one pair, for the error tests:
 exit with status 3, sleep, send a wrong-shaped array, or answer ok=false.
 """
 import argparse
-import io
-import json
 import os
 import sys
 import time
 
 import numpy as np
 
-PROTOCOL = "gsgtrack-prior/1"
-
-
-class Exact:
-    """A stream whose read(n) returns exactly n bytes (or fewer at EOF):
-    numpy's .npy reader then never seeks and never reads ahead."""
-
-    def __init__(self, raw):
-        self.raw = raw
-
-    def read(self, n):
-        out = b""
-        while len(out) < n:
-            chunk = self.raw.read(n - len(out))
-            if not chunk:
-                break
-            out += chunk
-        return out
-
-
-def io_read_request(inp):
-    """The next request: (header dict, [rgb_u, mask_u, rgb_v, mask_v]) or
-    None at the end of input."""
-    line = inp.raw.readline()
-    if not line:
-        return None
-    head = json.loads(line)
-    arrays = [np.lib.format.read_array(inp) for _ in range(4)]
-    return head, arrays
-
-
-def io_write(out, head, arrays=()):
-    """One message: the JSON line, then each array as .npy."""
-    out.write((json.dumps(head) + "\n").encode())
-    for a in arrays:
-        b = io.BytesIO()
-        np.save(b, np.ascontiguousarray(a))
-        out.write(b.getvalue())
-    out.flush()
+from worker_protocol import PROTOCOL, Exact, read_request, write_message
 
 
 def pair_arg(s):
@@ -76,9 +36,9 @@ def main():
         ap.add_argument(flag, type=pair_arg)
     args = ap.parse_args()
     inp, out = Exact(sys.stdin.buffer), sys.stdout.buffer
-    io_write(out, {"protocol": PROTOCOL, "name": f"replay of {args.dir}"})
+    write_message(out, {"protocol": PROTOCOL, "name": f"replay of {args.dir}"})
     while True:
-        req = io_read_request(inp)
+        req = read_request(inp)
         if req is None:
             return 0
         head, (rgb_u, mask_u, rgb_v, mask_v) = req
@@ -96,11 +56,11 @@ def main():
         if (u, v) == args.garbage_at:
             h, w = rgb_u.shape[:2]
             z = np.zeros((h, w + 1, 3), np.float32)
-            io_write(out, {"pair": [u, v], "ok": True}, [z, z, z[..., 0], z[..., 0]])
+            write_message(out, {"pair": [u, v], "ok": True}, [z, z, z[..., 0], z[..., 0]])
             continue
         path = os.path.join(args.dir, f"{u:06d}_{v:06d}.reply")
         if (u, v) == args.refuse_at or not os.path.exists(path):
-            io_write(out, {"pair": [u, v], "ok": False, "error": f"no recorded reply {path}"})
+            write_message(out, {"pair": [u, v], "ok": False, "error": f"no recorded reply {path}"})
             continue
         with open(path, "rb") as f:
             out.write(f.read())

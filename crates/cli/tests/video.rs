@@ -13,24 +13,9 @@ use std::process::Command;
 
 use common::{bin, ok, synth_ho3d, tmpdir};
 
-fn have_ffmpeg() -> bool {
-    let ok = Command::new("ffmpeg")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(
-        ok || !gsgtrack_lie::testing::external_required(),
-        "CI=true but ffmpeg is not installed (scripts/setup_env.sh installs it)"
-    );
-    if !ok {
-        eprintln!("skipped: ffmpeg is not installed");
-    }
-    ok
-}
-
 #[test]
 fn a_video_with_one_mask_and_a_worker_prior_tracks_end_to_end() {
-    if !have_ffmpeg() {
+    if !gsgtrack_lie::testing::tool_or_skip("ffmpeg") {
         return;
     }
     let dir = tmpdir("video");

@@ -255,6 +255,27 @@ pub fn external_required() -> bool {
     std::env::var("CI").is_ok_and(|v| v.eq_ignore_ascii_case("true") || v == "1")
 }
 
+/// Whether the program `program` runs (`program -version` succeeds); when
+/// it does not, a "skipped" line naming it.
+///
+/// # Panics
+/// When it does not run under `CI=true` ([`external_required`]):
+/// scripts/setup_env.sh installs the tools the tests need.
+pub fn tool_or_skip(program: &str) -> bool {
+    let ok = std::process::Command::new(program)
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        ok || !external_required(),
+        "CI=true but {program} is not installed (scripts/setup_env.sh installs it)"
+    );
+    if !ok {
+        eprintln!("skipped: {program} is not installed");
+    }
+    ok
+}
+
 /// The Python of the cross-check tests, `$GSGTRACK_PYTHON` (scripts/test.sh
 /// sets it); `None` with a "skipped" line naming `needs` when unset.
 ///

@@ -163,8 +163,7 @@ pub fn convert_bop_scene(
             })?,
     };
     let gt_text = gts.as_ref().map(|g| g.to_string());
-    let frames = parse_bop_scene(&cams.to_string(), gt_text.as_deref(), obj_id, scene)
-        .map_err(|e| PipelineError::Invalid(e.to_string()))?;
+    let frames = parse_bop_scene(&cams.to_string(), gt_text.as_deref(), obj_id, scene)?;
     // One intrinsics for the sequence: the source's numbers, compared
     // exactly.
     let k_of = |id: u32| -> Vec<f64> {
@@ -240,8 +239,7 @@ pub fn convert_bop_scene(
             depth,
         });
     }
-    let (w, h, _, _) =
-        image_header(&images[0].rgb).map_err(|e| PipelineError::Invalid(e.to_string()))?;
+    let (w, h, _, _) = image_header(&images[0].rgb)?;
     // Write into OUT.partial, then rename.
     let tmp = out.with_extension("partial");
     let _ = std::fs::remove_dir_all(&tmp);
@@ -275,8 +273,7 @@ pub fn convert_bop_scene(
                 Some(m) => copy(m, mask_out)?,
                 None => {
                     s.absent += 1;
-                    write_gray8(&mask_out, w, h, &vec![0; w * h])
-                        .map_err(|e| PipelineError::Invalid(e.to_string()))?;
+                    write_gray8(&mask_out, w, h, &vec![0; w * h])?;
                 }
             }
             if let Some((p, scale)) = &img.depth {
@@ -285,8 +282,7 @@ pub fn convert_bop_scene(
                     copy(p, out_p)?;
                 } else {
                     let bytes = std::fs::read(p).map_err(|e| invalid(p, e))?;
-                    let d =
-                        decode_png(&bytes, p).map_err(|e| PipelineError::Invalid(e.to_string()))?;
+                    let d = decode_png(&bytes, p)?;
                     if d.channels != 1 || d.bit_depth != 16 {
                         return Err(invalid(p, "depth must be a 16-bit single-channel PNG"));
                     }
@@ -295,8 +291,7 @@ pub fn convert_bop_scene(
                         .iter()
                         .map(|&v| (f64::from(v) * scale).round().min(65535.0) as u16)
                         .collect();
-                    write_gray16(&out_p, d.width, d.height, &mm)
-                        .map_err(|e| PipelineError::Invalid(e.to_string()))?;
+                    write_gray16(&out_p, d.width, d.height, &mm)?;
                 }
                 s.depth += 1;
             }
@@ -304,8 +299,7 @@ pub fn convert_bop_scene(
                 write_pose(
                     &tmp.join("annotated_poses").join(format!("{stem}.txt")),
                     pose,
-                )
-                .map_err(|e| PipelineError::Invalid(e.to_string()))?;
+                )?;
                 s.posed += 1;
             }
         }

@@ -185,8 +185,7 @@ pub fn write_transforms_json(
         "k1": 0.0, "k2": 0.0, "p1": 0.0, "p2": 0.0,
         "frames": frames,
     });
-    let text = serde_json::to_string_pretty(&doc)
-        .map_err(|e| crate::error::PipelineError::Invalid(e.to_string()))?;
+    let text = serde_json::to_string_pretty(&doc)?;
     write_atomic(&out.join("transforms.json"), &text)?;
     Ok(())
 }

@@ -111,8 +111,7 @@ pub fn decode_video(
     if !video.is_file() {
         return Err(invalid(video, "no such video file"));
     }
-    gsgtrack_eval::io::text::read_cam_k(intrinsics)
-        .map_err(|e| PipelineError::Invalid(e.to_string()))?;
+    gsgtrack_eval::io::text::read_cam_k(intrinsics)?;
     let mut source = source_of(video, opts.max_frames)?;
     let record = dir.join("video.json");
     if let Ok(text) = std::fs::read_to_string(&record)

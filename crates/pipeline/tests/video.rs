@@ -24,21 +24,6 @@ fn tmpdir(tag: &str) -> PathBuf {
     d
 }
 
-fn have_ffmpeg() -> bool {
-    let ok = Command::new("ffmpeg")
-        .arg("-version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    assert!(
-        ok || !gsgtrack_lie::testing::external_required(),
-        "CI=true but ffmpeg is not installed (scripts/setup_env.sh installs it)"
-    );
-    if !ok {
-        eprintln!("skipped: ffmpeg is not installed");
-    }
-    ok
-}
-
 /// Four synthetic frames as PNGs and a lossless 10 fps video of them.
 fn video(dir: &Path) -> (PathBuf, Vec<PathBuf>, PathBuf) {
     let mesh = Mesh::read(
@@ -82,7 +67,7 @@ fn video(dir: &Path) -> (PathBuf, Vec<PathBuf>, PathBuf) {
 
 #[test]
 fn a_lossless_video_decodes_to_its_frames_and_times() {
-    if !have_ffmpeg() {
+    if !gsgtrack_lie::testing::tool_or_skip("ffmpeg") {
         return;
     }
     let dir = tmpdir("ok");
@@ -123,7 +108,7 @@ fn a_lossless_video_decodes_to_its_frames_and_times() {
 
 #[test]
 fn a_missing_ffmpeg_and_a_bad_video_are_clear_errors() {
-    if !have_ffmpeg() {
+    if !gsgtrack_lie::testing::tool_or_skip("ffmpeg") {
         return;
     }
     let dir = tmpdir("bad");

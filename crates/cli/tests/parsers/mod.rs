@@ -44,16 +44,14 @@ pub fn parse(target: &str, b: &[u8]) -> bool {
         "gltf" => {
             // The glTF JSON, a NUL, the bytes of every URI it names (or a
             // whole .glb, above).
-            let split = b.iter().position(|&c| c == 0).unwrap_or(b.len());
-            let (json, rest) = (&b[..split], b.get(split + 1..).unwrap_or(&[]).to_vec());
+            let (json, rest) = split_nul(b);
             Mesh::from_gltf(json, here, &move |_| Ok(rest.clone())).is_ok()
         }
         "worker_reply" => gsgtrack_track::prior::decode_reply(b).is_ok(),
         "obj" => {
             // The OBJ text, a NUL, the bytes of every file it names (MTL).
-            let split = b.iter().position(|&c| c == 0).unwrap_or(b.len());
-            let rest = b.get(split + 1..).unwrap_or(&[]).to_vec();
-            Mesh::from_obj(&b[..split], here, &move |_| Ok(rest.clone())).is_ok()
+            let (obj, rest) = split_nul(b);
+            Mesh::from_obj(obj, here, &move |_| Ok(rest.clone())).is_ok()
         }
         other => panic!("no parser named {other}"),
     }
@@ -75,6 +73,13 @@ pub const TARGETS: [&str; 14] = [
     "obj",
     "worker_reply",
 ];
+
+/// The bytes before the first NUL, and those after it (the files a
+/// document names).
+fn split_nul(b: &[u8]) -> (&[u8], Vec<u8>) {
+    let split = b.iter().position(|&c| c == 0).unwrap_or(b.len());
+    (&b[..split], b.get(split + 1..).unwrap_or(&[]).to_vec())
+}
 
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()

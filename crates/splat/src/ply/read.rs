@@ -191,21 +191,19 @@ fn parse_header(
                 })?,
                 props: Vec::new(),
             }),
-            ["property", "list", count, item, name] => {
-                let p = Prop::List(name.to_string(), ty(count)?, ty(item)?);
-                elements
-                    .last_mut()
-                    .ok_or_else(|| {
-                        err(
+            ["property", rest @ ..] if matches!(rest.len(), 2 | 4) => {
+                let p = match rest {
+                    ["list", count, item, name] => {
+                        Prop::List(name.to_string(), ty(count)?, ty(item)?)
+                    }
+                    [t, name] => Prop::Scalar(name.to_string(), ty(t)?),
+                    _ => {
+                        return Err(err(
                             origin,
-                            format!("header line {at}: property before any element"),
-                        )
-                    })?
-                    .props
-                    .push(p);
-            }
-            ["property", t, name] => {
-                let p = Prop::Scalar(name.to_string(), ty(t)?);
+                            format!("header line {at}: cannot read '{line}'"),
+                        ));
+                    }
+                };
                 elements
                     .last_mut()
                     .ok_or_else(|| {
