@@ -3,7 +3,8 @@
 
 use anyhow::{Context, Result};
 use gsgtrack_splat::bench::{
-    RenderBenchRow, RenderTiming, object_camera, object_scene, render_bench_table, time_renderer,
+    RenderBenchRow, RenderTiming, model_camera, object_camera, object_scene, render_bench_table,
+    time_renderer,
 };
 use gsgtrack_splat::{Camera, CpuRenderer, GaussianModel, Renderer};
 
@@ -50,6 +51,12 @@ pub struct RenderArgs {
     /// cpu_over_this) instead of the table.
     #[arg(long)]
     json: bool,
+    /// Time this Gaussian model (a 3DGS PLY, e.g. a run's `OUT/model.ply`)
+    /// instead of the synthetic shells (`--counts` is then ignored),
+    /// framed as the tracker's crop frames the object: the realistic case
+    /// for a tracker's 128x128 crop (`--sizes 128x128`).
+    #[arg(long, value_name = "PLY")]
+    model: Option<std::path::PathBuf>,
 }
 
 pub fn run(cmd: BenchCommand) -> Result<()> {
@@ -102,13 +109,20 @@ fn render(a: RenderArgs) -> Result<()> {
         println!();
     }
     let mut rows = Vec::new();
-    for &n in &a.counts {
-        let model = object_scene(n, 42);
+    let models: Vec<GaussianModel> = match &a.model {
+        Some(p) => vec![gsgtrack_splat::ply::read(p)?],
+        None => a.counts.iter().map(|&n| object_scene(n, 42)).collect(),
+    };
+    for model in &models {
+        let n = model.len();
         for &(w, h) in &sizes {
-            let cam = object_camera(w, h)?;
+            let cam = match &a.model {
+                Some(_) => model_camera(model, w, h)?,
+                None => object_camera(w, h)?,
+            };
             let mut timed: Vec<(&str, Option<&str>, RenderTiming)> = Vec::new();
             if with_cpu {
-                let t = time_renderer(&mut cpu, &model, &cam, a.repeat)?;
+                let t = time_renderer(&mut cpu, model, &cam, a.repeat)?;
                 let evals = cpu.last_pixel_evaluations() as f64;
                 eprintln!(
                     "bench: cpu {n} {w}x{h}: {:.2e} pixel-Gaussian evaluations/s",
@@ -117,7 +131,7 @@ fn render(a: RenderArgs) -> Result<()> {
                 timed.push(("cpu", None, t));
             }
             if let Some(g) = gpu.as_mut() {
-                for (schedule, t) in g.time(&model, &cam, a.repeat)? {
+                for (schedule, t) in g.time(model, &cam, a.repeat)? {
                     timed.push(("wgpu", Some(schedule), t));
                 }
             }

@@ -72,6 +72,58 @@ pub fn object_camera(width: usize, height: usize) -> Result<Camera, SplatError> 
     )
 }
 
+/// A camera at `width x height` framing `model` as the tracker's crop
+/// frames the object: 0.5 m from the centroid of the Gaussians' means along
+/// the model's +z axis (no rotation), the focal length chosen so that the
+/// 95th-percentile distance from the centroid fills 95% of the width. For
+/// timing the renderer on a model that tracking produced (`gsgtrack bench
+/// render --model OUT/model.ply`). An error for an empty model.
+pub fn model_camera(
+    model: &GaussianModel,
+    width: usize,
+    height: usize,
+) -> Result<Camera, SplatError> {
+    if model.is_empty() {
+        return Err(SplatError::Model("no Gaussians to frame".into()));
+    }
+    let n = model.len() as f64;
+    let mut c = [0.0f64; 3];
+    for p in &model.means {
+        for k in 0..3 {
+            c[k] += f64::from(p[k]) / n;
+        }
+    }
+    let mut d: Vec<f64> = model
+        .means
+        .iter()
+        .map(|p| {
+            (0..3)
+                .map(|k| (f64::from(p[k]) - c[k]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    let radius = d[(d.len() * 95 / 100).min(d.len() - 1)].max(1e-6);
+    let dist = 0.5f64.max(3.0 * radius);
+    let f = 0.95 * width as f64 / (2.0 * radius / dist);
+    Camera::new(
+        Intrinsics {
+            fx: f as f32,
+            fy: f as f32,
+            cx: width as f32 / 2.0,
+            cy: height as f32 / 2.0,
+        },
+        width,
+        height,
+        SE3::from_translation(Vector3::new(
+            -c[0] as f32,
+            -c[1] as f32,
+            (dist - c[2]) as f32,
+        )),
+    )
+}
+
 /// One renderer's times on one case: medians in milliseconds.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RenderTiming {

@@ -4,9 +4,20 @@
 //! binned into 16x16 tiles by a counting sort, which keeps every tile's
 //! list in depth order. Tiles are processed in rows of tiles ("bands"),
 //! one rayon task per band. Inside a tile every Gaussian is applied to the
-//! rows of its pixel box,  with a polynomial `exp`;
+//! rows of its pixel box that its ellipse meets, with a polynomial `exp`;
 //! forward and backward evaluate alpha with the same function, so their
-//! decisions agree bit for bit. The backward pass accumulates per (tile,
+//! decisions agree bit for bit.
+//!
+//! Each row is one fixed-width loop over the tile's 16 lanes, the pixels
+//! outside the Gaussian's span (and, forward, those already opaque)
+//! masked by selects rather than skipped by branches, so the compiler
+//! vectorises it; masked lanes add exact zeros, so the sums are those of a
+//! loop over the span alone. On x86-64 CPUs with AVX2 (checked once at run
+//! time) the two row kernels run as AVX2 code, 8 lanes a vector instead of
+//! SSE2's 4: the same IEEE operations in the same order (no FMA), so every
+//! CPU gives the same bits. This is the one `unsafe` of the workspace (the
+//! call of a `#[target_feature]` function; `unsafe_code` is denied
+//! everywhere else). The backward pass accumulates per (tile,
 //! Gaussian) partial gradients in a buffer parallel to the tile lists and
 //! reduces them in list order, so the result does not depend on the number
 //! of threads.
@@ -14,6 +25,19 @@
 use rayon::prelude::*;
 
 use super::project::{RasterGrad, Splat};
+
+/// Run-time CPU feature checks, done once.
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::sync::OnceLock;
+
+    /// Whether the CPU has AVX2.
+    #[inline]
+    pub(super) fn avx2() -> bool {
+        static AVX2: OnceLock<bool> = OnceLock::new();
+        *AVX2.get_or_init(|| std::arch::is_x86_feature_detected!("avx2"))
+    }
+}
 
 /// Tile edge in pixels.
 pub(crate) const TILE: usize = 16;
@@ -103,7 +127,12 @@ pub(crate) struct Forward {
 fn exp_neg(x: f32) -> f32 {
     let y = -x.clamp(0.0, 30.0) * std::f32::consts::LOG2_E;
     // Round to nearest without a branch (valid for |y| < 2^22).
-    let n = (y + 12_582_912.0) - 12_582_912.0;
+    // `y + 1.5 2^23` keeps `round(y)` in the low mantissa bits: its
+    // integer is read off the bits (no float-to-int conversion, which
+    // keeps the loops that call this vectorisable).
+    let shifted = y + 12_582_912.0;
+    let n = shifted - 12_582_912.0;
+    let n_int = shifted.to_bits() as i32 - 0x4B40_0000;
     let f = (y - n) * std::f32::consts::LN_2;
     let p = 1.0
         + f * (1.0
@@ -111,7 +140,7 @@ fn exp_neg(x: f32) -> f32 {
                 + f * (1.0 / 6.0
                     + f * (1.0 / 24.0
                         + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
-    f32::from_bits((p.to_bits() as i32 + ((n as i32) << 23)) as u32)
+    f32::from_bits((p.to_bits() as i32 + (n_int << 23)) as u32)
 }
 
 /// Alpha and `exp(-sigma)` of splat `s` at the centre of pixel column `x`
@@ -120,8 +149,8 @@ fn exp_neg(x: f32) -> f32 {
 /// data-dependent and mispredict). Forward and backward call this one
 /// function, so their decisions agree bit for bit.
 #[inline(always)]
-fn alpha_lane(s: &Splat, r: &RowTerms, i: usize) -> (f32, f32, bool) {
-    let dx = r.dx0 + i as i32 as f32;
+fn alpha_lane(s: &Splat, r: &RowTerms, lane: f32) -> (f32, f32, bool) {
+    let dx = r.dx0 + lane;
     let sigma = r.half_a * dx * dx + r.b_dy * dx + r.c_term;
     let g = exp_neg(sigma);
     let alpha = (s.opacity * g).min(ALPHA_MAX);
@@ -131,6 +160,28 @@ fn alpha_lane(s: &Splat, r: &RowTerms, i: usize) -> (f32, f32, bool) {
         (sigma >= 0.0) & (sigma <= s.sigma_cut) & (alpha >= ALPHA_MIN),
     )
 }
+
+/// Lane `i` as a float: `dx` of lane `i` is `dx0 + LANE[i]`.
+const LANE: [f32; TILE] = {
+    let mut l = [0.0; TILE];
+    let mut i = 0;
+    while i < TILE {
+        l[i] = i as f32;
+        i += 1;
+    }
+    l
+};
+
+/// Lane `i` as an integer (comparisons in 32 bits vectorise).
+const LANE_I: [i32; TILE] = {
+    let mut l = [0; TILE];
+    let mut i = 0;
+    while i < TILE {
+        l[i] = i as i32;
+        i += 1;
+    }
+    l
+};
 
 /// Per-row constants of `sigma = a dx^2 / 2 + b dx dy + c dy^2 / 2`.
 struct RowTerms {
@@ -169,12 +220,25 @@ fn row_span(s: &Splat, x_base: usize, dy: f32, lo: usize, hi: usize) -> (usize, 
     let x0 = s.mean2d[0] + (-b * dy - sq) / a - 1.0;
     let x1 = s.mean2d[0] + (-b * dy + sq) / a + 1.0;
     // Pixel i has its centre at x_base + i + 0.5.
-    let first = (x0 - 0.5 - x_base as f32).ceil().max(lo as f32);
-    let last = (x1 - 0.5 - x_base as f32).floor().min(hi as f32 - 1.0);
+    let first = (-floor(-(x0 - 0.5 - x_base as f32))).max(lo as f32);
+    let last = floor(x1 - 0.5 - x_base as f32).min(hi as f32 - 1.0);
     if last < first {
         (lo, lo)
     } else {
         (first as usize, last as usize + 1)
+    }
+}
+
+/// `x.floor()` without the library call that baseline x86-64 (no SSE4.1
+/// `roundss`) makes of it: exact below 2^23 in magnitude (only the sign
+/// of a zero result may differ), the library's beyond and for NaN.
+#[inline(always)]
+fn floor(x: f32) -> f32 {
+    if x.abs() < 8_388_608.0 {
+        let t = x as i32 as f32;
+        if t > x { t - 1.0 } else { t }
+    } else {
+        x.floor()
     }
 }
 
@@ -184,6 +248,145 @@ fn lane_range(s: &Splat, x_base: usize, x_end: usize) -> (usize, usize) {
     let lo = (s.bbox[0] as usize).max(x_base) - x_base;
     let hi = (s.bbox[2] as usize).min(x_end).max(x_base) - x_base;
     (lo, hi)
+}
+
+/// A tile's compositing state, one array of 16 lanes per row.
+struct TileState {
+    /// Transmittance.
+    t: [[f32; TILE]; TILE],
+    /// Accumulated colour and depth.
+    cr: [[f32; TILE]; TILE],
+    cg: [[f32; TILE]; TILE],
+    cb: [[f32; TILE]; TILE],
+    cd: [[f32; TILE]; TILE],
+    /// 1 once the pixel's transmittance has fallen below `T_MIN`.
+    done: [[u32; TILE]; TILE],
+    /// One past the list position of the last Gaussian composited.
+    lastk: [[u32; TILE]; TILE],
+}
+
+impl TileState {
+    fn new() -> Self {
+        Self {
+            t: [[1.0; TILE]; TILE],
+            cr: [[0.0; TILE]; TILE],
+            cg: [[0.0; TILE]; TILE],
+            cb: [[0.0; TILE]; TILE],
+            cd: [[0.0; TILE]; TILE],
+            done: [[0; TILE]; TILE],
+            lastk: [[0; TILE]; TILE],
+        }
+    }
+}
+
+/// Composites splat `s` (list position `k1 - 1`) over the lanes
+/// `span = [lo, hi)` of tile row `ly`; returns how many pixels it
+/// finished. All 16 lanes are computed, the span and finished pixels
+/// masked: a fixed-width loop of selects that the compiler vectorises.
+/// Masked lanes add exact zeros, so the sums are those of a loop over the
+/// span alone, bit for bit.
+#[inline(always)]
+fn composite_row(
+    s: &Splat,
+    terms: &RowTerms,
+    (lo, hi): (i32, i32),
+    k1: u32,
+    st: &mut TileState,
+    ly: usize,
+) -> u32 {
+    let TileState {
+        t,
+        cr,
+        cg,
+        cb,
+        cd,
+        done,
+        lastk,
+    } = st;
+    let acc = [&mut cr[ly], &mut cg[ly], &mut cb[ly], &mut cd[ly]];
+    #[cfg(target_arch = "x86_64")]
+    if simd::avx2() {
+        // SAFETY: the function's only requirement is the AVX2 feature,
+        // which the CPU has (checked at run time).
+        #[allow(unsafe_code)]
+        return unsafe {
+            composite_lanes_avx2(
+                s,
+                terms,
+                (lo, hi),
+                k1,
+                acc,
+                &mut t[ly],
+                &mut done[ly],
+                &mut lastk[ly],
+            )
+        };
+    }
+    composite_lanes(
+        s,
+        terms,
+        (lo, hi),
+        k1,
+        acc,
+        &mut t[ly],
+        &mut done[ly],
+        &mut lastk[ly],
+    )
+}
+
+/// [`composite_lanes`] compiled for AVX2 (8 lanes a vector instead of
+/// SSE2's 4). The same IEEE operations in the same order (no FMA), so its
+/// results equal the baseline's bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn composite_lanes_avx2(
+    s: &Splat,
+    terms: &RowTerms,
+    span: (i32, i32),
+    k1: u32,
+    acc: [&mut [f32; TILE]; 4],
+    t: &mut [f32; TILE],
+    done: &mut [u32; TILE],
+    lastk: &mut [u32; TILE],
+) -> u32 {
+    composite_lanes(s, terms, span, k1, acc, t, done, lastk)
+}
+
+/// [`composite_row`] on one row's arrays, each its own `&mut` (so the
+/// compiler knows they do not overlap and vectorises without run-time
+/// overlap checks).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn composite_lanes(
+    s: &Splat,
+    terms: &RowTerms,
+    (lo, hi): (i32, i32),
+    k1: u32,
+    [cr, cg, cb, cd]: [&mut [f32; TILE]; 4],
+    t: &mut [f32; TILE],
+    done: &mut [u32; TILE],
+    lastk: &mut [u32; TILE],
+) -> u32 {
+    let mut stops = 0u32;
+    for i in 0..TILE {
+        let (a, _, ok) = alpha_lane(s, terms, LANE[i]);
+        let valid = ok & (LANE_I[i] >= lo) & (LANE_I[i] < hi) & (done[i] == 0);
+        let tp = t[i];
+        let next_t = tp * (1.0 - a);
+        let stop = valid & (next_t <= T_MIN);
+        let used = valid & !stop;
+        let w = if used { a * tp } else { 0.0 };
+        cr[i] += w * s.color[0];
+        cg[i] += w * s.color[1];
+        cb[i] += w * s.color[2];
+        cd[i] += w * s.depth;
+        t[i] = if used { next_t } else { tp };
+        lastk[i] = if used { k1 } else { lastk[i] };
+        done[i] |= u32::from(stop);
+        stops += u32::from(stop);
+    }
+    stops
 }
 
 /// Composites every tile.
@@ -220,14 +423,7 @@ pub(crate) fn forward(
                 let tile = ty * bins.tiles_x + tx;
                 let x_base = tx * TILE;
                 let x_end = (x_base + TILE).min(width);
-                // Tile-local state, row-major 16x16.
-                let mut t = [1.0f32; TILE * TILE];
-                let mut cr = [0.0f32; TILE * TILE];
-                let mut cg = [0.0f32; TILE * TILE];
-                let mut cb = [0.0f32; TILE * TILE];
-                let mut cd = [0.0f32; TILE * TILE];
-                let mut done = [false; TILE * TILE];
-                let mut lastk = [0u32; TILE * TILE];
+                let mut st = TileState::new();
                 let mut remaining = (x_end - x_base) * rows;
                 let mut row_left = [x_end - x_base; TILE];
                 let list = &bins.list[bins.offsets[tile]..bins.offsets[tile + 1]];
@@ -238,40 +434,23 @@ pub(crate) fn forward(
                     let yb = (s.bbox[3] as usize).min(y_base + rows);
                     let mut stopped = 0;
                     for y in ya..yb {
-                        let row = (y - y_base) * TILE;
                         let dy = y as f32 + 0.5 - s.mean2d[1];
                         let (rlo, rhi) = row_span(s, x_base, dy, lo, hi);
                         evaluations += (rhi - rlo) as u64;
-                        let terms = RowTerms::new(s, x_base, dy);
-                        // Branch-free: the tests are data-dependent and
-                        // mispredict; selects keep the pipeline full.
-                        if row_left[y - y_base] == 0 {
+                        if row_left[y - y_base] == 0 || rlo >= rhi {
                             continue;
                         }
-                        for i in rlo..rhi {
-                            let p = row + i;
-                            if done[p] {
-                                continue;
-                            }
-                            let (a, _, valid) = alpha_lane(s, &terms, i);
-                            if !valid {
-                                continue;
-                            }
-                            let tp = t[p];
-                            let next_t = tp * (1.0 - a);
-                            let stop = valid & (next_t <= T_MIN);
-                            let used = valid & !stop;
-                            let w = if used { a * tp } else { 0.0 };
-                            cr[p] += w * s.color[0];
-                            cg[p] += w * s.color[1];
-                            cb[p] += w * s.color[2];
-                            cd[p] += w * s.depth;
-                            t[p] = if used { next_t } else { tp };
-                            lastk[p] = if used { (k + 1) as u32 } else { lastk[p] };
-                            done[p] |= stop;
-                            row_left[y - y_base] -= usize::from(stop);
-                            stopped += usize::from(stop);
-                        }
+                        let terms = RowTerms::new(s, x_base, dy);
+                        let stops = composite_row(
+                            s,
+                            &terms,
+                            (rlo as i32, rhi as i32),
+                            (k + 1) as u32,
+                            &mut st,
+                            y - y_base,
+                        );
+                        row_left[y - y_base] -= stops as usize;
+                        stopped += stops as usize;
                     }
                     remaining -= stopped;
                     if remaining == 0 {
@@ -280,15 +459,15 @@ pub(crate) fn forward(
                 }
                 for ly in 0..rows {
                     for lx in 0..x_end - x_base {
-                        let (lp, p) = (ly * TILE + lx, ly * width + x_base + lx);
-                        let tp = t[lp];
+                        let p = ly * width + x_base + lx;
+                        let tp = st.t[ly][lx];
                         t_final[p] = tp;
                         alpha[p] = 1.0 - tp;
-                        depth[p] = cd[lp];
-                        last[p] = lastk[lp];
-                        rgb[3 * p] = cr[lp] + tp * background[0];
-                        rgb[3 * p + 1] = cg[lp] + tp * background[1];
-                        rgb[3 * p + 2] = cb[lp] + tp * background[2];
+                        depth[p] = st.cd[ly][lx];
+                        last[p] = st.lastk[ly][lx];
+                        rgb[3 * p] = st.cr[ly][lx] + tp * background[0];
+                        rgb[3 * p + 1] = st.cg[ly][lx] + tp * background[1];
+                        rgb[3 * p + 2] = st.cb[ly][lx] + tp * background[2];
                     }
                 }
             }
@@ -297,6 +476,118 @@ pub(crate) fn forward(
         .sum();
     let _ = height;
     out
+}
+
+/// The backward pass's per-lane gradient accumulators of one Gaussian.
+#[derive(Clone, Copy)]
+enum Acc {
+    Red,
+    Green,
+    Blue,
+    Depth,
+    Opacity,
+    ConicA,
+    ConicB,
+    ConicC,
+    MeanX,
+    MeanY,
+}
+
+/// Number of [`Acc`] accumulators.
+const ACC: usize = 10;
+
+/// The backward of splat `s` (list position `k`) over the lanes `span` of
+/// one tile row at vertical offset `dy`: updates the row's running
+/// transmittance and suffix sums `(t_run, s_acc)` where the splat was
+/// composited (`k < last`), adds its gradients to `acc` from the image
+/// gradients `v` (red, green, blue, depth); whether any lane was used. All
+/// 16 lanes computed, the rest masked, as in [`composite_row`] (masked
+/// lanes add exact zeros); compiled for AVX2 where the CPU has it.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn backward_row(
+    s: &Splat,
+    terms: &RowTerms,
+    dy: f32,
+    span: (i32, i32),
+    k: u32,
+    row: (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
+    v: [&[f32; TILE]; 4],
+    acc: &mut [[f32; TILE]; ACC],
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if simd::avx2() {
+        // SAFETY: the function's only requirement is the AVX2 feature,
+        // which the CPU has (checked at run time).
+        #[allow(unsafe_code)]
+        return unsafe { backward_lanes_avx2(s, terms, dy, span, k, row, v, acc) };
+    }
+    backward_lanes(s, terms, dy, span, k, row, v, acc)
+}
+
+/// [`backward_lanes`] compiled for AVX2 (see [`composite_lanes_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn backward_lanes_avx2(
+    s: &Splat,
+    terms: &RowTerms,
+    dy: f32,
+    span: (i32, i32),
+    k: u32,
+    row: (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
+    v: [&[f32; TILE]; 4],
+    acc: &mut [[f32; TILE]; ACC],
+) -> bool {
+    backward_lanes(s, terms, dy, span, k, row, v, acc)
+}
+
+/// The body of [`backward_row`].
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn backward_lanes(
+    s: &Splat,
+    terms: &RowTerms,
+    dy: f32,
+    (lo, hi): (i32, i32),
+    k: u32,
+    (t_run, s_acc, last): (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
+    [vr, vg, vb, vd]: [&[f32; TILE]; 4],
+    acc: &mut [[f32; TILE]; ACC],
+) -> bool {
+    let [ca, cb, cc] = s.conic;
+    let mut any = 0u32;
+    for i in 0..TILE {
+        let (a, g, ok) = alpha_lane(s, terms, LANE[i]);
+        let used = ok & (LANE_I[i] >= lo) & (LANE_I[i] < hi) & (k < last[i]);
+        any |= u32::from(used);
+        let one_minus = 1.0 - a;
+        let t_k = t_run[i] / one_minus;
+        let w = if used { a * t_k } else { 0.0 };
+        acc[Acc::Red as usize][i] += w * vr[i];
+        acc[Acc::Green as usize][i] += w * vg[i];
+        acc[Acc::Blue as usize][i] += w * vb[i];
+        acc[Acc::Depth as usize][i] += w * vd[i];
+        let f = s.color[0] * vr[i] + s.color[1] * vg[i] + s.color[2] * vb[i] + s.depth * vd[i];
+        s_acc[i] += f * w;
+        let v_a = f * t_k - (s_acc[i] - f * w) / one_minus;
+        t_run[i] = if used { t_k } else { t_run[i] };
+        // No gradient through alpha where it is clamped at 0.999.
+        let v_a = if used & (s.opacity * g <= ALPHA_MAX) {
+            v_a
+        } else {
+            0.0
+        };
+        acc[Acc::Opacity as usize][i] += v_a * g;
+        let v_sigma = -v_a * a;
+        let dx = terms.dx0 + LANE[i];
+        acc[Acc::ConicA as usize][i] += 0.5 * dx * dx * v_sigma;
+        acc[Acc::ConicB as usize][i] += dx * dy * v_sigma;
+        acc[Acc::ConicC as usize][i] += 0.5 * dy * dy * v_sigma;
+        acc[Acc::MeanX as usize][i] -= v_sigma * (ca * dx + cb * dy);
+        acc[Acc::MeanY as usize][i] -= v_sigma * (cb * dx + cc * dy);
+    }
+    any != 0
 }
 
 /// Backward of [`forward`]: per-splat raster gradients (indexed like
@@ -337,38 +628,37 @@ pub(crate) fn backward(
                 let x_end = (x_base + TILE).min(width);
                 let lo_list = bins.offsets[tile];
                 let list = &bins.list[lo_list..bins.offsets[tile + 1]];
-                // Per-pixel running state and image gradients, tile-local.
-                let mut t_run = [0.0f32; TILE * TILE];
-                let mut s_acc = [0.0f32; TILE * TILE];
-                let mut last = [0u32; TILE * TILE];
-                let mut vr = [0.0f32; TILE * TILE];
-                let mut vg = [0.0f32; TILE * TILE];
-                let mut vb = [0.0f32; TILE * TILE];
-                let mut vd = [0.0f32; TILE * TILE];
+                // Per-pixel running state and image gradients, tile-local,
+                // one array of 16 lanes per row.
+                let mut t_run = [[0.0f32; TILE]; TILE];
+                let mut s_acc = [[0.0f32; TILE]; TILE];
+                let mut last = [[0u32; TILE]; TILE];
+                let mut v = [[[0.0f32; TILE]; TILE]; 4];
                 let mut max_last = 0u32;
                 for y in y_base..y_end {
+                    let ly = y - y_base;
                     for x in x_base..x_end {
                         let p = y * width + x;
-                        let lp = (y - y_base) * TILE + (x - x_base);
+                        let lx = x - x_base;
                         let tf = fwd.t_final[p];
-                        t_run[lp] = tf;
+                        t_run[ly][lx] = tf;
                         let mut g_t = 0.0;
-                        if let Some(v) = v_rgb {
-                            vr[lp] = v[3 * p];
-                            vg[lp] = v[3 * p + 1];
-                            vb[lp] = v[3 * p + 2];
-                            g_t += background[0] * vr[lp]
-                                + background[1] * vg[lp]
-                                + background[2] * vb[lp];
+                        if let Some(g) = v_rgb {
+                            for c in 0..3 {
+                                v[c][ly][lx] = g[3 * p + c];
+                            }
+                            g_t += background[0] * v[0][ly][lx]
+                                + background[1] * v[1][ly][lx]
+                                + background[2] * v[2][ly][lx];
                         }
-                        if let Some(v) = v_alpha {
-                            g_t -= v[p];
+                        if let Some(g) = v_alpha {
+                            g_t -= g[p];
                         }
-                        if let Some(v) = v_depth {
-                            vd[lp] = v[p];
+                        if let Some(g) = v_depth {
+                            v[3][ly][lx] = g[p];
                         }
-                        s_acc[lp] = tf * g_t;
-                        last[lp] = fwd.last[p];
+                        s_acc[ly][lx] = tf * g_t;
+                        last[ly][lx] = fwd.last[p];
                         max_last = max_last.max(fwd.last[p]);
                     }
                 }
@@ -377,62 +667,36 @@ pub(crate) fn backward(
                     let (lo, hi) = lane_range(s, x_base, x_end);
                     let ya = (s.bbox[1] as usize).max(y_base);
                     let yb = (s.bbox[3] as usize).min(y_end);
-                    let [ca, cb, cc] = s.conic;
-                    // Lane accumulators, reduced once per Gaussian.
-                    let mut a_col = [[0.0f32; TILE]; 3];
-                    let mut a_depth = [0.0f32; TILE];
-                    let mut a_op = [0.0f32; TILE];
-                    let mut a_conic = [[0.0f32; TILE]; 3];
-                    let mut a_mean = [[0.0f32; TILE]; 2];
+                    // Lane accumulators (`Acc`), reduced once per Gaussian.
+                    let mut acc = [[0.0f32; TILE]; ACC];
                     let mut any = false;
                     for y in ya..yb {
-                        let row = (y - y_base) * TILE;
+                        let ly = y - y_base;
                         let dy = y as f32 + 0.5 - s.mean2d[1];
                         let (rlo, rhi) = row_span(s, x_base, dy, lo, hi);
-                        let terms = RowTerms::new(s, x_base, dy);
-                        for i in rlo..rhi {
-                            let p = row + i;
-                            let (a, g, ok) = alpha_lane(s, &terms, i);
-                            let used = ok & ((k as u32) < last[p]);
-                            any |= used;
-                            let one_minus = 1.0 - a;
-                            let t_k = t_run[p] / one_minus;
-                            let w = if used { a * t_k } else { 0.0 };
-                            a_col[0][i] += w * vr[p];
-                            a_col[1][i] += w * vg[p];
-                            a_col[2][i] += w * vb[p];
-                            a_depth[i] += w * vd[p];
-                            let f = s.color[0] * vr[p]
-                                + s.color[1] * vg[p]
-                                + s.color[2] * vb[p]
-                                + s.depth * vd[p];
-                            s_acc[p] += f * w;
-                            let v_a = f * t_k - (s_acc[p] - f * w) / one_minus;
-                            t_run[p] = if used { t_k } else { t_run[p] };
-                            // No gradient through alpha where it is clamped at 0.999.
-                            let v_a = if used & (s.opacity * g <= ALPHA_MAX) {
-                                v_a
-                            } else {
-                                0.0
-                            };
-                            a_op[i] += v_a * g;
-                            let v_sigma = -v_a * a;
-                            let dx = terms.dx0 + i as i32 as f32;
-                            a_conic[0][i] += 0.5 * dx * dx * v_sigma;
-                            a_conic[1][i] += dx * dy * v_sigma;
-                            a_conic[2][i] += 0.5 * dy * dy * v_sigma;
-                            a_mean[0][i] -= v_sigma * (ca * dx + cb * dy);
-                            a_mean[1][i] -= v_sigma * (cb * dx + cc * dy);
+                        if rlo >= rhi {
+                            continue;
                         }
+                        let terms = RowTerms::new(s, x_base, dy);
+                        any |= backward_row(
+                            s,
+                            &terms,
+                            dy,
+                            (rlo as i32, rhi as i32),
+                            k as u32,
+                            (&mut t_run[ly], &mut s_acc[ly], &last[ly]),
+                            [&v[0][ly], &v[1][ly], &v[2][ly], &v[3][ly]],
+                            &mut acc,
+                        );
                     }
                     if any {
-                        let sum = |v: &[f32; TILE]| v.iter().sum::<f32>();
+                        let sum = |a: Acc| acc[a as usize].iter().sum::<f32>();
                         chunk[lo_list - band_start + k] = RasterGrad {
-                            mean2d: [sum(&a_mean[0]), sum(&a_mean[1])],
-                            conic: [sum(&a_conic[0]), sum(&a_conic[1]), sum(&a_conic[2])],
-                            depth: sum(&a_depth),
-                            opacity: sum(&a_op),
-                            color: [sum(&a_col[0]), sum(&a_col[1]), sum(&a_col[2])],
+                            mean2d: [sum(Acc::MeanX), sum(Acc::MeanY)],
+                            conic: [sum(Acc::ConicA), sum(Acc::ConicB), sum(Acc::ConicC)],
+                            depth: sum(Acc::Depth),
+                            opacity: sum(Acc::Opacity),
+                            color: [sum(Acc::Red), sum(Acc::Green), sum(Acc::Blue)],
                         };
                     }
                 }
@@ -456,6 +720,33 @@ pub(crate) fn backward(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_is_the_library_floor() {
+        for x in [
+            -3.5f32,
+            -3.0,
+            -2.999,
+            -0.5,
+            -1e-30,
+            0.0,
+            1e-30,
+            0.5,
+            1.0,
+            2.5,
+            7.999_999,
+            1e6,
+            8_388_607.5,
+            8_388_608.0,
+            1e20,
+            -1e20,
+        ] {
+            assert_eq!(floor(x), x.floor(), "{x}");
+        }
+        assert!(floor(f32::NAN).is_nan());
+        assert_eq!(floor(f32::INFINITY), f32::INFINITY);
+        assert_eq!(floor(f32::NEG_INFINITY), f32::NEG_INFINITY);
+    }
 
     #[test]
     fn fast_exp_is_accurate() {
