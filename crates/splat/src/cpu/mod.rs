@@ -1,6 +1,8 @@
 //! The CPU backend: rayon over Gaussians for projection and over bands of
 //! 16x16 tiles for compositing.
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
 mod project;
 mod raster;
 

@@ -13,11 +13,14 @@
 //! masked by selects rather than skipped by branches, so the compiler
 //! vectorises it; masked lanes add exact zeros, so the sums are those of a
 //! loop over the span alone. On x86-64 CPUs with AVX2 (checked once at run
-//! time) the two row kernels run as AVX2 code, 8 lanes a vector instead of
-//! SSE2's 4: the same IEEE operations in the same order (no FMA), so every
-//! CPU gives the same bits. This is the one `unsafe` of the workspace (the
-//! call of a `#[target_feature]` function; `unsafe_code` is denied
-//! everywhere else). The backward pass accumulates per (tile,
+//! time) the two row kernels are those of `cpu::avx2`: intrinsics on the
+//! two 8-lane halves of a row, skipping a half that the span misses (most
+//! spans of an object model's small Gaussians lie in one), with the same
+//! IEEE operations in the same order (no FMA), so every CPU gives the same
+//! bits (a unit test compares them on random rows, and the 60-frame demo
+//! sequence tracks to byte-identical poses and model). Calling them is the
+//! workspace's one `unsafe` (a `#[target_feature]` function;
+//! `unsafe_code` is denied everywhere else). The backward pass accumulates per (tile,
 //! Gaussian) partial gradients in a buffer parallel to the tile lists and
 //! reduces them in list order, so the result does not depend on the number
 //! of threads.
@@ -41,9 +44,9 @@ mod simd {
 
 /// Tile edge in pixels.
 pub(crate) const TILE: usize = 16;
-const ALPHA_MIN: f32 = 1.0 / 255.0;
-const ALPHA_MAX: f32 = 0.999;
-const T_MIN: f32 = 1e-4;
+pub(super) const ALPHA_MIN: f32 = 1.0 / 255.0;
+pub(super) const ALPHA_MAX: f32 = 0.999;
+pub(super) const T_MIN: f32 = 1e-4;
 
 /// Per-tile lists of Gaussians in depth order.
 #[derive(Clone, Debug, Default)]
@@ -162,7 +165,7 @@ fn alpha_lane(s: &Splat, r: &RowTerms, lane: f32) -> (f32, f32, bool) {
 }
 
 /// Lane `i` as a float: `dx` of lane `i` is `dx0 + LANE[i]`.
-const LANE: [f32; TILE] = {
+pub(super) const LANE: [f32; TILE] = {
     let mut l = [0.0; TILE];
     let mut i = 0;
     while i < TILE {
@@ -184,12 +187,12 @@ const LANE_I: [i32; TILE] = {
 };
 
 /// Per-row constants of `sigma = a dx^2 / 2 + b dx dy + c dy^2 / 2`.
-struct RowTerms {
+pub(super) struct RowTerms {
     /// `dx` of tile column 0.
-    dx0: f32,
-    half_a: f32,
-    b_dy: f32,
-    c_term: f32,
+    pub(super) dx0: f32,
+    pub(super) half_a: f32,
+    pub(super) b_dy: f32,
+    pub(super) c_term: f32,
 }
 
 impl RowTerms {
@@ -310,7 +313,7 @@ fn composite_row(
         // which the CPU has (checked at run time).
         #[allow(unsafe_code)]
         return unsafe {
-            composite_lanes_avx2(
+            super::avx2::composite_lanes(
                 s,
                 terms,
                 (lo, hi),
@@ -332,25 +335,6 @@ fn composite_row(
         &mut done[ly],
         &mut lastk[ly],
     )
-}
-
-/// [`composite_lanes`] compiled for AVX2 (8 lanes a vector instead of
-/// SSE2's 4). The same IEEE operations in the same order (no FMA), so its
-/// results equal the baseline's bit for bit.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-fn composite_lanes_avx2(
-    s: &Splat,
-    terms: &RowTerms,
-    span: (i32, i32),
-    k1: u32,
-    acc: [&mut [f32; TILE]; 4],
-    t: &mut [f32; TILE],
-    done: &mut [u32; TILE],
-    lastk: &mut [u32; TILE],
-) -> u32 {
-    composite_lanes(s, terms, span, k1, acc, t, done, lastk)
 }
 
 /// [`composite_row`] on one row's arrays, each its own `&mut` (so the
@@ -480,7 +464,7 @@ pub(crate) fn forward(
 
 /// The backward pass's per-lane gradient accumulators of one Gaussian.
 #[derive(Clone, Copy)]
-enum Acc {
+pub(super) enum Acc {
     Red,
     Green,
     Blue,
@@ -494,7 +478,7 @@ enum Acc {
 }
 
 /// Number of [`Acc`] accumulators.
-const ACC: usize = 10;
+pub(super) const ACC: usize = 10;
 
 /// The backward of splat `s` (list position `k`) over the lanes `span` of
 /// one tile row at vertical offset `dy`: updates the row's running
@@ -520,25 +504,8 @@ fn backward_row(
         // SAFETY: the function's only requirement is the AVX2 feature,
         // which the CPU has (checked at run time).
         #[allow(unsafe_code)]
-        return unsafe { backward_lanes_avx2(s, terms, dy, span, k, row, v, acc) };
+        return unsafe { super::avx2::backward_lanes(s, terms, dy, span, k, row, v, acc) };
     }
-    backward_lanes(s, terms, dy, span, k, row, v, acc)
-}
-
-/// [`backward_lanes`] compiled for AVX2 (see [`composite_lanes_avx2`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-fn backward_lanes_avx2(
-    s: &Splat,
-    terms: &RowTerms,
-    dy: f32,
-    span: (i32, i32),
-    k: u32,
-    row: (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
-    v: [&[f32; TILE]; 4],
-    acc: &mut [[f32; TILE]; ACC],
-) -> bool {
     backward_lanes(s, terms, dy, span, k, row, v, acc)
 }
 
@@ -720,6 +687,148 @@ pub(crate) fn backward(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Random splats and tile rows: every lane state the kernels meet
+    /// (spans at both edges and empty halves, opaque and finished pixels,
+    /// alphas at the 0.999 clamp and below 1/255).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_kernels_equal_the_portable_ones() {
+        if !simd::avx2() {
+            eprintln!("skipped: this CPU has no AVX2");
+            return;
+        }
+        let mut rng = gsgtrack_lie::rng::Rng::new(7);
+        let mut u = |lo: f32, hi: f32| lo + (hi - lo) * rng.uniform() as f32;
+        let (mut forward_lanes, mut backward_used) = (0, 0);
+        for case in 0..4000 {
+            let (sa, sc) = (u(0.05, 2.0), u(0.05, 2.0));
+            let b = u(-0.9, 0.9) * (sa * sc).sqrt();
+            let s = Splat {
+                mean2d: [u(-4.0, 20.0), u(-4.0, 20.0)],
+                conic: [sa, b, sc],
+                depth: u(0.2, 2.0),
+                opacity: if case % 5 == 0 { 1.0 } else { u(0.0, 1.0) },
+                color: [u(0.0, 1.0), u(-0.2, 1.0), u(0.0, 1.0)],
+                sigma_cut: u(0.0, 7.0),
+                ..Splat::default()
+            };
+            let dy = u(-6.0, 6.0);
+            let terms = RowTerms::new(&s, 0, dy);
+            let lo = (u(0.0, 17.0) as i32).min(16);
+            let hi = (lo + u(0.0, 17.0) as i32).min(16);
+            let row = |u: &mut dyn FnMut(f32, f32) -> f32, a: f32, b: f32| -> [f32; TILE] {
+                std::array::from_fn(|_| u(a, b))
+            };
+            let t: [f32; TILE] = std::array::from_fn(|i| if i % 7 == 3 { 1e-4 } else { 1.0 });
+            let t = std::array::from_fn(|i| t[i] * u(0.0, 1.0));
+            let acc0 = [
+                row(&mut u, -1.0, 1.0),
+                row(&mut u, 0.0, 1.0),
+                row(&mut u, 0.0, 1.0),
+                row(&mut u, 0.0, 2.0),
+            ];
+            let done: [u32; TILE] = std::array::from_fn(|i| u32::from((i + case) % 5 == 0));
+            let lastk: [u32; TILE] = std::array::from_fn(|i| (i as u32 * 7 + case as u32) % 13);
+            let k1 = (case % 11) as u32;
+            let run = |avx: bool| {
+                let (mut acc, mut t, mut done, mut lastk) = (acc0, t, done, lastk);
+                let [r, g, b, d] = &mut acc;
+                let n = if avx {
+                    #[allow(unsafe_code)]
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    unsafe {
+                        super::super::avx2::composite_lanes(
+                            &s,
+                            &terms,
+                            (lo, hi),
+                            k1,
+                            [r, g, b, d],
+                            &mut t,
+                            &mut done,
+                            &mut lastk,
+                        )
+                    }
+                } else {
+                    composite_lanes(
+                        &s,
+                        &terms,
+                        (lo, hi),
+                        k1,
+                        [r, g, b, d],
+                        &mut t,
+                        &mut done,
+                        &mut lastk,
+                    )
+                };
+                (n, acc, t, done, lastk)
+            };
+            let (a, p) = (run(true), run(false));
+            let bits = |x: &[f32; TILE]| x.map(f32::to_bits);
+            assert_eq!(a.0, p.0, "case {case}: stops");
+            for c in 0..4 {
+                assert_eq!(bits(&a.1[c]), bits(&p.1[c]), "case {case}: accumulator {c}");
+            }
+            assert_eq!(bits(&a.2), bits(&p.2), "case {case}: transmittance");
+            assert_eq!((a.3, a.4), (p.3, p.4), "case {case}: done, last");
+            forward_lanes += (0..TILE).filter(|&i| a.4[i] != lastk[i]).count();
+
+            let v = [
+                row(&mut u, -1.0, 1.0),
+                row(&mut u, -1.0, 1.0),
+                row(&mut u, -1.0, 1.0),
+                row(&mut u, -0.5, 0.5),
+            ];
+            let s_acc0 = row(&mut u, -1.0, 1.0);
+            let k = (case % 13) as u32;
+            let back = |avx: bool| {
+                let (mut t_run, mut s_acc) = (t, s_acc0);
+                let mut acc = [[0.0f32; TILE]; ACC];
+                let vs = [&v[0], &v[1], &v[2], &v[3]];
+                let any = if avx {
+                    #[allow(unsafe_code)]
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    unsafe {
+                        super::super::avx2::backward_lanes(
+                            &s,
+                            &terms,
+                            dy,
+                            (lo, hi),
+                            k,
+                            (&mut t_run, &mut s_acc, &lastk),
+                            vs,
+                            &mut acc,
+                        )
+                    }
+                } else {
+                    backward_lanes(
+                        &s,
+                        &terms,
+                        dy,
+                        (lo, hi),
+                        k,
+                        (&mut t_run, &mut s_acc, &lastk),
+                        vs,
+                        &mut acc,
+                    )
+                };
+                (any, t_run, s_acc, acc)
+            };
+            let (a, p) = (back(true), back(false));
+            assert_eq!(a.0, p.0, "case {case}: any");
+            assert_eq!(bits(&a.1), bits(&p.1), "case {case}: t_run");
+            assert_eq!(bits(&a.2), bits(&p.2), "case {case}: s_acc");
+            for c in 0..ACC {
+                assert_eq!(bits(&a.3[c]), bits(&p.3[c]), "case {case}: gradient {c}");
+            }
+            backward_used += usize::from(a.0);
+        }
+        // The cases reach the kernels' work, not only their masks.
+        assert!(
+            forward_lanes > 1000 && backward_used > 300,
+            "{forward_lanes} {backward_used}"
+        );
+    }
 
     #[test]
     fn floor_is_the_library_floor() {

@@ -1,0 +1,274 @@
+//! The two row kernels of [`super::raster`] written with AVX2 intrinsics,
+//! one 8-lane vector per half of a tile row, computing only the halves
+//! that a Gaussian's span meets (a span is a few pixels for the small
+//! Gaussians of an object model, so usually one half).
+//!
+//! Every lane does the IEEE operations of the portable kernels in the same
+//! order (no FMA), and a skipped half is one whose lanes the portable
+//! kernels mask (they add exact zeros there), so the results equal theirs
+//! bit for bit; `tests::the_avx2_kernels_equal_the_portable_ones` checks
+//! it on random rows.
+
+use std::arch::x86_64::*;
+
+use super::project::Splat;
+use super::raster::{ACC, ALPHA_MAX, ALPHA_MIN, LANE, RowTerms, T_MIN, TILE};
+
+/// Lanes per vector.
+const W: usize = 8;
+
+/// Splats `x` over the 8 lanes.
+#[inline(always)]
+fn splat(x: f32) -> __m256 {
+    bytemuck::cast([x; W])
+}
+
+/// Half `c` of a 16-lane row.
+#[inline(always)]
+fn half(row: &[f32; TILE], c: usize) -> __m256 {
+    let halves: &[[f32; W]; 2] = bytemuck::cast_ref(row);
+    bytemuck::cast(halves[c])
+}
+
+/// Writes `v` into half `c` of a 16-lane row.
+#[inline(always)]
+fn set_half(row: &mut [f32; TILE], c: usize, v: __m256) {
+    let halves: &mut [[f32; W]; 2] = bytemuck::cast_mut(row);
+    halves[c] = bytemuck::cast(v);
+}
+
+/// Half `c` of a 16-lane row of integers.
+#[inline(always)]
+fn half_i(row: &[u32; TILE], c: usize) -> __m256i {
+    let halves: &[[u32; W]; 2] = bytemuck::cast_ref(row);
+    bytemuck::cast(halves[c])
+}
+
+/// Writes `v` into half `c` of a 16-lane row of integers.
+#[inline(always)]
+fn set_half_i(row: &mut [u32; TILE], c: usize, v: __m256i) {
+    let halves: &mut [[u32; W]; 2] = bytemuck::cast_mut(row);
+    halves[c] = bytemuck::cast(v);
+}
+
+/// `raster::exp_neg` on 8 lanes (the same operations).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn exp_neg(x: __m256) -> __m256 {
+    // `x.clamp(0, 30)`: the argument order keeps `x` on ties (-0.0 stays).
+    let c = _mm256_max_ps(splat(0.0), _mm256_min_ps(splat(30.0), x));
+    let y = _mm256_mul_ps(
+        _mm256_xor_ps(c, splat(-0.0)),
+        splat(std::f32::consts::LOG2_E),
+    );
+    let shifted = _mm256_add_ps(y, splat(12_582_912.0));
+    let n = _mm256_sub_ps(shifted, splat(12_582_912.0));
+    let n_int = _mm256_sub_epi32(_mm256_castps_si256(shifted), _mm256_set1_epi32(0x4B40_0000));
+    let f = _mm256_mul_ps(_mm256_sub_ps(y, n), splat(std::f32::consts::LN_2));
+    let mut p = splat(1.0 / 5040.0);
+    for c in [
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = _mm256_add_ps(splat(c), _mm256_mul_ps(f, p));
+    }
+    _mm256_castsi256_ps(_mm256_add_epi32(
+        _mm256_castps_si256(p),
+        _mm256_slli_epi32::<23>(n_int),
+    ))
+}
+
+/// Alpha, `exp(-sigma)` and the pass mask of `raster::alpha_lane` on half
+/// `c` of a row; also `dx`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn alpha(s: &Splat, r: &RowTerms, c: usize) -> (__m256, __m256, __m256, __m256) {
+    let lanes: &[[f32; W]; 2] = bytemuck::cast_ref(&LANE);
+    let dx = _mm256_add_ps(splat(r.dx0), bytemuck::cast(lanes[c]));
+    let sigma = _mm256_add_ps(
+        _mm256_add_ps(
+            _mm256_mul_ps(_mm256_mul_ps(splat(r.half_a), dx), dx),
+            _mm256_mul_ps(splat(r.b_dy), dx),
+        ),
+        splat(r.c_term),
+    );
+    let g = exp_neg(sigma);
+    let a = _mm256_min_ps(_mm256_mul_ps(splat(s.opacity), g), splat(ALPHA_MAX));
+    let ok = _mm256_and_ps(
+        _mm256_and_ps(
+            _mm256_cmp_ps::<_CMP_GE_OQ>(sigma, splat(0.0)),
+            _mm256_cmp_ps::<_CMP_LE_OQ>(sigma, splat(s.sigma_cut)),
+        ),
+        _mm256_cmp_ps::<_CMP_GE_OQ>(a, splat(ALPHA_MIN)),
+    );
+    (a, g, ok, dx)
+}
+
+/// The mask of lanes of half `c` inside `[lo, hi)`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn span_mask(c: usize, lo: i32, hi: i32) -> __m256 {
+    let lane = _mm256_add_epi32(
+        _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0),
+        _mm256_set1_epi32((c * W) as i32),
+    );
+    _mm256_castsi256_ps(_mm256_and_si256(
+        _mm256_cmpgt_epi32(lane, _mm256_set1_epi32(lo - 1)),
+        _mm256_cmpgt_epi32(_mm256_set1_epi32(hi), lane),
+    ))
+}
+
+/// Whether half `c` meets `[lo, hi)`.
+#[inline(always)]
+fn meets(c: usize, lo: i32, hi: i32) -> bool {
+    ((c * W) as i32) < hi && lo < ((c + 1) * W) as i32
+}
+
+/// `raster::composite_lanes` with AVX2: the same arguments and results.
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn composite_lanes(
+    s: &Splat,
+    terms: &RowTerms,
+    (lo, hi): (i32, i32),
+    k1: u32,
+    [cr, cg, cb, cd]: [&mut [f32; TILE]; 4],
+    t: &mut [f32; TILE],
+    done: &mut [u32; TILE],
+    lastk: &mut [u32; TILE],
+) -> u32 {
+    let mut stops = 0u32;
+    for c in 0..2 {
+        if !meets(c, lo, hi) {
+            continue;
+        }
+        let (a, _, ok, _) = alpha(s, terms, c);
+        let d = half_i(done, c);
+        let not_done = _mm256_castsi256_ps(_mm256_cmpeq_epi32(d, _mm256_setzero_si256()));
+        let valid = _mm256_and_ps(_mm256_and_ps(ok, span_mask(c, lo, hi)), not_done);
+        let tp = half(t, c);
+        let next_t = _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a));
+        let stop = _mm256_and_ps(valid, _mm256_cmp_ps::<_CMP_LE_OQ>(next_t, splat(T_MIN)));
+        let used = _mm256_andnot_ps(stop, valid);
+        let w = _mm256_and_ps(used, _mm256_mul_ps(a, tp));
+        for (row, k) in [
+            (&mut *cr, s.color[0]),
+            (&mut *cg, s.color[1]),
+            (&mut *cb, s.color[2]),
+            (&mut *cd, s.depth),
+        ] {
+            let v = _mm256_add_ps(half(row, c), _mm256_mul_ps(w, splat(k)));
+            set_half(row, c, v);
+        }
+        set_half(t, c, _mm256_blendv_ps(tp, next_t, used));
+        let lk = _mm256_castsi256_ps(half_i(lastk, c));
+        let lk = _mm256_blendv_ps(lk, _mm256_castsi256_ps(_mm256_set1_epi32(k1 as i32)), used);
+        set_half_i(lastk, c, _mm256_castps_si256(lk));
+        let stop_i = _mm256_srli_epi32::<31>(_mm256_castps_si256(stop));
+        set_half_i(done, c, _mm256_or_si256(d, stop_i));
+        stops += _mm256_movemask_ps(stop).count_ones();
+    }
+    stops
+}
+
+/// Half `c` of `row` plus `x` (`sign` 1) or minus `x` (`sign` -1).
+#[inline]
+#[target_feature(enable = "avx2")]
+fn acc_add(row: &mut [f32; TILE], c: usize, x: __m256, sign: f32) {
+    let h = half(row, c);
+    let v = if sign > 0.0 {
+        _mm256_add_ps(h, x)
+    } else {
+        _mm256_sub_ps(h, x)
+    };
+    set_half(row, c, v);
+}
+
+/// `raster::backward_lanes` with AVX2: the same arguments and results.
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn backward_lanes(
+    s: &Splat,
+    terms: &RowTerms,
+    dy: f32,
+    (lo, hi): (i32, i32),
+    k: u32,
+    (t_run, s_acc, last): (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
+    [vr, vg, vb, vd]: [&[f32; TILE]; 4],
+    acc: &mut [[f32; TILE]; ACC],
+) -> bool {
+    use super::raster::Acc;
+    let [ca, cb, cc] = s.conic;
+    let mut any = 0;
+    for c in 0..2 {
+        if !meets(c, lo, hi) {
+            continue;
+        }
+        let (a, g, ok, dx) = alpha(s, terms, c);
+        let composited = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
+            half_i(last, c),
+            _mm256_set1_epi32(k as i32),
+        ));
+        let used = _mm256_and_ps(_mm256_and_ps(ok, span_mask(c, lo, hi)), composited);
+        any |= _mm256_movemask_ps(used);
+        let one_minus = _mm256_sub_ps(splat(1.0), a);
+        let tr = half(t_run, c);
+        let t_k = _mm256_div_ps(tr, one_minus);
+        let w = _mm256_and_ps(used, _mm256_mul_ps(a, t_k));
+        let (r, gr, b, d) = (half(vr, c), half(vg, c), half(vb, c), half(vd, c));
+        let add = |acc: &mut [[f32; TILE]; ACC], which: Acc, x: __m256| {
+            acc_add(&mut acc[which as usize], c, x, 1.0);
+        };
+        add(acc, Acc::Red, _mm256_mul_ps(w, r));
+        add(acc, Acc::Green, _mm256_mul_ps(w, gr));
+        add(acc, Acc::Blue, _mm256_mul_ps(w, b));
+        add(acc, Acc::Depth, _mm256_mul_ps(w, d));
+        let f = _mm256_add_ps(
+            _mm256_add_ps(
+                _mm256_add_ps(
+                    _mm256_mul_ps(splat(s.color[0]), r),
+                    _mm256_mul_ps(splat(s.color[1]), gr),
+                ),
+                _mm256_mul_ps(splat(s.color[2]), b),
+            ),
+            _mm256_mul_ps(splat(s.depth), d),
+        );
+        let fw = _mm256_mul_ps(f, w);
+        let sa = _mm256_add_ps(half(s_acc, c), fw);
+        set_half(s_acc, c, sa);
+        let v_a = _mm256_sub_ps(
+            _mm256_mul_ps(f, t_k),
+            _mm256_div_ps(_mm256_sub_ps(sa, fw), one_minus),
+        );
+        set_half(t_run, c, _mm256_blendv_ps(tr, t_k, used));
+        // No gradient through alpha where it is clamped at 0.999.
+        let unclamped =
+            _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_mul_ps(splat(s.opacity), g), splat(ALPHA_MAX));
+        let v_a = _mm256_and_ps(_mm256_and_ps(used, unclamped), v_a);
+        add(acc, Acc::Opacity, _mm256_mul_ps(v_a, g));
+        let v_sigma = _mm256_mul_ps(_mm256_xor_ps(v_a, splat(-0.0)), a);
+        let dyv = splat(dy);
+        let half_dx2 = _mm256_mul_ps(_mm256_mul_ps(splat(0.5), dx), dx);
+        add(acc, Acc::ConicA, _mm256_mul_ps(half_dx2, v_sigma));
+        add(
+            acc,
+            Acc::ConicB,
+            _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma),
+        );
+        let half_dy2 = splat(0.5 * dy * dy);
+        add(acc, Acc::ConicC, _mm256_mul_ps(half_dy2, v_sigma));
+        let sub = |acc: &mut [[f32; TILE]; ACC], which: Acc, x: __m256| {
+            acc_add(&mut acc[which as usize], c, x, -1.0);
+        };
+        let mx = _mm256_add_ps(_mm256_mul_ps(splat(ca), dx), splat(cb * dy));
+        sub(acc, Acc::MeanX, _mm256_mul_ps(v_sigma, mx));
+        let my = _mm256_add_ps(_mm256_mul_ps(splat(cb), dx), splat(cc * dy));
+        sub(acc, Acc::MeanY, _mm256_mul_ps(v_sigma, my));
+    }
+    any != 0
+}
