@@ -314,6 +314,39 @@ mod tests {
     }
 
     #[test]
+    fn a_model_is_framed_in_the_crop_and_an_empty_one_refused() {
+        // The shell moved off the origin: the camera follows its centroid.
+        let mut m = object_scene(800, 3);
+        for p in &mut m.means {
+            p[0] += 1.0;
+            p[2] -= 2.0;
+        }
+        let cam = model_camera(&m, 128, 128).unwrap_or_else(|e| panic!("{e}"));
+        let mut r = CpuRenderer::new();
+        let out = r
+            .render(&m, &cam, &RenderSettings::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(out.visible > 760, "{} of 800 visible", out.visible);
+        // It fills the crop: covered pixels reach near every border.
+        let covered: Vec<(usize, usize)> = (0..128 * 128)
+            .filter(|&i| out.alpha[i] > 0.5)
+            .map(|i| (i % 128, i / 128))
+            .collect();
+        let (x0, x1) = (
+            covered.iter().map(|c| c.0).min().unwrap_or(128),
+            covered.iter().map(|c| c.0).max().unwrap_or(0),
+        );
+        assert!(x0 < 16 && x1 > 111, "columns {x0}..{x1}");
+        let err = model_camera(&GaussianModel::default(), 64, 64)
+            .err()
+            .map(|e| e.to_string());
+        assert_eq!(
+            err.as_deref(),
+            Some("invalid Gaussian model: no Gaussians to frame")
+        );
+    }
+
+    #[test]
     fn the_table_has_a_line_per_row() {
         let t = RenderTiming {
             forward_ms: 1.25,
