@@ -122,23 +122,7 @@ pub fn extract_surface(
         let [w, x, y, z] = model.rotations[g];
         let q = (w * w + x * x + y * y + z * z).sqrt();
         let (w, x, y, z) = (w / q, x / q, y / q, z / q);
-        let r = [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - w * z),
-                2.0 * (x * z + w * y),
-            ],
-            [
-                2.0 * (x * y + w * z),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - w * x),
-            ],
-            [
-                2.0 * (x * z - w * y),
-                2.0 * (y * z + w * x),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
-        ];
+        let r = crate::cpu::rotmat([w, x, y, z]);
         let s = model.scale(g);
         let inv = s.map(|v| 1.0 / (v * v).max(1e-12));
         let m = model.means[g];

@@ -12,7 +12,7 @@
 use std::arch::x86_64::*;
 
 use super::project::Splat;
-use super::raster::{ACC, ALPHA_MAX, ALPHA_MIN, LANE, RowTerms, T_MIN, TILE};
+use super::raster::{ACC, ALPHA_MAX, ALPHA_MIN, Acc, LANE, RowTerms, T_MIN, TILE};
 
 /// Lanes per vector.
 const W: usize = 8;
@@ -176,17 +176,20 @@ pub(super) fn composite_lanes(
     stops
 }
 
-/// Half `c` of `row` plus `x` (`sign` 1) or minus `x` (`sign` -1).
+/// Adds `x` to half `c` of accumulator `which`.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn acc_add(row: &mut [f32; TILE], c: usize, x: __m256, sign: f32) {
-    let h = half(row, c);
-    let v = if sign > 0.0 {
-        _mm256_add_ps(h, x)
-    } else {
-        _mm256_sub_ps(h, x)
-    };
-    set_half(row, c, v);
+fn acc_add(acc: &mut [[f32; TILE]; ACC], which: Acc, c: usize, x: __m256) {
+    let row = &mut acc[which as usize];
+    set_half(row, c, _mm256_add_ps(half(row, c), x));
+}
+
+/// Subtracts `x` from half `c` of accumulator `which`.
+#[inline]
+#[target_feature(enable = "avx2")]
+fn acc_sub(acc: &mut [[f32; TILE]; ACC], which: Acc, c: usize, x: __m256) {
+    let row = &mut acc[which as usize];
+    set_half(row, c, _mm256_sub_ps(half(row, c), x));
 }
 
 /// `raster::backward_lanes` with AVX2: the same arguments and results.
@@ -202,7 +205,6 @@ pub(super) fn backward_lanes(
     [vr, vg, vb, vd]: [&[f32; TILE]; 4],
     acc: &mut [[f32; TILE]; ACC],
 ) -> bool {
-    use super::raster::Acc;
     let [ca, cb, cc] = s.conic;
     let mut any = 0;
     for c in 0..2 {
@@ -221,13 +223,10 @@ pub(super) fn backward_lanes(
         let t_k = _mm256_div_ps(tr, one_minus);
         let w = _mm256_and_ps(used, _mm256_mul_ps(a, t_k));
         let (r, gr, b, d) = (half(vr, c), half(vg, c), half(vb, c), half(vd, c));
-        let add = |acc: &mut [[f32; TILE]; ACC], which: Acc, x: __m256| {
-            acc_add(&mut acc[which as usize], c, x, 1.0);
-        };
-        add(acc, Acc::Red, _mm256_mul_ps(w, r));
-        add(acc, Acc::Green, _mm256_mul_ps(w, gr));
-        add(acc, Acc::Blue, _mm256_mul_ps(w, b));
-        add(acc, Acc::Depth, _mm256_mul_ps(w, d));
+        acc_add(acc, Acc::Red, c, _mm256_mul_ps(w, r));
+        acc_add(acc, Acc::Green, c, _mm256_mul_ps(w, gr));
+        acc_add(acc, Acc::Blue, c, _mm256_mul_ps(w, b));
+        acc_add(acc, Acc::Depth, c, _mm256_mul_ps(w, d));
         let f = _mm256_add_ps(
             _mm256_add_ps(
                 _mm256_add_ps(
@@ -250,25 +249,23 @@ pub(super) fn backward_lanes(
         let unclamped =
             _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_mul_ps(splat(s.opacity), g), splat(ALPHA_MAX));
         let v_a = _mm256_and_ps(_mm256_and_ps(used, unclamped), v_a);
-        add(acc, Acc::Opacity, _mm256_mul_ps(v_a, g));
+        acc_add(acc, Acc::Opacity, c, _mm256_mul_ps(v_a, g));
         let v_sigma = _mm256_mul_ps(_mm256_xor_ps(v_a, splat(-0.0)), a);
         let dyv = splat(dy);
         let half_dx2 = _mm256_mul_ps(_mm256_mul_ps(splat(0.5), dx), dx);
-        add(acc, Acc::ConicA, _mm256_mul_ps(half_dx2, v_sigma));
-        add(
+        acc_add(acc, Acc::ConicA, c, _mm256_mul_ps(half_dx2, v_sigma));
+        acc_add(
             acc,
             Acc::ConicB,
+            c,
             _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma),
         );
         let half_dy2 = splat(0.5 * dy * dy);
-        add(acc, Acc::ConicC, _mm256_mul_ps(half_dy2, v_sigma));
-        let sub = |acc: &mut [[f32; TILE]; ACC], which: Acc, x: __m256| {
-            acc_add(&mut acc[which as usize], c, x, -1.0);
-        };
+        acc_add(acc, Acc::ConicC, c, _mm256_mul_ps(half_dy2, v_sigma));
         let mx = _mm256_add_ps(_mm256_mul_ps(splat(ca), dx), splat(cb * dy));
-        sub(acc, Acc::MeanX, _mm256_mul_ps(v_sigma, mx));
+        acc_sub(acc, Acc::MeanX, c, _mm256_mul_ps(v_sigma, mx));
         let my = _mm256_add_ps(_mm256_mul_ps(splat(cb), dx), splat(cc * dy));
-        sub(acc, Acc::MeanY, _mm256_mul_ps(v_sigma, my));
+        acc_sub(acc, Acc::MeanY, c, _mm256_mul_ps(v_sigma, my));
     }
     any != 0
 }

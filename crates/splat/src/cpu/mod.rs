@@ -9,7 +9,7 @@ mod raster;
 use rayon::prelude::*;
 
 // `CamParams` is the wgpu backend's camera too.
-pub(crate) use project::CamParams;
+pub(crate) use project::{CamParams, rotmat};
 use project::{RasterGrad, Splat, project, project_backward};
 use raster::{Binning, Forward, bin};
 

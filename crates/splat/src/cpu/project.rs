@@ -48,7 +48,7 @@ fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
 
 /// Rotation matrix of a unit quaternion `[w, x, y, z]`.
 #[inline]
-fn rotmat(q: [f32; 4]) -> M3 {
+pub(crate) fn rotmat(q: [f32; 4]) -> M3 {
     let [w, x, y, z] = q;
     [
         [

@@ -29,16 +29,13 @@ use rayon::prelude::*;
 
 use super::project::{RasterGrad, Splat};
 
-/// Run-time CPU feature checks, done once.
+/// Run-time CPU feature checks (the standard library caches the answer).
 #[cfg(target_arch = "x86_64")]
 mod simd {
-    use std::sync::OnceLock;
-
     /// Whether the CPU has AVX2.
     #[inline]
     pub(super) fn avx2() -> bool {
-        static AVX2: OnceLock<bool> = OnceLock::new();
-        *AVX2.get_or_init(|| std::arch::is_x86_feature_detected!("avx2"))
+        std::arch::is_x86_feature_detected!("avx2")
     }
 }
 
