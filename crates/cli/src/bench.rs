@@ -27,6 +27,12 @@ pub enum BenchCommand {
     /// with the simulated prior: ADD-S / ADD AUC, PSNR, SSIM, Chamfer and
     /// frames per second, against a standing-still baseline.
     Track(crate::bench_track::TrackArgs),
+    /// The simulated prior's relative poses on the pairs the tracker asks
+    /// for (keyframes and edges chosen on the true trajectory), estimated
+    /// from the pointmaps by PnP-RANSAC as the pose-consistency pruner
+    /// does: RRA@15, RTA@15 and mAA@30 per profile, overall and by
+    /// baseline, beside DUSt3R's published figures on CO3Dv2.
+    Prior(crate::bench_track::PriorArgs),
 }
 
 /// Options of `bench render`.
@@ -65,6 +71,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Structure(a) => crate::bench_geometry::structure(a),
         BenchCommand::Pnp(a) => crate::bench_geometry::pnp(a),
         BenchCommand::Track(a) => crate::bench_track::track(a),
+        BenchCommand::Prior(a) => crate::bench_track::prior(a),
     }
 }
 

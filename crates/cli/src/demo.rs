@@ -75,15 +75,16 @@ pub fn run(a: Args) -> Result<()> {
     )?;
     let (s, e) = (&x.run, &x.eval);
     let report = a.out.join("report");
+    let profile = &cfg.prior.simulated.profile;
     write_report(
         &report,
-        "demo: ho3d mustard bottle (simulated prior, reference profile)",
+        &format!("demo: ho3d mustard bottle (simulated prior, {profile} profile)"),
         e,
     )?;
     let m = &e.summary;
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
     println!(
-        "gsgtrack demo: {} frames of the mustard bottle, simulated DUSt3R-like prior (reference profile)",
+        "gsgtrack demo: {} frames of the mustard bottle, simulated DUSt3R-like prior ({profile} profile)",
         s.frames
     );
     println!(

@@ -193,7 +193,7 @@ fn sweep_resumes_after_a_kill_and_its_table_equals_eval() {
             .push([f("adds_auc"), f("add_auc"), f("psnr"), f("chamfer_cm")]);
         let label = if c == "full" { "full method" } else { c };
         let cells = row(&table, label);
-        let i = if q == "s0" { 10 } else { 11 };
+        let i = if q == "s0" { 12 } else { 13 };
         assert_eq!(
             cells[i],
             format!("{:.2} / {:.2}", f("adds_auc"), f("add_auc")),
@@ -209,6 +209,32 @@ fn sweep_resumes_after_a_kill_and_its_table_equals_eval() {
         assert_eq!(cells[3], format!("{:.2}", m(1)), "{c} ADD");
         assert_eq!(cells[4], format!("{:.2}", m(2)), "{c} PSNR");
         assert_eq!(cells[6], format!("{:.2}", m(3)), "{c} Chamfer");
+        // The pruner columns: the chain's scores pooled over both pairs,
+        // none without the graph.
+        let scores: Vec<Vec<gsgtrack_prune::PrunerScore>> = ["s0", "s1"]
+            .iter()
+            .map(|q| {
+                serde_json::from_value(
+                    json(&out.join(format!("runs/{c}/{q}/result.json")))["pruner_scores"].clone(),
+                )
+                .unwrap()
+            })
+            .collect();
+        let chain = gsgtrack_prune::merge_scores(scores.iter().map(Vec::as_slice))
+            .into_iter()
+            .find(|s| s.pruner == "chain");
+        let pct = |x: Option<f64>| x.map_or("-".into(), |x| format!("{:.1}", 100.0 * x));
+        assert_eq!(*c == "full", chain.is_some(), "{c}: {chain:?}");
+        assert_eq!(
+            cells[10],
+            pct(chain.as_ref().and_then(|s| s.recall())),
+            "{c}"
+        );
+        assert_eq!(
+            cells[11],
+            pct(chain.as_ref().and_then(|s| s.good_lost_rate())),
+            "{c}"
+        );
     }
 
     // --emit-jobs: nothing left; with one result removed, exactly that pair,

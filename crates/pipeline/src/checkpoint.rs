@@ -29,8 +29,9 @@ pub const CHECKPOINT_MAGIC: &[u8; 8] = b"GSGTCKPT";
 /// The checkpoint layout's version: bumped whenever `TrackerState` or the
 /// body changes shape, so an old checkpoint is refused by name instead of
 /// misread. Format 1 was JSON (`checkpoint.json`); format 5 added the mask
-/// source and the propagation's background colours.
-pub const CHECKPOINT_FORMAT: u32 = 5;
+/// source and the propagation's background colours; format 6 the injected
+/// failure of each judged edge.
+pub const CHECKPOINT_FORMAT: u32 = 6;
 
 /// The checkpoint: the whole tracker state (3DGS model, optimiser moments,
 /// structure graph, keyframes, random generator, per-frame results) plus

@@ -8,6 +8,8 @@
 //! - [`flow`]: synthesise a sequence, track it, evaluate it beside the
 //!   do-nothing peer;
 //! - [`bench`]: `gsgtrack bench track`'s sweep over objects and seeds;
+//! - [`bench_prior`]: `gsgtrack bench prior`, the simulated prior's
+//!   relative-pose accuracy (RRA, RTA, mAA) on the tracker's pairs;
 //! - [`ablate`]: suites of (configuration, sequence) pairs run in parallel,
 //!   resumable, tabulated;
 //! - [`convert`]: dataset layouts (BOP scenes) to the sequence layout;
@@ -26,6 +28,7 @@
 
 pub mod ablate;
 pub mod bench;
+pub mod bench_prior;
 pub mod checkpoint;
 pub mod convert;
 pub mod error;

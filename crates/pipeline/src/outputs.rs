@@ -58,6 +58,11 @@ pub struct RunReport {
     pub propagated_mask_iou: Option<f64>,
     /// Every frame's result.
     pub per_frame: Vec<FrameResult>,
+    /// Pruner precision and recall against the failures the simulated
+    /// prior injected (per pruner, then the chain; see
+    /// [`gsgtrack_prune::score_pruners`]); empty for a real prior.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pruner_scores: Vec<gsgtrack_prune::PrunerScore>,
     /// The pair prior (`simulated`, `file:DIR` or `worker:COMMAND`).
     pub prior: String,
     /// Frames recovered by relocalisation.

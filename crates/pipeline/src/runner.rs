@@ -90,6 +90,9 @@ pub struct RunSummary {
     pub keyframes: usize,
     /// With propagated masks: their mean IoU against the sequence's own.
     pub propagated_mask_iou: Option<f64>,
+    /// Pruner precision and recall against the simulated prior's injected
+    /// failures (as in `run.json`; empty for a real prior).
+    pub pruner_scores: Vec<gsgtrack_prune::PrunerScore>,
 }
 
 /// Runs the tracker over the sequence folder `seq_dir` into `out` (the
@@ -256,6 +259,12 @@ pub fn track_sequence(
     let (lost, relocalisations) = (count(FrameStatus::Lost), count(FrameStatus::Relocalised));
     let ious = &propagation.ious;
     let mean_iou = (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64);
+    let records: Vec<_> = rec
+        .results
+        .iter()
+        .flat_map(|r| r.pruning.iter().cloned())
+        .collect();
+    let pruner_scores = gsgtrack_prune::score_pruners(&records);
     let report = RunReport {
         config: cfg.clone(),
         edges_pruned: rec
@@ -272,6 +281,7 @@ pub fn track_sequence(
         object_diameter_m: rec.diameter,
         peak_rss_mib: peak_rss_mib(),
         propagated_mask_iou: mean_iou,
+        pruner_scores: pruner_scores.clone(),
         per_frame: rec.results,
         prior: prior_spec,
         relocalisations,
@@ -286,6 +296,7 @@ pub fn track_sequence(
         fps,
         keyframes,
         propagated_mask_iou: mean_iou,
+        pruner_scores,
     })
 }
 

@@ -98,6 +98,24 @@ fn a_stopped_and_resumed_run_writes_what_an_uninterrupted_one_does() {
         report.keyframes,
         report.per_frame.iter().filter(|r| r.keyframe).count()
     );
+    // Every judged edge carries what the simulated prior injected, and the
+    // report's pruner scores are those of its own records.
+    let records: Vec<_> = report
+        .per_frame
+        .iter()
+        .flat_map(|r| r.pruning.iter().cloned())
+        .collect();
+    assert!(!records.is_empty(), "no edge was judged");
+    assert!(records.iter().all(|r| r.injected.is_some()));
+    assert_eq!(
+        report.pruner_scores,
+        gsgtrack_prune::score_pruners(&records)
+    );
+    let chain = report.pruner_scores.last().unwrap();
+    assert_eq!(
+        (chain.pruner.as_str(), chain.judged),
+        ("chain", records.len())
+    );
     // model_mesh.ply: the model's surface, readable as a mesh, about the
     // object's size (the bottle: 0.22 m across).
     let mesh_out = gsgtrack_eval::synth::mesh::Mesh::read(&full.join("model_mesh.ply")).unwrap();

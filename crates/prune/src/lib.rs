@@ -19,6 +19,7 @@
 #![deny(missing_docs)]
 
 mod pruners;
+mod score;
 
 use gsgtrack_structure::{StructureError, StructureGraph};
 use serde::{Deserialize, Serialize};
@@ -26,6 +27,7 @@ use serde::{Deserialize, Serialize};
 pub use pruners::{
     ChamferPruner, ConfidencePruner, PoseConsistencyPruner, chamfer_distance, edge_confidence,
 };
+pub use score::{CHAIN, PairKind, PrunerScore, merge_scores, score_pruners};
 
 /// Why pruning failed (bad input; a pruner that cannot decide drops the
 /// edge with a reason instead).
@@ -142,6 +144,12 @@ pub struct EdgeRecord {
     pub keep: bool,
     /// The verdicts, in chain order.
     pub verdicts: Vec<Verdict>,
+    /// What the pair prior injected into this pair, when it knows
+    /// (simulated priors; `None` for a real network): the label that
+    /// [`score_pruners`] scores the verdicts against. The chain leaves it
+    /// `None`; the tracker fills it in.
+    #[serde(default)]
+    pub injected: Option<PairKind>,
 }
 
 /// Pruners run in order, with a log of every decision.
@@ -200,6 +208,7 @@ impl PrunerChain {
             v: ctx.v,
             keep,
             verdicts,
+            injected: None,
         };
         self.log.push(rec.clone());
         Ok(rec)

@@ -23,8 +23,10 @@ pub use crate::tracking::{TrackingConfig, TrackingMethod};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PriorConfig {
-    /// The simulated prior's profile (the reference profile of `docs/ARCHITECTURE.md` by
-    /// default).
+    /// The simulated prior's profile (the reference profile of
+    /// `docs/ARCHITECTURE.md` by default): a named profile
+    /// (`profile = "dust3r"`) and the values that differ from it.
+    #[serde(with = "crate::prior::profile_serde")]
     pub simulated: SimulatedProfile,
     /// Seconds a `worker:` prior may take for its greeting or one pair
     /// before the run stops with an error naming the pair.

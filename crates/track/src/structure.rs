@@ -190,6 +190,9 @@ pub fn add_keyframe(
     }
     if cfg.prune && !graph.edges_of(view.frame).is_empty() {
         out.pruning = chain.prune(graph, view.frame, diameter.max(1e-6))?;
+        for r in &mut out.pruning {
+            r.injected = prior.injected(r.u, r.v);
+        }
     }
     if cfg.seed_depth_from_edges
         && seed_missing_depth(graph, view.frame, cfg.geometric.min_confidence) > 0

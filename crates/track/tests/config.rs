@@ -55,6 +55,13 @@ fn shipped_config_is_the_default_and_lists_every_parameter() {
         "",
         &mut all,
     );
+    // prior.simulated is written as its profile's name and the values that
+    // differ: the file must still list every one of them.
+    keys(
+        &toml::Value::try_from(gsgtrack_track::prior::SimulatedProfile::default()).unwrap(),
+        "prior.simulated.",
+        &mut all,
+    );
     let missing: Vec<_> = all.difference(&in_file).collect();
     assert!(
         missing.is_empty(),

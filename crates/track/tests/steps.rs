@@ -323,6 +323,7 @@ fn a_correction_beyond_every_edge_is_refused() {
         v: 9,
         keep,
         verdicts,
+        injected: None,
     };
     let tracked = turned(0.0);
     let records = vec![
@@ -362,6 +363,7 @@ fn the_farthest_edge_is_the_largest_kept_pose_verdict() {
             threshold: 30.0,
             reason: String::new(),
         }],
+        injected: None,
     };
     assert_eq!(
         farthest_edge_deg(&[rec(true, 3.0), rec(true, 7.5), rec(false, 50.0)]),

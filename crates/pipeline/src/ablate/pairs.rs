@@ -95,6 +95,7 @@ pub(crate) fn run_pair(out: &Path, c: &ResolvedConfig, s: &ResolvedSequence) -> 
         keyframes: run.keyframes,
         threads: threads(),
         seconds: t0.elapsed().as_secs_f64(),
+        pruner_scores: run.pruner_scores.clone(),
     };
     write_atomic(&dir.join("result.json"), &serde_json::to_string_pretty(&r)?)?;
     Ok(r)

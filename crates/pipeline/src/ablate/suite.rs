@@ -142,6 +142,10 @@ pub(crate) struct PairResult {
     pub(crate) threads: usize,
     /// Wall time of the pair (tracking and evaluation), seconds.
     pub(crate) seconds: f64,
+    /// The run's pruner precision and recall (`run.json`'s
+    /// `pruner_scores`; empty with a real prior or without pruning).
+    #[serde(default)]
+    pub(crate) pruner_scores: Vec<gsgtrack_prune::PrunerScore>,
 }
 
 pub(crate) fn check_name(kind: &str, name: &str) -> Result<()> {

@@ -29,6 +29,11 @@ pub(crate) const COLUMNS: [(&str, &str, usize); 8] = [
     ("fps", "fps", 2),
 ];
 
+/// The pruner columns after [`COLUMNS`]: the chain's recall of the
+/// simulated prior's injected failures and the share of good pairs it
+/// dropped, pooled over the sequences (percent; "-" with a real prior).
+pub(crate) const PRUNER_COLUMNS: [&str; 2] = ["failures caught %", "good pairs lost %"];
+
 /// One table row: per-column means over the sequences with a result.
 pub(crate) struct Row<'a> {
     pub(crate) config: &'a ResolvedConfig,
@@ -53,6 +58,18 @@ impl Row<'_> {
             .filter_map(|r| Self::value(r, key))
             .collect();
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+    }
+
+    /// The chain's scores pooled over the finished sequences.
+    fn chain(&self) -> Option<gsgtrack_prune::PrunerScore> {
+        gsgtrack_prune::merge_scores(
+            self.results
+                .iter()
+                .flatten()
+                .map(|r| r.pruner_scores.as_slice()),
+        )
+        .into_iter()
+        .find(|s| s.pruner == gsgtrack_prune::CHAIN)
     }
 
     fn finished(&self) -> usize {
@@ -103,6 +120,7 @@ pub(crate) fn tabulate(out: &Path, suite: &Suite, jobs: usize) -> Result<()> {
     ));
     let mut head = vec!["configuration".to_string(), "runs".to_string()];
     head.extend(COLUMNS.iter().map(|c| c.1.to_string()));
+    head.extend(PRUNER_COLUMNS.iter().map(|c| c.to_string()));
     head.extend(
         suite
             .sequences
@@ -116,6 +134,18 @@ pub(crate) fn tabulate(out: &Path, suite: &Suite, jobs: usize) -> Result<()> {
             format!("{}/{}", r.finished(), n_seq),
         ];
         cells.extend(COLUMNS.iter().map(|(k, _, d)| fmt(r.mean(k), *d)));
+        let chain = r.chain();
+        cells.push(fmt(
+            chain.as_ref().and_then(|c| c.recall()).map(|x| 100.0 * x),
+            1,
+        ));
+        cells.push(fmt(
+            chain
+                .as_ref()
+                .and_then(|c| c.good_lost_rate())
+                .map(|x| 100.0 * x),
+            1,
+        ));
         cells.extend(r.results.iter().map(|p| match p {
             Some(p) => format!(
                 "{} / {}",
@@ -156,10 +186,9 @@ pub(crate) fn tabulate(out: &Path, suite: &Suite, jobs: usize) -> Result<()> {
     for (r, cells) in rows.iter().zip(&table) {
         html.push_str("<tr>");
         for (i, cell) in cells.iter().enumerate() {
-            let link = i >= 2 + COLUMNS.len();
-            let seq = i
-                .checked_sub(2 + COLUMNS.len())
-                .map(|j| &suite.sequences[j]);
+            let first = 2 + COLUMNS.len() + PRUNER_COLUMNS.len();
+            let link = i >= first;
+            let seq = i.checked_sub(first).map(|j| &suite.sequences[j]);
             match seq {
                 Some(s) if link && cell != "-" => html.push_str(&format!(
                     "<td><a href=\"runs/{}/{}/eval/index.html\">{}</a></td>",

@@ -14,7 +14,7 @@ mod worker;
 
 pub use file::{FilePrior, NPZ_MEMBER_MAX_BYTES, NpyArray, parse_npz, read_npz};
 pub use simulated::{
-    GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior, SimulatedProfile,
+    GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior, SimulatedProfile, profile_serde,
 };
 pub use worker::{WORKER_PROTOCOL, WorkerPrior, decode_reply, encode_reply, npy_bytes, serve};
 
@@ -98,4 +98,13 @@ pub trait PairPrior: Send {
     /// tracker checks every prediction with [`PairPrediction::validate`]
     /// (sizes, finite values), so implementations need not.
     fn infer(&mut self, u: &View, v: &View) -> Result<PairPrediction, TrackError>;
+    /// What the prior injected into the pair of frames `(u, v)` it last
+    /// predicted, when it knows: a simulated prior's label, which the
+    /// tracker writes into the edge's pruning record so that pruner
+    /// precision and recall can be measured
+    /// ([`gsgtrack_prune::score_pruners`]). `None` (the default) for a real
+    /// network.
+    fn injected(&self, _u: usize, _v: usize) -> Option<PairKind> {
+        None
+    }
 }

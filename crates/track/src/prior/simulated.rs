@@ -9,6 +9,8 @@ use gsgtrack_lie::{Action, LieGroup, SE3, SO3};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+pub use gsgtrack_prune::PairKind;
+
 use super::{PairPrediction, PairPrior};
 use crate::TrackError;
 use crate::frame::View;
@@ -20,6 +22,13 @@ use crate::frame::View;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimulatedProfile {
+    /// The named profile these values start from (`reference`, `dust3r`,
+    /// `hard` or `perfect`, see [`SimulatedProfile::named`]). In a
+    /// configuration, `prior.simulated.profile = "dust3r"` takes every
+    /// value from that profile except the ones given beside it; a
+    /// configuration is written back as the name and the values that
+    /// differ from it.
+    pub profile: String,
     /// Global scale per pair, log-uniform in `[lo, hi]`.
     pub scale_range: [f64; 2],
     /// Relative-rotation noise (1 sigma): this many degrees...
@@ -53,6 +62,31 @@ pub struct SimulatedProfile {
     pub flip_rate: f64,
     /// Background points sit at this multiple of the object's median depth.
     pub background_depth_factor: f64,
+    /// Per-pair error of the focal length the network implicitly assumes
+    /// (1 sigma, fraction; the same for both views of a pair): the points
+    /// are the true geometry seen through the wrong focal length, so PnP
+    /// and Procrustes on them are biased as on a real network's pointmaps.
+    pub focal_error_sigma: f64,
+    /// Smooth lateral 3D warp of the points (1 sigma, fraction of the
+    /// depth, correlation as `depth_field_cells`): with the depth field, a
+    /// smooth 3D deformation rather than an error along the rays.
+    pub warp_sigma: f64,
+    /// The second view's depth field, white noise and warp grow by this
+    /// fraction per 10 degrees of rotation between the views (a network
+    /// matches wider baselines worse).
+    pub baseline_growth_per_10deg: f64,
+    /// Garbage pairs as a network fails: `v`'s true geometry placed by a
+    /// wrong relative pose (30-150 degrees off, about the object) and
+    /// `u`'s depth bent by a coarse 10% field, at normal confidence. Off:
+    /// `v`'s points a random smooth surface at moderate confidence.
+    pub garbage_wrong_pose: bool,
+    /// Weight of the true local error in the confidence (1: the confidence
+    /// follows the error, as in the reference profile; below 1 it is mixed
+    /// with an independent smooth field of the same size, so confidence and
+    /// error are only partly correlated, as a network's are: at 0.3 (the
+    /// `dust3r` profile) the rank correlation of confidence and absolute
+    /// depth error is about -0.55 on the test sequence, at 1 about -0.77).
+    pub confidence_error_coupling: f64,
 }
 
 impl SimulatedProfile {
@@ -60,6 +94,7 @@ impl SimulatedProfile {
     /// behaviour.
     pub fn reference() -> Self {
         Self {
+            profile: "reference".into(),
             scale_range: [0.5, 2.0],
             rotation_noise_deg: 2.0,
             rotation_noise_fraction: 0.05,
@@ -74,8 +109,74 @@ impl SimulatedProfile {
             garbage_rate: 0.10,
             flip_rate: 0.05,
             background_depth_factor: 1.6,
+            focal_error_sigma: 0.0,
+            warp_sigma: 0.0,
+            baseline_growth_per_10deg: 0.0,
+            garbage_wrong_pose: false,
+            confidence_error_coupling: 1.0,
         }
     }
+
+    /// A pointmap error structure like a real network's (the default for
+    /// new benchmarks; README "Pair priors"): a per-pair focal error, a
+    /// smooth 3D warp that grows with the baseline, confidence only partly
+    /// tied to the error, garbage pairs with a wrong relative pose on both
+    /// sides at normal confidence, and a small rigid error on top. Its
+    /// relative poses are calibrated with `gsgtrack bench prior` against
+    /// DUSt3R's published accuracy on CO3Dv2 (RRA@15 96.2, RTA@15 86.8,
+    /// mAA@30 76.7; this profile 96.7, 87.3, 75.0 on the tracker's pairs of
+    /// the four 100-frame benchmark sequences). A real network's failure
+    /// rate is about DUSt3R's RRA@15 miss rate: 2% garbage, 1.5% flips.
+    pub fn dust3r() -> Self {
+        Self {
+            profile: "dust3r".into(),
+            rotation_noise_deg: 0.5,
+            rotation_noise_fraction: 0.02,
+            translation_noise_fraction: 0.005,
+            depth_field_sigma: 0.03,
+            focal_error_sigma: 0.01,
+            warp_sigma: 0.002,
+            baseline_growth_per_10deg: 0.15,
+            garbage_rate: 0.02,
+            flip_rate: 0.015,
+            garbage_wrong_pose: true,
+            confidence_error_coupling: 0.3,
+            ..Self::reference()
+        }
+    }
+
+    /// [`SimulatedProfile::dust3r`] with twice its failure rates and noise.
+    pub fn hard() -> Self {
+        let d = Self::dust3r();
+        Self {
+            profile: "hard".into(),
+            rotation_noise_deg: 2.0 * d.rotation_noise_deg,
+            rotation_noise_fraction: 2.0 * d.rotation_noise_fraction,
+            translation_noise_fraction: 2.0 * d.translation_noise_fraction,
+            depth_field_sigma: 2.0 * d.depth_field_sigma,
+            depth_white_sigma: 2.0 * d.depth_white_sigma,
+            focal_error_sigma: 2.0 * d.focal_error_sigma,
+            warp_sigma: 2.0 * d.warp_sigma,
+            garbage_rate: 2.0 * d.garbage_rate,
+            flip_rate: 2.0 * d.flip_rate,
+            ..d
+        }
+    }
+
+    /// The profile called `name`: `reference`, `dust3r`, `hard` or
+    /// `perfect`.
+    pub fn named(name: &str) -> Option<Self> {
+        match name {
+            "reference" => Some(Self::reference()),
+            "dust3r" => Some(Self::dust3r()),
+            "hard" => Some(Self::hard()),
+            "perfect" => Some(Self::perfect()),
+            _ => None,
+        }
+    }
+
+    /// The names [`SimulatedProfile::named`] knows.
+    pub const NAMES: [&'static str; 4] = ["reference", "dust3r", "hard", "perfect"];
 
     /// No errors and no failures (scale still random): for tests of the
     /// pipeline's mechanics, never for headline figures.
@@ -90,6 +191,7 @@ impl SimulatedProfile {
             low_texture_noise_factor: 1.0,
             garbage_rate: 0.0,
             flip_rate: 0.0,
+            profile: "perfect".into(),
             ..Self::reference()
         }
     }
@@ -114,6 +216,9 @@ impl SimulatedProfile {
             ("depth_white_sigma", self.depth_white_sigma),
             ("boundary_band_px", self.boundary_band_px),
             ("low_texture_gradient", self.low_texture_gradient),
+            ("focal_error_sigma", self.focal_error_sigma),
+            ("warp_sigma", self.warp_sigma),
+            ("baseline_growth_per_10deg", self.baseline_growth_per_10deg),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err(format!("{name} must be >= 0, got {v}"));
@@ -124,6 +229,25 @@ impl SimulatedProfile {
             || !(self.background_depth_factor > 1.0)
         {
             return Err("low_texture_noise_factor must be >= 1, confidence_good and background_depth_factor > 1".into());
+        }
+        if Self::named(&self.profile).is_none() {
+            return Err(format!(
+                "profile must be one of {}, got '{}'",
+                Self::NAMES.join(", "),
+                self.profile
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.confidence_error_coupling) {
+            return Err(format!(
+                "confidence_error_coupling must lie in [0, 1], got {}",
+                self.confidence_error_coupling
+            ));
+        }
+        if !(self.focal_error_sigma < 0.5) {
+            return Err(format!(
+                "focal_error_sigma must be below 0.5, got {}",
+                self.focal_error_sigma
+            ));
         }
         if self.depth_field_cells == 0 {
             return Err("depth_field_cells must be positive".into());
@@ -138,6 +262,58 @@ impl SimulatedProfile {
             ));
         }
         Ok(())
+    }
+}
+
+/// `prior.simulated` as a configuration holds it: the profile's name and
+/// the values that differ from that profile (see
+/// [`SimulatedProfile::profile`]). Used as `#[serde(with = ...)]`.
+pub mod profile_serde {
+    use super::SimulatedProfile;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    /// The name and the values that differ from the named profile.
+    pub fn serialize<S: Serializer>(p: &SimulatedProfile, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::Error;
+        let base = SimulatedProfile::named(&p.profile).unwrap_or_default();
+        let full = toml::Table::try_from(p).map_err(S::Error::custom)?;
+        let base = toml::Table::try_from(&base).map_err(S::Error::custom)?;
+        let diff: toml::Table = full
+            .into_iter()
+            .filter(|(k, v)| k == "profile" || base.get(k) != Some(v))
+            .collect();
+        diff.serialize(s)
+    }
+
+    /// The named profile (`reference` without a name) with the given
+    /// values over it; unknown keys are refused by name.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<SimulatedProfile, D::Error> {
+        use serde::de::Error;
+        let given = toml::Table::deserialize(d)?;
+        SimulatedProfile::from_table(given).map_err(D::Error::custom)
+    }
+}
+
+impl SimulatedProfile {
+    /// The profile `table` names (its `profile` key; `reference` without
+    /// one) with the table's other values over it.
+    pub fn from_table(given: toml::Table) -> Result<Self, String> {
+        let name = match given.get("profile") {
+            None => "reference".to_string(),
+            Some(toml::Value::String(s)) => s.clone(),
+            Some(v) => return Err(format!("`profile` must be a string, got {v}")),
+        };
+        let base = Self::named(&name).ok_or_else(|| {
+            format!(
+                "`profile` must be one of {}, got '{name}'",
+                Self::NAMES.join(", ")
+            )
+        })?;
+        let mut full = toml::Table::try_from(&base).map_err(|e| e.to_string())?;
+        full.extend(given);
+        toml::Value::Table(full)
+            .try_into()
+            .map_err(|e: toml::de::Error| e.to_string().trim().to_string())
     }
 }
 
@@ -163,18 +339,6 @@ pub struct GroundTruthFrame {
 /// Where the simulated prior reads the ground truth (the CLI reads the
 /// sequence folder; tests may hold frames in memory).
 pub type GroundTruthSource = Box<dyn FnMut(usize) -> Result<GroundTruthFrame, TrackError> + Send>;
-
-/// What happened to a simulated pair.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PairKind {
-    /// Noise only.
-    Good,
-    /// `v`'s points replaced by a random smooth surface.
-    Garbage,
-    /// `v`'s points turned 180 degrees about the object's main axis.
-    Flip,
-}
 
 /// The simulated prior (see the module doc and [`SimulatedProfile`]).
 pub struct SimulatedPrior {
@@ -314,6 +478,14 @@ impl PairPrior for SimulatedPrior {
         "simulated".into()
     }
 
+    fn injected(&self, u: usize, v: usize) -> Option<PairKind> {
+        self.log
+            .iter()
+            .rev()
+            .find(|(a, b, _)| (*a, *b) == (u, v))
+            .map(|t| t.2)
+    }
+
     fn infer(&mut self, u: &View, v: &View) -> Result<PairPrediction, TrackError> {
         let p = self.profile.clone();
         let (gu, gv) = (self.truth(u.frame)?, self.truth(v.frame)?);
@@ -362,6 +534,25 @@ impl PairPrior for SimulatedPrior {
         let dist = gu.cam_from_obj.translation().norm();
         let noise_rot = SO3::exp(&(randn3(&mut rng) * rot_sigma));
         let noise_t = randn3(&mut rng) * (p.translation_noise_fraction * dist);
+        // The network's focal error, shared by both views (drawn only when
+        // the profile has one, so that the reference profile's draws stay
+        // as they were).
+        let focal = if p.focal_error_sigma > 0.0 {
+            1.0 + p.focal_error_sigma * rng.normal()
+        } else {
+            1.0
+        };
+        // A garbage pair as a network fails: a wrong relative pose.
+        let wrong_pose = p.garbage_wrong_pose && kind == PairKind::Garbage;
+        let noise_rot = if wrong_pose {
+            let axis = randn3(&mut rng).normalize();
+            let deg = 30.0 + 120.0 * rng.uniform();
+            SO3::exp(&(axis * deg.to_radians())) * noise_rot
+        } else {
+            noise_rot
+        };
+        // The second view's errors grow with the baseline.
+        let growth_v = 1.0 + p.baseline_growth_per_10deg * angle.to_degrees() / 10.0;
         let c_u = gu.cam_from_obj.act(&centre);
         // p_u' = R_n (p_u - c_u) + c_u + t_n.
         let perturb =
@@ -380,6 +571,14 @@ impl PairPrior for SimulatedPrior {
             let cells = ((p.depth_field_cells as f64 * span).round() as usize).max(1);
             let field = smooth_field(rng, w, h, cells, p.depth_field_sigma);
             let garbage = smooth_field(rng, w, h, 3, 0.25);
+            let warp = (p.warp_sigma > 0.0).then(|| {
+                let wx = smooth_field(rng, w, h, cells, p.warp_sigma);
+                (wx, smooth_field(rng, w, h, cells, p.warp_sigma))
+            });
+            // The part of the confidence that does not follow the error.
+            let decoy = (p.confidence_error_coupling < 1.0)
+                .then(|| smooth_field(rng, w, h, cells, p.depth_field_sigma));
+            let growth = if is_v { growth_v } else { 1.0 };
             let grey = view.grey();
             // Distances are capped one past the band, so interior pixels
             // never count as boundary.
@@ -403,11 +602,18 @@ impl PairPrior for SimulatedPrior {
                         - grey[((i / w).saturating_sub(1)) * w + i % w];
                     let low = f64::from(0.5 * (gx * gx + gy * gy).sqrt()) < p.low_texture_gradient;
                     let factor = if low { p.low_texture_noise_factor } else { 1.0 };
+                    let factor = factor * growth;
                     let rel = factor * (field[i] + p.depth_white_sigma * rng.normal());
                     let mut z = depth[i] * (1.0 + rel);
                     let expected = factor * (p.depth_field_sigma + p.depth_white_sigma).max(1e-3);
-                    let mut c = p.confidence_good.ln() - 0.8 * rel.abs() / expected
-                        + 0.3 * rng.normal()
+                    let seen = match &decoy {
+                        Some(d) => {
+                            let k = p.confidence_error_coupling;
+                            k * rel.abs() + (1.0 - k) * (factor * d[i]).abs()
+                        }
+                        None => rel.abs(),
+                    };
+                    let mut c = p.confidence_good.ln() - 0.8 * seen / expected + 0.3 * rng.normal()
                         - if low { 1.0 } else { 0.0 };
                     let d = band[i] as f64;
                     if d <= p.boundary_band_px {
@@ -416,9 +622,12 @@ impl PairPrior for SimulatedPrior {
                         z = (1.0 - wgt) * z + wgt * z_bg;
                         c = -0.5 + 0.3 * rng.normal();
                     }
-                    if is_v && kind == PairKind::Garbage {
+                    if kind == PairKind::Garbage && !wrong_pose && is_v {
                         z = z_med * (1.0 + garbage[i]);
                         c = 3f64.ln() + 0.3 * rng.normal();
+                    } else if wrong_pose && !is_v {
+                        // The reference side bent as well, confidently.
+                        z *= 1.0 + 0.4 * garbage[i];
                     }
                     (z, c)
                 } else {
@@ -427,7 +636,16 @@ impl PairPrior for SimulatedPrior {
                         -1.5 + 0.3 * rng.normal(),
                     )
                 };
-                let cam = view.intrinsics.unproject(x, y, z.max(1e-3));
+                let mut cam = view.intrinsics.unproject(x, y, z.max(1e-3));
+                if focal != 1.0 {
+                    // Seen through the focal length `focal` times the true.
+                    cam.x /= focal;
+                    cam.y /= focal;
+                }
+                if let Some((wx, wy)) = &warp {
+                    cam.x += wx[i] * growth * cam.z;
+                    cam.y += wy[i] * growth * cam.z;
+                }
                 let q = if is_v {
                     let mut o = gt.cam_from_obj.inverse().act(&cam);
                     if on && kind == PairKind::Flip {
