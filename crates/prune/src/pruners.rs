@@ -112,7 +112,11 @@ pub fn chamfer_distance(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
 /// confidences), and the Chamfer distance between the two clouds,
 /// relative to the object diameter, must stay below `max_relative`.
 /// Garbage geometry (low texture, a failed match) cannot be aligned and
-/// scores high; a symmetric flip of the other node is not seen here (the
+/// scores high. With `both_sides`, the target's pointmap, aligned the same
+/// way to the target node's geometry (its depth where it has one: the
+/// model's render at the tracked pose), is scored as well, and the larger
+/// of the two scores decides: a pair whose target side is garbage is
+/// caught too. A symmetric flip of the other node is not seen here (the
 /// pose-consistency pruner catches it).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -121,6 +125,15 @@ pub struct ChamferPruner {
     pub max_relative: f64,
     /// Pixels with confidence below this are left out.
     pub min_confidence: f32,
+    /// Also score the target's side against the target node's geometry
+    /// (default off). Measured on the four 60-frame `ho3d` sequences of the
+    /// README (reference profile): it caught 6 of 45 garbage pairs more and
+    /// lost 6 of 373 good ones, with the rotation error unchanged; the
+    /// reference profile's garbage (a smooth surface near the object's
+    /// median depth) aligns as well as a good pointmap does, so a Chamfer
+    /// test cannot see it, and the `dust3r` profile's garbage (a wrong
+    /// relative pose) is caught by pose consistency.
+    pub both_sides: bool,
 }
 
 impl Default for ChamferPruner {
@@ -128,7 +141,41 @@ impl Default for ChamferPruner {
         Self {
             max_relative: 0.04,
             min_confidence: 2.0,
+            both_sides: false,
         }
+    }
+}
+
+impl ChamferPruner {
+    /// Chamfer / diameter between `points` (confidence `conf`), placed by
+    /// `s`, and node `n`'s own geometry, over `n`'s mask pixels with a
+    /// depth and a confident prediction; `Err` with a reason when fewer
+    /// than 10 pixels qualify.
+    fn side(
+        &self,
+        s: &Sim3<f64>,
+        n: &Node,
+        points: &[[f32; 3]],
+        conf: &[f32],
+        diameter: f64,
+    ) -> Result<f64, String> {
+        let (mut pred, mut own) = (Vec::new(), Vec::new());
+        for i in 0..n.mask.len().min(points.len()).min(conf.len()) {
+            if n.mask[i] && conf[i] >= self.min_confidence && n.depth[i] > 0.0 {
+                let p = s.act(&point_f64(&points[i]));
+                pred.push([p.x, p.y, p.z]);
+                let q = n.point_obj(i);
+                own.push([q.x, q.y, q.z]);
+            }
+        }
+        if pred.len() < 10 {
+            return Err(format!(
+                "only {} confident pixels on frame {}",
+                pred.len(),
+                n.frame
+            ));
+        }
+        Ok(chamfer_distance(&pred, &own) / diameter)
     }
 }
 
@@ -163,22 +210,35 @@ impl Pruner for ChamferPruner {
                 )));
             }
         };
-        let (mut pred, mut own) = (Vec::new(), Vec::new());
-        for i in 0..n.mask.len() {
-            if n.mask[i] && conf[i] >= self.min_confidence && n.depth[i] > 0.0 {
-                let p = s.act(&point_f64(&points[i]));
-                pred.push([p.x, p.y, p.z]);
-                let q = n.point_obj(i);
-                own.push([q.x, q.y, q.z]);
-            }
-        }
-        if pred.len() < 10 {
-            return Ok(fail(format!(
-                "only {} confident pixels on frame {reference}",
-                pred.len()
-            )));
-        }
-        let rel = chamfer_distance(&pred, &own) / ctx.object_diameter;
+        let rel = match self.side(&s, n, points, conf, ctx.object_diameter) {
+            Ok(r) => r,
+            Err(reason) => return Ok(fail(reason)),
+        };
+        // The target side, where the target node has geometry to compare
+        // with (none at all, e.g. a first render that covers nothing: not
+        // judged).
+        let (t_points, t_conf) = if reference == ctx.u {
+            (&e.maps.points_v, &e.maps.confidence_v)
+        } else {
+            (&e.maps.points_u, &e.maps.confidence_u)
+        };
+        let other = if self.both_sides {
+            let nt = node(g, target)?;
+            // Aligned to the target node alone: its shape is judged, not
+            // the pair's relative pose (pose consistency judges that).
+            align_edge(g, ctx.u, ctx.v, self.min_confidence, Some(reference))
+                .ok()
+                .and_then(|st| {
+                    self.side(&st, nt, t_points, t_conf, ctx.object_diameter)
+                        .ok()
+                })
+        } else {
+            None
+        };
+        let (rel, frame) = match other {
+            Some(o) if o > rel => (o, target),
+            _ => (rel, reference),
+        };
         let keep = rel <= self.max_relative;
         Ok(Verdict {
             pruner: self.name().into(),
@@ -186,7 +246,7 @@ impl Pruner for ChamferPruner {
             score: rel,
             threshold: self.max_relative,
             reason: format!(
-                "Chamfer of the aligned prediction of frame {reference} = {:.2} mm = {rel:.4} x diameter {} {}",
+                "Chamfer of the aligned prediction of frame {frame} = {:.2} mm = {rel:.4} x diameter {} {}",
                 rel * ctx.object_diameter * 1000.0,
                 if keep { "<=" } else { ">" },
                 self.max_relative

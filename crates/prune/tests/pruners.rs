@@ -108,6 +108,25 @@ fn garbage_edge() -> Edge {
     e
 }
 
+/// The same garbage on the current frame's side instead.
+fn target_garbage_edge() -> Edge {
+    let (_, c, _) = nodes();
+    let mut e = good_edge();
+    let mut rng = Rng::new(5);
+    let cols: Vec<usize> = (0..c.mask.len())
+        .filter(|&i| c.mask[i])
+        .map(|i| i % W)
+        .collect();
+    let mid = (cols.iter().min().unwrap() + cols.iter().max().unwrap()) / 2;
+    for i in 0..c.mask.len() {
+        if c.mask[i] && i % W < mid {
+            let f = 1.0 + 0.3 * (rng.uniform() - 0.5);
+            e.maps.points_v[i] = e.maps.points_v[i].map(|x| x * f as f32);
+        }
+    }
+    e
+}
+
 fn low_confidence_edge() -> Edge {
     let mut e = good_edge();
     for c in e
@@ -160,6 +179,25 @@ fn chamfer_drops_garbage_geometry() {
         "good {good:?}, bad {bad:?}"
     );
     assert!(judge(&ConfidencePruner::default(), garbage_edge()).keep);
+}
+
+#[test]
+fn chamfer_on_both_sides_also_drops_garbage_on_the_current_frame() {
+    let one = ChamferPruner::default();
+    let both = ChamferPruner {
+        both_sides: true,
+        ..ChamferPruner::default()
+    };
+    // The reference side alone does not see it.
+    assert!(judge(&one, target_garbage_edge()).keep);
+    let bad = judge(&both, target_garbage_edge());
+    assert!(!bad.keep, "{bad:?}");
+    assert!(bad.reason.contains("frame 1"), "{}", bad.reason);
+    // A good pair passes on both sides, and the flip's self-consistent
+    // geometry still passes (pose consistency's job).
+    let good = judge(&both, good_edge());
+    assert!(good.keep && good.score < 0.5 * bad.score, "{good:?}");
+    assert!(judge(&both, flipped_edge()).keep);
 }
 
 #[test]
