@@ -51,14 +51,43 @@ pub struct ConfidencePruner {
     /// 3-10 on good surfaces), good pairs score 2-20, failed pairs below
     /// 0.5.
     pub min_mean_product: f64,
+    /// Average the confidences over each node's mask instead of its whole
+    /// crop (ours; default off): the score is then the product of the two
+    /// mean object confidences, free of the mask's area (the whole-crop
+    /// form is mostly the mask's area). Measured on the four 60-frame
+    /// sequences of the README, it does not separate the simulated prior's
+    /// failures: under `reference` good pairs score 16-28 (1st percentile
+    /// to median) and garbage 22 (median) to 30, so any threshold that
+    /// catches most garbage loses a third of the good pairs or more; under
+    /// `dust3r` garbage is as confident as good pairs by design.
+    pub per_mask_pixel: bool,
 }
 
 impl Default for ConfidencePruner {
     fn default() -> Self {
         Self {
             min_mean_product: 0.5,
+            per_mask_pixel: false,
         }
     }
+}
+
+/// `mean_{M_u}(C_u) mean_{M_v}(C_v)`: the product of the two mean
+/// confidences over each node's mask pixels (0 when a mask is empty).
+pub fn edge_object_confidence(g: &StructureGraph, u: usize, v: usize) -> Result<f64, PruneError> {
+    let e = g
+        .edge(u, v)
+        .ok_or_else(|| PruneError::Invalid(format!("no edge {u} -> {v}")))?;
+    let (nu, nv) = (node(g, u)?, node(g, v)?);
+    let mean = |c: &[f32], m: &[bool]| {
+        let (s, n) = c
+            .iter()
+            .zip(m)
+            .filter(|(_, m)| **m)
+            .fold((0.0, 0usize), |(s, n), (c, _)| (s + f64::from(*c), n + 1));
+        if n == 0 { 0.0 } else { s / n as f64 }
+    };
+    Ok(mean(&e.maps.confidence_u, &nu.mask) * mean(&e.maps.confidence_v, &nv.mask))
 }
 
 impl Pruner for ConfidencePruner {
@@ -67,6 +96,21 @@ impl Pruner for ConfidencePruner {
     }
     fn judge(&self, ctx: &EdgeContext<'_>) -> Result<Verdict, PruneError> {
         let (mu, per_pixel) = edge_confidence(ctx.graph, ctx.u, ctx.v)?;
+        if self.per_mask_pixel {
+            let score = edge_object_confidence(ctx.graph, ctx.u, ctx.v)?;
+            let keep = score >= self.min_mean_product;
+            return Ok(Verdict {
+                pruner: self.name().into(),
+                keep,
+                score,
+                threshold: self.min_mean_product,
+                reason: format!(
+                    "mean_M(C_u) mean_M(C_v) = {score:.3} (mu = {mu:.1}) {} {}",
+                    if keep { ">=" } else { "<" },
+                    self.min_mean_product
+                ),
+            });
+        }
         let keep = per_pixel >= self.min_mean_product;
         Ok(Verdict {
             pruner: self.name().into(),

@@ -212,6 +212,40 @@ fn confidence_drops_the_unsure_pair() {
 }
 
 #[test]
+fn confidence_per_mask_pixel_is_the_product_of_the_mean_object_confidences() {
+    let p = ConfidencePruner {
+        min_mean_product: 4.0,
+        per_mask_pixel: true,
+    };
+    let edge = good_edge();
+    let (r, c, _) = nodes();
+    let mean = |conf: &[f32], mask: &[bool]| {
+        let on: Vec<f64> = conf
+            .iter()
+            .zip(mask)
+            .filter(|(_, m)| **m)
+            .map(|(c, _)| f64::from(*c))
+            .collect();
+        on.iter().sum::<f64>() / on.len() as f64
+    };
+    let want = mean(&edge.maps.confidence_u, &r.mask) * mean(&edge.maps.confidence_v, &c.mask);
+    let good = judge(&p, edge);
+    assert!(good.keep, "{good:?}");
+    assert!(
+        (good.score - want).abs() < 1e-9 * want,
+        "{} vs {want}",
+        good.score
+    );
+    // The whole-crop form is smaller by the two mask fractions.
+    let crop = judge(&ConfidencePruner::default(), good_edge());
+    let frac = |m: &[bool]| m.iter().filter(|&&x| x).count() as f64 / m.len() as f64;
+    assert!((crop.score - want * frac(&r.mask) * frac(&c.mask)).abs() < 1e-9 * want);
+    // Confidences of at most 1.5 score at most 2.25.
+    let low = judge(&p, low_confidence_edge());
+    assert!(!low.keep && low.score <= 2.25, "{low:?}");
+}
+
+#[test]
 fn chain_from_toml_prunes_and_records() {
     let cfg: ChainConfig = toml::from_str(
         r#"

@@ -356,6 +356,7 @@ pub fn tracker_chain() -> ChainConfig {
         pruners: vec![
             PrunerConfig::Confidence(ConfidencePruner {
                 min_mean_product: 0.1,
+                per_mask_pixel: false,
             }),
             PrunerConfig::Chamfer(ChamferPruner {
                 max_relative: 0.08,
