@@ -3,14 +3,16 @@
 //! the pairs the tracker asks for.
 //!
 //! For each synthetic sequence the keyframes and their edges are chosen as
-//! the tracker would choose them on a perfect track: a keyframe every
-//! `keyframe.max_interval` frames or when the true rotation from every
-//! earlier keyframe exceeds `keyframe.rotation_threshold_deg`, joined to the
-//! `graph.connect.nearest_by_rotation` earlier keyframes nearest in true
-//! rotation and the `most_recent` ones. Each pair's relative pose
-//! `cam_v_from_cam_u` is then estimated from its pointmaps the way the
-//! pose-consistency pruner does: PnP-RANSAC of `v`'s points (in `u`'s
-//! camera frame, up to scale) against `v`'s pixels, within 2 crop pixels.
+//! the tracker would choose them on a perfect track, by the tracker's own
+//! rules ([`gsgtrack_track::config::KeyframeConfig::is_keyframe_among`],
+//! `gsgtrack_structure::ConnectionPolicy::choose_among`) on the true
+//! poses (`keyframe.max_keyframes` is not applied: the benchmark's
+//! sequences stay below it). Each pair's relative pose
+//! `cam_v_from_cam_u` is then estimated from its pointmaps by the
+//! configuration's pose-consistency pruner
+//! (`PoseConsistencyPruner::pnp_pointmap`): PnP-RANSAC of `v`'s points (in
+//! `u`'s camera frame, up to scale) against `v`'s pixels (by default within
+//! 2 crop pixels).
 //! The rotation error is the geodesic angle, the translation error the
 //! angle between the translation directions (scale-free, as in DUSt3R's
 //! evaluation); a pair without a PnP solution fails every threshold.
@@ -19,10 +21,11 @@ use std::path::{Path, PathBuf};
 
 use gsgtrack_eval::io::Sequence;
 use gsgtrack_eval::synth::{Preset, SynthParams};
-use gsgtrack_geom::pixel_centre;
-use gsgtrack_geom::pnp::{PnpParams, pnp_ransac};
 use gsgtrack_lie::{LieGroup, SE3};
+use gsgtrack_prune::{PoseConsistencyPruner, PrunerConfig};
+use gsgtrack_track::config::tracker_chain;
 use gsgtrack_track::prior::{CheckedPrediction, PairKind, SimulatedProfile};
+use gsgtrack_track::structure::node_of;
 use gsgtrack_track::{TrackerConfig, View};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -167,32 +170,14 @@ impl PriorBenchRow {
 pub fn tracker_pairs(poses: &[SE3<f64>], cfg: &TrackerConfig) -> Vec<(usize, usize)> {
     let mut keyframes: Vec<usize> = Vec::new();
     let mut pairs = Vec::new();
-    let threshold = cfg.keyframe.rotation_threshold_deg.to_radians();
-    let interval = cfg.keyframe.max_interval;
+    let earlier = |keyframes: &[usize]| -> Vec<(usize, &SE3<f64>)> {
+        keyframes.iter().map(|&k| (k, &poses[k])).collect()
+    };
     for (i, p) in poses.iter().enumerate() {
-        let last = keyframes.last().copied();
-        let far = keyframes
-            .iter()
-            .all(|&k| poses[k].rotation_distance(p) > threshold);
-        let due = interval > 0 && last.is_some_and(|l| i - l >= interval);
-        if last.is_some() && !far && !due {
+        if !cfg.keyframe.is_keyframe_among(i, p, earlier(&keyframes)) {
             continue;
         }
-        let mut by_rotation: Vec<usize> = keyframes.clone();
-        by_rotation.sort_by(|&a, &b| {
-            poses[a]
-                .rotation_distance(p)
-                .total_cmp(&poses[b].rotation_distance(p))
-        });
-        let mut chosen: Vec<usize> = by_rotation
-            .into_iter()
-            .take(cfg.graph.connect.nearest_by_rotation)
-            .collect();
-        for &k in keyframes.iter().rev().take(cfg.graph.connect.most_recent) {
-            if !chosen.contains(&k) {
-                chosen.push(k);
-            }
-        }
+        let mut chosen = cfg.graph.connect.choose_among(earlier(&keyframes), p);
         chosen.sort_unstable();
         pairs.extend(chosen.into_iter().map(|k| (k, i)));
         keyframes.push(i);
@@ -200,33 +185,35 @@ pub fn tracker_pairs(poses: &[SE3<f64>], cfg: &TrackerConfig) -> Vec<(usize, usi
     pairs
 }
 
-/// The relative pose `cam_v_from_cam_u` a prediction implies (PnP-RANSAC
-/// of `v`'s confident object points against its pixels), or `None`.
-fn implied_relative(pred: &gsgtrack_track::prior::PairPrediction, v: &View) -> Option<SE3<f64>> {
-    let candidates: Vec<usize> = (0..v.pixels())
-        .filter(|&i| v.mask[i] && pred.confidence_v[i] >= 2.0)
-        .collect();
-    let step = candidates.len().div_ceil(2000).max(1);
-    let (mut obj, mut pix) = (Vec::new(), Vec::new());
-    for &i in candidates.iter().step_by(step) {
-        let p = pred.points_v[i];
-        obj.push(Vector3::new(
-            f64::from(p[0]),
-            f64::from(p[1]),
-            f64::from(p[2]),
-        ));
-        pix.push(pixel_centre(i, v.width()));
-    }
-    if obj.len() < 6 {
-        return None;
-    }
-    let params = PnpParams {
-        reprojection_threshold_px: 2.0,
-        ..PnpParams::default()
+/// The pose-consistency pruner of `cfg`'s chain (the tracker's default
+/// one when the chain has none): it matches a pointmap to its pixels.
+fn pose_pruner(cfg: &TrackerConfig) -> PoseConsistencyPruner {
+    let find = |c: &gsgtrack_prune::ChainConfig| {
+        c.pruners.iter().find_map(|p| match p {
+            PrunerConfig::PoseConsistency(p) => Some(p.clone()),
+            _ => None,
+        })
     };
-    pnp_ransac(&obj, &pix, &v.intrinsics, &params)
+    find(&cfg.graph.pruners)
+        .or_else(|| find(&tracker_chain()))
+        .unwrap_or_default()
+}
+
+/// The relative pose `cam_v_from_cam_u` a prediction implies (PnP-RANSAC
+/// of `v`'s confident object points against its pixels, as `pruner`
+/// matches them), or `None`.
+fn implied_relative(
+    pruner: &PoseConsistencyPruner,
+    pred: &gsgtrack_track::prior::PairPrediction,
+    v: &View,
+) -> Result<Option<SE3<f64>>> {
+    let n = v.pixels();
+    let node = node_of(v, SE3::identity(), vec![0.0; n], vec![1.0; n]);
+    Ok(pruner
+        .pnp_pointmap(&pred.points_v, &pred.confidence_v, &node, |p| p)
+        .map_err(gsgtrack_track::TrackError::from)?
         .ok()
-        .map(|r| r.cam_from_obj)
+        .map(|(r, _)| r.cam_from_obj))
 }
 
 fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
@@ -249,6 +236,7 @@ pub fn pair_errors(
     cfg.prior.simulated = profile.clone();
     let mut prior = PriorChoice::Simulated.build(&seq, &cfg)?;
     let pairs = tracker_pairs(&poses, &cfg);
+    let pruner = pose_pruner(&cfg);
     let mut views: std::collections::BTreeMap<usize, Option<View>> = Default::default();
     let mut view = |i: usize| -> Result<Option<View>> {
         if let Some(v) = views.get(&i) {
@@ -267,7 +255,7 @@ pub fn pair_errors(
         let pred = prior.infer(&vu, &vv)?;
         pred.validate(&vu, &vv)?;
         let truth = poses[v] * poses[u].inverse();
-        let (rotation_deg, translation_deg) = match implied_relative(&pred, &vv) {
+        let (rotation_deg, translation_deg) = match implied_relative(&pruner, &pred, &vv)? {
             Some(est) => (
                 est.rotation_distance(&truth).to_degrees(),
                 angle_deg(est.translation(), truth.translation()),

@@ -259,12 +259,7 @@ pub fn track_sequence(
     let (lost, relocalisations) = (count(FrameStatus::Lost), count(FrameStatus::Relocalised));
     let ious = &propagation.ious;
     let mean_iou = (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64);
-    let records: Vec<_> = rec
-        .results
-        .iter()
-        .flat_map(|r| r.pruning.iter().cloned())
-        .collect();
-    let pruner_scores = gsgtrack_prune::score_pruners(&records);
+    let pruner_scores = gsgtrack_prune::score_pruners(rec.results.iter().flat_map(|r| &r.pruning));
     let report = RunReport {
         config: cfg.clone(),
         edges_pruned: rec

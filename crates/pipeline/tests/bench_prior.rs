@@ -79,7 +79,8 @@ fn the_pairs_are_the_keyframes_and_edges_of_a_perfect_track() {
         [(0, 3), (0, 6), (3, 6), (0, 9), (3, 9), (6, 9)]
     );
     // Fast turns: a keyframe every frame by rotation, each joined to the 6
-    // nearest in rotation (the most recent among them).
+    // nearest in rotation and, as the tracker does, the most recent one not
+    // already chosen (frame 1).
     let fast: Vec<SE3<f64>> = (0..9)
         .map(|i| {
             SE3::from_parts(
@@ -90,7 +91,7 @@ fn the_pairs_are_the_keyframes_and_edges_of_a_perfect_track() {
         .collect();
     let pairs = tracker_pairs(&fast, &cfg);
     let of8: Vec<usize> = pairs.iter().filter(|p| p.1 == 8).map(|p| p.0).collect();
-    assert_eq!(of8, [2, 3, 4, 5, 6, 7]);
+    assert_eq!(of8, [1, 2, 3, 4, 5, 6, 7]);
 }
 
 #[test]

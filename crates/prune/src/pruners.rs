@@ -8,7 +8,8 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
 
 use crate::{EdgeContext, PruneError, Pruner, Verdict};
-use gsgtrack_geom::pnp::{PnpParams, pnp_ransac};
+use gsgtrack_geom::pnp::{PnpParams, PnpResult, pnp_ransac};
+use nalgebra::Vector3;
 
 fn node(g: &StructureGraph, f: usize) -> Result<&Node, PruneError> {
     g.node(f)
@@ -388,27 +389,48 @@ impl PoseConsistencyPruner {
                 )));
             }
         };
-        let candidates: Vec<usize> = (0..nt.mask.len())
-            .filter(|&i| nt.mask[i] && conf[i] >= self.min_confidence)
+        Ok(self
+            .pnp_pointmap(points, conf, nt, |p| s.act(&p))?
+            .map(|(r, matches)| Implied {
+                cam_from_obj: r.cam_from_obj,
+                inliers: r.num_inliers,
+                matches,
+            }))
+    }
+
+    /// PnP-RANSAC of node `n`'s pointmap (`points`, confidences `conf`)
+    /// against its pixels, as this pruner matches them: the pixels inside
+    /// its mask with confidence >= `min_confidence`, an even subsample of at
+    /// most `max_matches`, each point moved by `place`, against its pixel
+    /// centre under the node's intrinsics. Gives the result and the number
+    /// of matches, or why there is none (fewer than 6 matches, or no
+    /// solution). Only the node's mask, width, intrinsics and frame are
+    /// read.
+    pub fn pnp_pointmap(
+        &self,
+        points: &[[f32; 3]],
+        conf: &[f32],
+        n: &Node,
+        place: impl Fn(Vector3<f64>) -> Vector3<f64>,
+    ) -> Result<Result<(PnpResult, usize), String>, PruneError> {
+        let candidates: Vec<usize> = (0..n.mask.len().min(points.len()).min(conf.len()))
+            .filter(|&i| n.mask[i] && conf[i] >= self.min_confidence)
             .collect();
         let step = candidates.len().div_ceil(self.max_matches.max(1)).max(1);
         let (mut obj, mut pix) = (Vec::new(), Vec::new());
         for &i in candidates.iter().step_by(step) {
-            obj.push(s.act(&point_f64(&points[i])));
-            pix.push(pixel_centre(i, nt.width));
+            obj.push(place(point_f64(&points[i])));
+            pix.push(pixel_centre(i, n.width));
         }
         if obj.len() < 6 {
             return Ok(Err(format!(
-                "only {} confident pixels on frame {target}",
-                obj.len()
+                "only {} confident pixels on frame {}",
+                obj.len(),
+                n.frame
             )));
         }
-        match pnp_ransac(&obj, &pix, &nt.intrinsics, &self.pnp) {
-            Ok(r) => Ok(Ok(Implied {
-                cam_from_obj: r.cam_from_obj,
-                inliers: r.num_inliers,
-                matches: obj.len(),
-            })),
+        match pnp_ransac(&obj, &pix, &n.intrinsics, &self.pnp) {
+            Ok(r) => Ok(Ok((r, obj.len()))),
             Err(gsgtrack_geom::GeomError::NoSolution(m)) => {
                 Ok(Err(format!("PnP-RANSAC on {} matches: {m}", obj.len())))
             }

@@ -123,7 +123,7 @@ pub const CHAIN: &str = "chain";
 /// Per-pruner rows (in the order the pruners first appear in the
 /// verdicts), then the chain's row, over the records that carry an
 /// [`EdgeRecord::injected`] label; empty when none does.
-pub fn score_pruners(records: &[EdgeRecord]) -> Vec<PrunerScore> {
+pub fn score_pruners<'a>(records: impl IntoIterator<Item = &'a EdgeRecord>) -> Vec<PrunerScore> {
     let mut rows: Vec<PrunerScore> = Vec::new();
     let mut chain = PrunerScore {
         pruner: CHAIN.into(),

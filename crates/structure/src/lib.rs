@@ -181,18 +181,34 @@ impl ConnectionPolicy {
         cam_from_obj: &SE3<f64>,
         exclude: Option<usize>,
     ) -> Vec<usize> {
-        let mut by_rotation: Vec<(f64, usize)> = graph
-            .nodes()
-            .filter(|n| Some(n.frame) != exclude)
-            .map(|n| (n.cam_from_obj.rotation_distance(cam_from_obj), n.frame))
+        self.choose_among(
+            graph
+                .nodes()
+                .filter(|n| Some(n.frame) != exclude)
+                .map(|n| (n.frame, &n.cam_from_obj)),
+            cam_from_obj,
+        )
+    }
+
+    /// [`ConnectionPolicy::choose`] among `candidates`, given as
+    /// `(frame, cam_from_obj)`: the nearest by rotation first (ties to the
+    /// earlier frame), then the most recent not already chosen.
+    pub fn choose_among<'a>(
+        &self,
+        candidates: impl IntoIterator<Item = (usize, &'a SE3<f64>)>,
+        cam_from_obj: &SE3<f64>,
+    ) -> Vec<usize> {
+        let mut by_rotation: Vec<(f64, usize)> = candidates
+            .into_iter()
+            .map(|(f, p)| (p.rotation_distance(cam_from_obj), f))
             .collect();
+        let mut recent: Vec<usize> = by_rotation.iter().map(|&(_, f)| f).collect();
         by_rotation.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let mut chosen: Vec<usize> = by_rotation
             .iter()
             .take(self.nearest_by_rotation)
             .map(|&(_, f)| f)
             .collect();
-        let mut recent: Vec<usize> = graph.frames().filter(|&f| Some(f) != exclude).collect();
         recent.sort_unstable_by(|a, b| b.cmp(a));
         let extra: Vec<usize> = recent
             .into_iter()

@@ -78,15 +78,11 @@ impl KeyframeStore {
 
     /// frames passed since the newest keyframe.
     pub fn is_keyframe(&self, frame: usize, cam_from_obj: &SE3<f64>, cfg: &KeyframeConfig) -> bool {
-        let threshold = cfg.rotation_threshold_deg.to_radians();
-        let since = self
-            .frames
-            .last()
-            .map_or(usize::MAX, |k| frame.saturating_sub(k.view.frame));
-        self.frames
-            .iter()
-            .all(|k| k.cam_from_obj.rotation_distance(cam_from_obj) > threshold)
-            || (cfg.max_interval > 0 && since >= cfg.max_interval)
+        cfg.is_keyframe_among(
+            frame,
+            cam_from_obj,
+            self.frames.iter().map(|k| (k.view.frame, &k.cam_from_obj)),
+        )
     }
 
     /// Adds `keyframe`; past `max` keyframes (0: no bound; at least 3 are
@@ -149,6 +145,27 @@ pub struct KeyframeConfig {
     /// 1 MB at the 128 x 128 working size) while keeping the viewpoints
     /// spread out for relocalisation and graph connections.
     pub max_keyframes: usize,
+}
+
+impl KeyframeConfig {
+    /// [`KeyframeStore::is_keyframe`] against the keyframes `earlier`,
+    /// given as `(frame, cam_from_obj)` in frame order (the last is the
+    /// newest).
+    pub fn is_keyframe_among<'a>(
+        &self,
+        frame: usize,
+        cam_from_obj: &SE3<f64>,
+        earlier: impl IntoIterator<Item = (usize, &'a SE3<f64>)>,
+    ) -> bool {
+        let threshold = self.rotation_threshold_deg.to_radians();
+        let (mut far, mut newest) = (true, None);
+        for (f, p) in earlier {
+            far &= p.rotation_distance(cam_from_obj) > threshold;
+            newest = Some(f);
+        }
+        let since = newest.map_or(usize::MAX, |k| frame.saturating_sub(k));
+        far || (self.max_interval > 0 && since >= self.max_interval)
+    }
 }
 
 impl Default for KeyframeConfig {

@@ -124,7 +124,7 @@ impl SimulatedProfile {
     /// sides at normal confidence, and a small rigid error on top. Its
     /// relative poses are calibrated with `gsgtrack bench prior` against
     /// DUSt3R's published accuracy on CO3Dv2 (RRA@15 96.2, RTA@15 86.8,
-    /// mAA@30 76.7; this profile 96.7, 87.4, 75.0 on the tracker's pairs of
+    /// mAA@30 76.7; this profile 96.7, 88.2, 76.2 on the tracker's pairs of
     /// the four 100-frame benchmark sequences). A real network's failure
     /// rate is about DUSt3R's RRA@15 miss rate: 2% garbage, 1.5% flips.
     pub fn dust3r() -> Self {
