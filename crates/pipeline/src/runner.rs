@@ -234,7 +234,6 @@ pub fn track_sequence(
         }
     }
     bar.finish_and_clear();
-    let elapsed = t0.elapsed().as_secs_f64();
     if n < seq.len() {
         // Stopped early (--frames): keep a checkpoint so --resume goes on.
         save_checkpoint(&tracker, &propagation.background)?;
@@ -242,6 +241,17 @@ pub fn track_sequence(
         std::fs::remove_file(&ckpt_path)
             .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
     }
+    // The final refinement (after the checkpoint: a resumed run refines
+    // its own end) counts in the frame rate.
+    let final_iterations = tracker.config().mapping.final_iterations;
+    if final_iterations > 0 && progress {
+        eprintln!(
+            "refining the model over {} keyframes ({final_iterations} iterations)",
+            tracker.keyframes().len()
+        );
+    }
+    tracker.refine_final().context("final refinement")?;
+    let elapsed = t0.elapsed().as_secs_f64();
     render_estimated_views(&mut tracker, &seq, out)?;
     let kf: Vec<(usize, _)> = tracker
         .keyframes()

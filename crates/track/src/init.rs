@@ -108,6 +108,7 @@ pub fn initialise<R: Renderer>(
         photometric_in_mask: false,
         ignore_occluded: false,
         occlusion: &cfg.occlusion,
+        round_robin: false,
     };
     let views = [MapView {
         view,

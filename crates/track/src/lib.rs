@@ -16,6 +16,8 @@
 //!     let r = tracker.step(&f)?;
 //!     println!("frame {}: {:?}", r.frame, r.status);
 //! }
+//! // The closing refinement over every keyframe (`mapping.final_iterations`).
+//! tracker.refine_final()?;
 //! let reconstruction = tracker.finish();
 //! # Ok::<(), gsgtrack_track::TrackError>(())
 //! ```

@@ -505,6 +505,21 @@ impl<R: Renderer> Tracker<R> {
         Ok(())
     }
 
+    /// The final refinement of the model over every stored keyframe
+    /// (`mapping.final_iterations`; see [`mapping::refine_final`]): call it
+    /// once after the last frame, before [`Tracker::finish`]. The poses do
+    /// not change. Returns its last epoch's mean loss, `None` when
+    /// disabled.
+    pub fn refine_final(&mut self) -> Result<Option<f64>, TrackError> {
+        mapping::refine_final(
+            &mut self.renderer,
+            &mut self.map,
+            &self.keyframes,
+            &self.cfg,
+            &mut self.rng,
+        )
+    }
+
     /// Ends the run: the model, the results and the fused point cloud of
     /// the keyframes' depths (confidence > 2).
     pub fn finish(self) -> Reconstruction {

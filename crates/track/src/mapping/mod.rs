@@ -65,6 +65,10 @@ pub struct RefineSettings<'a> {
     pub ignore_occluded: bool,
     /// The occlusion rule; when enabled it replaces the two flags above.
     pub occlusion: &'a OcclusionConfig,
+    /// Every view takes its turn in a shuffled order, one epoch after the
+    /// other (the final refinement), instead of view 0 at every other
+    /// iteration (a new keyframe's).
+    pub round_robin: bool,
 }
 
 /// Joint refinement: view 0 (the current keyframe) renders at every
@@ -115,11 +119,22 @@ pub fn refine<R: Renderer>(
     let mut stats = DensityStats::default();
     let mut recent = Vec::new();
     let others = views.len() - 1;
+    let mut order: Vec<usize> = (0..views.len()).collect();
     for it in 0..s.iterations {
         if map.is_empty() {
             break;
         }
-        let k = if others == 0 || it % 2 == 0 {
+        let k = if s.round_robin {
+            let e = it % views.len();
+            if e == 0 {
+                // Fisher-Yates, one new order per epoch.
+                for i in (1..order.len()).rev() {
+                    let j = ((rng.uniform() * (i + 1) as f64) as usize).min(i);
+                    order.swap(i, j);
+                }
+            }
+            order[e]
+        } else if others == 0 || it % 2 == 0 {
             0
         } else {
             1 + (it / 2) % others
@@ -302,6 +317,7 @@ pub fn map_keyframe<R: Renderer>(
         photometric_in_mask: m.photometric_in_mask,
         ignore_occluded: m.ignore_occluded,
         occlusion: &cfg.occlusion,
+        round_robin: false,
     };
     let (loss, poses) = refine(renderer, map, &views, &settings, rng)?;
     let prune_tag = (!m.prune_whole_model).then_some(tag);
@@ -331,6 +347,63 @@ pub fn map_keyframe<R: Renderer>(
         past_poses,
         inserted,
     })
+}
+
+/// The final refinement (`mapping.final_iterations`, ours, as MonoGS's
+/// closing colour refinement): `cfg.mapping.final_iterations` iterations
+/// over every stored keyframe in turn, shuffled each epoch, at their poses
+/// (held fixed: the poses are the run's answer and stay the ones it
+/// reported), with the keyframe loss and opacity pruning every
+/// `mapping.densify_every` iterations but no new Gaussians. Online, each
+/// keyframe's refinement can only revisit a few earlier views, so the
+/// model ends fitted best to the last ones; this pass fits it to all of
+/// them. Returns the mean loss of the last epoch (`None` without
+/// keyframes or iterations).
+pub fn refine_final<R: Renderer>(
+    renderer: &mut R,
+    map: &mut GaussianMap,
+    keyframes: &KeyframeStore,
+    cfg: &TrackerConfig,
+    rng: &mut Rng,
+) -> Result<Option<f64>, TrackError> {
+    let m = &cfg.mapping;
+    if m.final_iterations == 0 || keyframes.is_empty() || map.is_empty() {
+        return Ok(None);
+    }
+    let views: Vec<MapView<'_>> = keyframes
+        .as_slice()
+        .iter()
+        .map(|k| MapView {
+            view: &k.view,
+            depth: &k.depth,
+            confidence: &k.confidence,
+            pose: k.cam_from_obj,
+            refine_pose: false,
+        })
+        .collect();
+    let translations: Vec<[f64; 3]> = views
+        .iter()
+        .map(|v| (*v.pose.translation()).into())
+        .collect();
+    // The keyframes' pruning rule, without clone and split.
+    let density = DensityParams {
+        densify: false,
+        ..m.density
+    };
+    let settings = RefineSettings {
+        iterations: m.final_iterations,
+        densify_every: m.densify_every,
+        density: &density,
+        extent: camera_extent(&translations),
+        depth_weight: m.depth_weight,
+        pose_lr: (0.0, 0.0),
+        photometric_in_mask: m.photometric_in_mask,
+        ignore_occluded: m.ignore_occluded,
+        occlusion: &cfg.occlusion,
+        round_robin: true,
+    };
+    let (loss, _) = refine(renderer, map, &views, &settings, rng)?;
+    Ok(Some(loss))
 }
 
 /// Joint 3DGS and pose refinement on keyframes (step 9).
@@ -446,6 +519,13 @@ pub struct MappingConfig {
     /// mustard bottle) the model scored 22.5 dB with them, 24.4 without,
     /// with a third of the Gaussians and 2x the speed.
     pub density: DensityParams,
+    /// Iterations of the final refinement over all keyframes at the end of
+    /// a run (ours, as MonoGS's closing colour refinement; 0: none; see
+    /// [`refine_final`]). The poses are not changed. On four 60-frame
+    /// `ho3d` sequences (20 keyframes each) 1000 iterations raised the
+    /// final model's PSNR at the estimated poses from 19.7 to 21.4 dB
+    /// (SSIM 0.76 to 0.80, IoU 0.83 to 0.86) for 12-19 s per run.
+    pub final_iterations: usize,
 }
 
 impl Default for MappingConfig {
@@ -478,6 +558,7 @@ impl Default for MappingConfig {
                 max_gaussians: Some(12000),
                 ..DensityParams::default()
             },
+            final_iterations: 1000,
         }
     }
 }

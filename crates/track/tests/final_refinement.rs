@@ -1,0 +1,88 @@
+//! The final refinement (`mapping.final_iterations`): after the last
+//! frame, every stored keyframe takes its turn, so the model ends fitted
+//! to all of them and not mostly to the last; the poses do not move.
+
+#![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+mod common;
+
+use gsgtrack_splat::CpuRenderer;
+use gsgtrack_track::{Tracker, TrackerConfig};
+
+/// Mean PSNR of the model over the stored keyframes' visible masks, at
+/// their stored poses.
+fn keyframes_psnr(tracker: &Tracker<CpuRenderer>) -> f64 {
+    let kfs = tracker.keyframes().as_slice();
+    let mut r = CpuRenderer::new();
+    kfs.iter()
+        .map(|k| {
+            let out = tracker
+                .map()
+                .render(&mut r, &k.view, &k.cam_from_obj)
+                .unwrap();
+            gsgtrack_eval::metrics::psnr(&out.rgb, &k.view.rgb, 3, Some(&k.view.mask)).unwrap()
+        })
+        .sum::<f64>()
+        / kfs.len() as f64
+}
+
+fn tracker(final_iterations: usize) -> Tracker<CpuRenderer> {
+    let mut cfg = TrackerConfig::default();
+    cfg.crop.size = [48, 48];
+    cfg.init.iterations = 60;
+    cfg.init.max_gaussians = 1500;
+    cfg.tracking.iterations = 10;
+    cfg.mapping.iterations = 30;
+    cfg.mapping.density.max_gaussians = Some(3000);
+    cfg.keyframe.max_interval = 1;
+    cfg.mapping.final_iterations = final_iterations;
+    let (frames, prior) = common::mustard(10, 2, true, &cfg);
+    let mut t = Tracker::new(cfg, Box::new(prior), CpuRenderer::new()).unwrap();
+    for f in &frames {
+        t.step(f).unwrap();
+    }
+    t
+}
+
+#[test]
+fn the_final_refinement_fits_every_keyframe_better_and_moves_no_pose() {
+    let mut t = tracker(300);
+    let poses: Vec<_> = t.results().iter().map(|r| r.cam_from_obj).collect();
+    let kf_poses: Vec<_> = t
+        .keyframes()
+        .as_slice()
+        .iter()
+        .map(|k| k.cam_from_obj)
+        .collect();
+    let before = keyframes_psnr(&t);
+    let n_before = t.map().len();
+    let loss = t.refine_final().unwrap();
+    let after = keyframes_psnr(&t);
+    eprintln!(
+        "{} keyframes: {before:.2} dB -> {after:.2} dB, {n_before} -> {} Gaussians",
+        t.keyframes().len(),
+        t.map().len()
+    );
+    assert!(loss.is_some_and(|l| l.is_finite() && l > 0.0), "{loss:?}");
+    assert!(t.keyframes().len() >= 5);
+    // No new Gaussians (opacity pruning may remove some).
+    assert!(t.map().len() <= n_before);
+    assert!(after > before + 0.5, "{before:.2} dB -> {after:.2} dB");
+    let poses_after: Vec<_> = t.results().iter().map(|r| r.cam_from_obj).collect();
+    let kf_after: Vec<_> = t
+        .keyframes()
+        .as_slice()
+        .iter()
+        .map(|k| k.cam_from_obj)
+        .collect();
+    assert_eq!(poses, poses_after);
+    assert_eq!(kf_poses, kf_after);
+}
+
+#[test]
+fn no_final_iterations_leave_the_model_as_it_is() {
+    let mut t = tracker(0);
+    let model = t.model().clone();
+    assert_eq!(t.refine_final().unwrap(), None);
+    assert_eq!(t.model(), &model);
+}
