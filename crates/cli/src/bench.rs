@@ -2,11 +2,8 @@
 //! wgpu rasterizers on synthetic object-like scenes.
 
 use anyhow::{Context, Result};
-use gsgtrack_splat::bench::{
-    RenderBenchRow, RenderTiming, model_camera, object_camera, object_scene, render_bench_table,
-    time_renderer,
-};
-use gsgtrack_splat::{Camera, CpuRenderer, GaussianModel, Renderer};
+use gsgtrack_splat::GaussianModel;
+use gsgtrack_splat::bench::{RenderBenchPlan, object_scene, render_bench, render_bench_table};
 
 /// Benchmarks.
 #[derive(clap::Subcommand, Debug)]
@@ -95,131 +92,41 @@ fn render(a: RenderArgs) -> Result<()> {
         .iter()
         .map(|s| parse_size(s))
         .collect::<Result<Vec<_>>>()?;
-    let mut cpu = CpuRenderer::new();
-    let wants = |name: &str| a.backends.iter().any(|b| b == name);
-    let (with_cpu, mut gpu) = (wants("cpu"), wants("wgpu").then(GpuRows::open).flatten());
-    if !a.json {
-        println!(
-            "Median of {} runs after a warm-up (forward = projection + binning + compositing; \
-             backward = raster + projection gradients), every backend on the same scene in this run.",
-            a.repeat
-        );
-        if with_cpu {
-            println!("- cpu: {}", cpu.name());
-        }
-        if let Some(g) = &gpu {
-            println!(
-                "- wgpu: {}; `wgpu rows` / `wgpu tiles` are its two schedules, the adapter's default first",
-                g.name()
-            );
-        }
-        println!();
-    }
-    let mut rows = Vec::new();
     let models: Vec<GaussianModel> = match &a.model {
         Some(p) => vec![gsgtrack_splat::ply::read(p)?],
         None => a.counts.iter().map(|&n| object_scene(n, 42)).collect(),
     };
-    for model in &models {
-        let n = model.len();
-        for &(w, h) in &sizes {
-            let cam = match &a.model {
-                Some(_) => model_camera(model, w, h)?,
-                None => object_camera(w, h)?,
-            };
-            let mut timed: Vec<(&str, Option<&str>, RenderTiming)> = Vec::new();
-            if with_cpu {
-                let t = time_renderer(&mut cpu, model, &cam, a.repeat)?;
-                let evals = cpu.last_pixel_evaluations() as f64;
-                eprintln!(
-                    "bench: cpu {n} {w}x{h}: {:.2e} pixel-Gaussian evaluations/s",
-                    evals / (t.total_ms() * 1e-3)
-                );
-                timed.push(("cpu", None, t));
-            }
-            if let Some(g) = gpu.as_mut() {
-                for (schedule, t) in g.time(model, &cam, a.repeat)? {
-                    timed.push(("wgpu", Some(schedule), t));
-                }
-            }
-            let base = with_cpu.then(|| timed[0].2.total_ms());
-            for (backend, schedule, t) in timed {
-                rows.push(RenderBenchRow::of(backend, schedule, n, (w, h), &t, base));
-            }
-        }
+    let wants = |name: &str| a.backends.iter().any(|b| b == name);
+    let plan = RenderBenchPlan {
+        models: &models,
+        sizes: &sizes,
+        frame_the_model: a.model.is_some(),
+        repeat: a.repeat,
+        cpu: wants("cpu"),
+        wgpu: wants("wgpu"),
+    };
+    let bench = render_bench(&plan, &mut |line| eprintln!("bench: {line}"))?;
+    for note in &bench.notes {
+        eprintln!("bench: {note}");
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&rows)?);
-    } else {
-        print!("{}", render_bench_table(&rows));
+        println!("{}", serde_json::to_string_pretty(&bench.rows)?);
+        return Ok(());
     }
+    println!(
+        "Median of {} runs after a warm-up (forward = projection + binning + compositing; \
+         backward = raster + projection gradients), every backend on the same scene in this run.",
+        a.repeat
+    );
+    if let Some(name) = &bench.cpu {
+        println!("- cpu: {name}");
+    }
+    if let Some(name) = &bench.wgpu {
+        println!(
+            "- wgpu: {name}; `wgpu rows` / `wgpu tiles` are its two schedules, the adapter's default first"
+        );
+    }
+    println!();
+    print!("{}", render_bench_table(&bench.rows));
     Ok(())
-}
-
-/// The wgpu renderer whose two schedules are timed, on one device.
-#[cfg(feature = "wgpu")]
-struct GpuRows(gsgtrack_splat::WgpuRenderer);
-
-#[cfg(feature = "wgpu")]
-impl GpuRows {
-    /// The preferred adapter, or `None` with a message.
-    fn open() -> Option<Self> {
-        match gsgtrack_splat::WgpuRenderer::new() {
-            Ok(r) => Some(Self(r)),
-            Err(e) => {
-                eprintln!("bench: no wgpu rows: {e}");
-                None
-            }
-        }
-    }
-
-    fn name(&self) -> String {
-        self.0.name()
-    }
-
-    /// Both schedules' timings, the adapter's default first.
-    fn time(
-        &mut self,
-        model: &GaussianModel,
-        cam: &Camera,
-        repeat: usize,
-    ) -> Result<Vec<(&'static str, RenderTiming)>> {
-        use gsgtrack_splat::Schedule;
-        let rows = gsgtrack_splat::bench::time_wgpu_schedules(&mut self.0, model, cam, repeat)?;
-        Ok(rows
-            .into_iter()
-            .map(|(s, t)| {
-                let name = match s {
-                    Schedule::Rows => "rows",
-                    Schedule::Tiles => "tiles",
-                };
-                (name, t)
-            })
-            .collect())
-    }
-}
-
-/// Built without the `wgpu` feature: never constructed.
-#[cfg(not(feature = "wgpu"))]
-enum GpuRows {}
-
-#[cfg(not(feature = "wgpu"))]
-impl GpuRows {
-    fn open() -> Option<Self> {
-        eprintln!("bench: no wgpu rows: built without the `wgpu` feature");
-        None
-    }
-
-    fn name(&self) -> String {
-        match *self {}
-    }
-
-    fn time(
-        &mut self,
-        _: &GaussianModel,
-        _: &Camera,
-        _: usize,
-    ) -> Result<Vec<(&'static str, RenderTiming)>> {
-        match *self {}
-    }
 }

@@ -106,26 +106,11 @@ pub struct PriorArgs {
 }
 
 pub fn prior(a: PriorArgs) -> Result<()> {
-    use gsgtrack_pipeline::bench_prior::{PriorBenchSpec, bench_prior, bench_prior_table};
-    use gsgtrack_track::prior::SimulatedProfile;
+    use gsgtrack_pipeline::bench_prior::{
+        PriorBenchSpec, bench_prior, bench_prior_json, bench_prior_table, profiles_named,
+    };
     let cfg = crate::run::load_config(a.config.as_deref(), &a.set)?;
-    let profiles = a
-        .profiles
-        .iter()
-        .map(|n| {
-            if n == "config" {
-                return Ok((n.clone(), cfg.prior.simulated.clone()));
-            }
-            SimulatedProfile::named(n)
-                .map(|p| (n.clone(), p))
-                .ok_or_else(|| {
-                    anyhow::anyhow!(
-                        "unknown profile '{n}' (expected config or {})",
-                        SimulatedProfile::NAMES.join(", ")
-                    )
-                })
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let profiles = profiles_named(&a.profiles, &cfg)?;
     let presets = a
         .presets
         .iter()
@@ -141,11 +126,10 @@ pub fn prior(a: PriorArgs) -> Result<()> {
     };
     let rows = bench_prior(&cfg, &spec)?;
     if a.json {
-        let obj: serde_json::Map<String, serde_json::Value> = rows
-            .iter()
-            .map(|r| Ok((r.profile.clone(), serde_json::to_value(r)?)))
-            .collect::<Result<_>>()?;
-        println!("{}", serde_json::to_string_pretty(&obj)?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&bench_prior_json(&rows)?)?
+        );
     } else {
         println!(
             "gsgtrack bench prior: relative poses by PnP-RANSAC on the simulated pointmaps of the tracker's pairs ({} frames, {} sequences); percent",

@@ -81,34 +81,13 @@ pub fn run(a: Args) -> Result<()> {
         &format!("demo: ho3d mustard bottle (simulated prior, {profile} profile)"),
         e,
     )?;
-    let m = &e.summary;
-    let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
     println!(
         "gsgtrack demo: {} frames of the mustard bottle, simulated DUSt3R-like prior ({profile} profile)",
         s.frames
     );
-    println!(
-        "  ADD-S AUC {:.2}  ADD AUC {:.2}  (VOCap, [0, {} m]); over [0, 0.1 m]: {:.2} / {:.2}",
-        m.adds_auc, m.add_auc, m.auc_max_m, m.adds_auc_10cm, m.add_auc_10cm
-    );
-    println!(
-        "  rotation error mean {:.2} / max {:.2} deg, APE {:.2} cm",
-        m.mean_rotation_error_deg, m.max_rotation_error_deg, m.ape_cm
-    );
-    let ssim = |v: Option<f64>| v.map_or("-".into(), |x| format!("{x:.3}"));
-    println!(
-        "  model at the estimated poses: PSNR {} dB  SSIM {}; at the true poses: {} dB / {}; silhouette IoU {}",
-        opt(m.psnr),
-        ssim(m.ssim),
-        opt(m.psnr_gt),
-        ssim(m.ssim_gt),
-        opt(m.mean_iou)
-    );
-    println!(
-        "  Chamfer {} cm; floaters {} % of the opaque Gaussians",
-        opt(m.chamfer_cm),
-        opt(m.floater_pct)
-    );
+    for line in e.summary.text().lines() {
+        println!("  {line}");
+    }
     println!(
         "  tracking {:.2} fps, {} keyframes; total {:.0} s",
         s.fps,

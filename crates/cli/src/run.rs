@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use gsgtrack_pipeline::video::{VideoOptions, decode_video};
+use gsgtrack_pipeline::video::input_sequence;
 use gsgtrack_pipeline::{MaskSource, PriorChoice, RunOptions, track_sequence};
 use gsgtrack_splat::Backend;
 use gsgtrack_track::TrackerConfig;
@@ -41,7 +41,7 @@ pub struct Args {
     /// `worker:COMMAND` (a subprocess asked for each pair as the tracker
     /// needs it, protocol gsgtrack-prior/1: e.g. `worker:python
     /// scripts/dust3r_worker.py --weights W`).
-    #[arg(long, default_value = "simulated", value_parser = parse_prior)]
+    #[arg(long, default_value = "simulated", value_parser = str::parse::<PriorChoice>)]
     pub prior: PriorChoice,
     /// Continue from OUT/checkpoint.bin (same configuration and sequence).
     #[arg(long)]
@@ -104,7 +104,7 @@ pub struct RendererArg {
     /// Rasterizer, overriding the configuration's `renderer`: `cpu`,
     /// `wgpu` (fails when wgpu finds no adapter) or `auto` (a hardware GPU
     /// when there is one, else the CPU). The choice is printed.
-    #[arg(long = "renderer", value_name = "cpu|wgpu|auto", value_parser = parse_backend)]
+    #[arg(long = "renderer", value_name = "cpu|wgpu|auto", value_parser = str::parse::<Backend>)]
     pub backend: Option<Backend>,
 }
 
@@ -115,17 +115,6 @@ impl RendererArg {
             cfg.renderer = b;
         }
     }
-}
-
-/// `--prior`'s values.
-fn parse_prior(s: &str) -> Result<PriorChoice, String> {
-    s.parse()
-        .map_err(|e: gsgtrack_pipeline::PipelineError| e.to_string())
-}
-
-/// `--renderer`'s values.
-fn parse_backend(s: &str) -> Result<Backend, String> {
-    s.parse()
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -145,24 +134,8 @@ pub fn run(a: Args) -> Result<()> {
             MaskSource::PerFrame
         },
     };
-    let seq = match (&a.seq, &a.video, &a.intrinsics) {
-        (Some(seq), _, _) => seq.clone(),
-        (None, Some(video), Some(k)) => {
-            let dir = a.out.join("input");
-            let v = decode_video(
-                video,
-                k,
-                &dir,
-                &VideoOptions {
-                    max_frames: a.frames,
-                    ..VideoOptions::default()
-                },
-            )?;
-            eprintln!("video: {} frames in {}", v.frames, dir.display());
-            dir
-        }
-        _ => anyhow::bail!("give --seq, or --video with --intrinsics and --mask"),
-    };
+    let video = a.video.as_deref().zip(a.intrinsics.as_deref());
+    let seq = input_sequence(a.seq.as_deref(), video, &a.out, a.frames)?;
     let s = track_sequence(&cfg, &seq, &a.out, &opts)?;
     println!(
         "tracked {} frames ({} keyframes) at {:.2} fps into {}",

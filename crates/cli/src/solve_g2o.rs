@@ -94,41 +94,7 @@ pub fn run(args: Args) -> Result<()> {
         println!("{}", serde_json::to_string(&s)?);
         return Ok(());
     }
-    println!(
-        "{}: {} poses, {} factors, {} unknowns",
-        s.file, s.poses, s.factors, s.unknowns
-    );
-    println!(
-        "optimizer      {} ({}, {} threads)",
-        s.optimizer, s.linear_solver, s.threads
-    );
-    if s.init != G2oInit::File {
-        println!("file error     {:.9}", s.file_error);
-    }
-    if s.chained_vertices > 0 {
-        println!(
-            "chained        {} vertices without a VERTEX line (initial values from the edges)",
-            s.chained_vertices
-        );
-    }
-    if !s.adjusted_information.is_empty() {
-        let lines: Vec<String> = s
-            .adjusted_information
-            .iter()
-            .map(|l| l.to_string())
-            .collect();
-        println!(
-            "information    nearest positive-definite matrix on line(s) {}",
-            lines.join(", ")
-        );
-    }
-    println!("initial error  {:.9}", s.initial_error);
-    println!("final error    {:.9}", s.final_error);
-    println!("iterations     {} ({:?})", s.iterations, s.termination);
-    println!(
-        "solve time     {:.4} s (parsing {:.4} s excluded)",
-        s.solve_seconds, s.parse_seconds
-    );
+    println!("{s}");
     if let Some(out) = &args.out {
         println!("wrote          {}", out.display());
     }

@@ -74,11 +74,7 @@ pub fn run(a: Args) -> Result<()> {
         );
     })?;
     eprintln!();
-    let poses = synth.poses();
-    let total_rot: f64 = poses
-        .windows(2)
-        .map(|w| w[0].rotation_distance(&w[1]).to_degrees())
-        .sum();
+    let total_rot = synth.total_rotation_deg();
     let mean_occ = occ.iter().sum::<f64>() / occ.len().max(1) as f64 * 100.0;
     println!(
         "wrote {} frames of {} ({:?}) to {}: {:.1} deg of rotation ({:.2} deg/frame), occluded {:.0}% on average",

@@ -135,6 +135,54 @@ pub struct G2oSolveSummary {
     pub phase_seconds: G2oPhaseSeconds,
 }
 
+/// The report `gsgtrack solve-g2o` prints: sizes, optimiser, the errors
+/// (initial and final, GTSAM's definition), iterations and times.
+impl std::fmt::Display for G2oSolveSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = self;
+        writeln!(
+            f,
+            "{}: {} poses, {} factors, {} unknowns",
+            s.file, s.poses, s.factors, s.unknowns
+        )?;
+        writeln!(
+            f,
+            "optimizer      {} ({}, {} threads)",
+            s.optimizer, s.linear_solver, s.threads
+        )?;
+        if s.init != G2oInit::File {
+            writeln!(f, "file error     {:.9}", s.file_error)?;
+        }
+        if s.chained_vertices > 0 {
+            writeln!(
+                f,
+                "chained        {} vertices without a VERTEX line (initial values from the edges)",
+                s.chained_vertices
+            )?;
+        }
+        if !s.adjusted_information.is_empty() {
+            let lines: Vec<String> = s
+                .adjusted_information
+                .iter()
+                .map(|l| l.to_string())
+                .collect();
+            writeln!(
+                f,
+                "information    nearest positive-definite matrix on line(s) {}",
+                lines.join(", ")
+            )?;
+        }
+        writeln!(f, "initial error  {:.9}", s.initial_error)?;
+        writeln!(f, "final error    {:.9}", s.final_error)?;
+        writeln!(f, "iterations     {} ({:?})", s.iterations, s.termination)?;
+        write!(
+            f,
+            "solve time     {:.4} s (parsing {:.4} s excluded)",
+            s.solve_seconds, s.parse_seconds
+        )
+    }
+}
+
 /// Why [`solve_g2o_file`] failed.
 #[derive(Debug, thiserror::Error)]
 pub enum G2oSolveError {

@@ -56,6 +56,31 @@ pub struct PriorBenchSpec {
     pub profiles: Vec<(String, SimulatedProfile)>,
 }
 
+/// The profiles of `bench prior --profiles`: each a name of
+/// [`SimulatedProfile::NAMES`], or `config` for the configuration's own
+/// (`cfg.prior.simulated`). An unknown name is an error listing the known.
+pub fn profiles_named(
+    names: &[String],
+    cfg: &TrackerConfig,
+) -> Result<Vec<(String, SimulatedProfile)>> {
+    names
+        .iter()
+        .map(|n| {
+            if n == "config" {
+                return Ok((n.clone(), cfg.prior.simulated.clone()));
+            }
+            SimulatedProfile::named(n)
+                .map(|p| (n.clone(), p))
+                .ok_or_else(|| {
+                    crate::PipelineError::Invalid(format!(
+                        "unknown profile '{n}' (expected config or {})",
+                        SimulatedProfile::NAMES.join(", ")
+                    ))
+                })
+        })
+        .collect()
+}
+
 /// One pair: its baseline and errors.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PairError {
@@ -311,6 +336,15 @@ pub fn bench_prior(cfg: &TrackerConfig, spec: &PriorBenchSpec) -> Result<Vec<Pri
         rows.push(PriorBenchRow::of(name, &all));
     }
     Ok(rows)
+}
+
+/// `bench prior --json`: one object keyed by profile name.
+pub fn bench_prior_json(rows: &[PriorBenchRow]) -> Result<serde_json::Value> {
+    let mut obj = serde_json::Map::new();
+    for r in rows {
+        obj.insert(r.profile.clone(), serde_json::to_value(r)?);
+    }
+    Ok(serde_json::Value::Object(obj))
 }
 
 /// The rows as a Markdown table, with DUSt3R's published figures first.

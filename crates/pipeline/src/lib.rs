@@ -28,6 +28,7 @@
 
 pub mod ablate;
 pub mod bench;
+pub mod bench_pnp;
 pub mod bench_prior;
 pub mod checkpoint;
 pub mod convert;

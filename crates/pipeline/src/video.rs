@@ -99,6 +99,33 @@ fn run_tool(program: &str, args: &[&std::ffi::OsStr], video: &Path) -> Result<Ve
     Ok(out.stdout)
 }
 
+/// The sequence folder a run reads: `seq` when given, else `video`
+/// decoded with `intrinsics` into `out/input/` (at most `max_frames`
+/// frames; the count is printed). Neither is an error naming the flags.
+pub fn input_sequence(
+    seq: Option<&Path>,
+    video: Option<(&Path, &Path)>,
+    out: &Path,
+    max_frames: Option<usize>,
+) -> Result<std::path::PathBuf> {
+    match (seq, video) {
+        (Some(seq), _) => Ok(seq.to_path_buf()),
+        (None, Some((video, intrinsics))) => {
+            let dir = out.join("input");
+            let opts = VideoOptions {
+                max_frames,
+                ..VideoOptions::default()
+            };
+            let v = decode_video(video, intrinsics, &dir, &opts)?;
+            eprintln!("video: {} frames in {}", v.frames, dir.display());
+            Ok(dir)
+        }
+        (None, None) => Err(crate::PipelineError::Invalid(
+            "give --seq, or --video with --intrinsics and --mask".into(),
+        )),
+    }
+}
+
 /// Decodes `video` into the sequence folder `dir` with the intrinsics file
 /// `intrinsics` (see the module docs); returns what was decoded. A folder
 /// that already holds this video's frames (same `video.json`) is reused.

@@ -294,10 +294,143 @@ pub fn render_bench_table(rows: &[RenderBenchRow]) -> String {
     t
 }
 
+/// What [`render_bench`] times.
+#[derive(Clone, Debug)]
+pub struct RenderBenchPlan<'a> {
+    /// The models.
+    pub models: &'a [GaussianModel],
+    /// Image sizes `(width, height)`.
+    pub sizes: &'a [(usize, usize)],
+    /// Frame each model as the tracker's crop frames the object
+    /// ([`model_camera`]) instead of the synthetic shells' camera
+    /// ([`object_camera`]).
+    pub frame_the_model: bool,
+    /// Timed repetitions after one warm-up.
+    pub repeat: usize,
+    /// Time the CPU renderer.
+    pub cpu: bool,
+    /// Time both wgpu schedules (skipped, with a note, when wgpu finds no
+    /// adapter or the crate is built without the `wgpu` feature).
+    pub wgpu: bool,
+}
+
+/// What [`render_bench`] measured: the renderers' descriptions, the rows
+/// (every backend on the same case in the same run, so `cpu_over_this` is
+/// a same-run ratio), and notes (a missing wgpu adapter).
+#[derive(Clone, Debug, Default)]
+pub struct RenderBench {
+    /// The CPU renderer's description, when timed.
+    pub cpu: Option<String>,
+    /// The wgpu adapter's description, when timed.
+    pub wgpu: Option<String>,
+    /// One row per backend (and wgpu schedule), model and size.
+    pub rows: Vec<RenderBenchRow>,
+    /// Why a backend was not timed.
+    pub notes: Vec<String>,
+}
+
+/// Times every planned backend on every model and size; `progress` hears
+/// a line per CPU case (its pixel-Gaussian evaluations per second).
+pub fn render_bench(
+    plan: &RenderBenchPlan<'_>,
+    progress: &mut dyn FnMut(&str),
+) -> Result<RenderBench, SplatError> {
+    let mut bench = RenderBench::default();
+    let mut cpu = crate::CpuRenderer::new();
+    if plan.cpu {
+        bench.cpu = Some(cpu.name());
+    }
+    #[cfg(feature = "wgpu")]
+    let mut gpu = if plan.wgpu {
+        match crate::WgpuRenderer::new() {
+            Ok(r) => {
+                bench.wgpu = Some(r.name());
+                Some(r)
+            }
+            Err(e) => {
+                bench.notes.push(format!("no wgpu rows: {e}"));
+                None
+            }
+        }
+    } else {
+        None
+    };
+    #[cfg(not(feature = "wgpu"))]
+    if plan.wgpu {
+        bench
+            .notes
+            .push("no wgpu rows: built without the `wgpu` feature".into());
+    }
+    for model in plan.models {
+        let n = model.len();
+        for &(w, h) in plan.sizes {
+            let cam = if plan.frame_the_model {
+                model_camera(model, w, h)?
+            } else {
+                object_camera(w, h)?
+            };
+            let mut timed: Vec<(&str, Option<&str>, RenderTiming)> = Vec::new();
+            if plan.cpu {
+                let t = time_renderer(&mut cpu, model, &cam, plan.repeat)?;
+                let evals = cpu.last_pixel_evaluations() as f64;
+                progress(&format!(
+                    "cpu {n} {w}x{h}: {:.2e} pixel-Gaussian evaluations/s",
+                    evals / (t.total_ms() * 1e-3)
+                ));
+                timed.push(("cpu", None, t));
+            }
+            #[cfg(feature = "wgpu")]
+            if let Some(g) = gpu.as_mut() {
+                for (schedule, t) in time_wgpu_schedules(g, model, &cam, plan.repeat)? {
+                    let name = match schedule {
+                        crate::Schedule::Rows => "rows",
+                        crate::Schedule::Tiles => "tiles",
+                    };
+                    timed.push(("wgpu", Some(name), t));
+                }
+            }
+            let base = plan.cpu.then(|| timed[0].2.total_ms());
+            for (backend, schedule, t) in timed {
+                bench
+                    .rows
+                    .push(RenderBenchRow::of(backend, schedule, n, (w, h), &t, base));
+            }
+        }
+    }
+    Ok(bench)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::CpuRenderer;
+
+    #[test]
+    fn render_bench_gives_a_row_per_model_and_size_with_same_run_ratios() {
+        let models = [object_scene(300, 1), object_scene(600, 2)];
+        let plan = RenderBenchPlan {
+            models: &models,
+            sizes: &[(32, 24), (48, 36)],
+            frame_the_model: false,
+            repeat: 1,
+            cpu: true,
+            wgpu: false,
+        };
+        let mut lines = 0;
+        let b = render_bench(&plan, &mut |_| lines += 1).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(b.rows.len(), 4);
+        assert_eq!(lines, 4, "one progress line per CPU case");
+        assert!(b.cpu.is_some() && b.wgpu.is_none() && b.notes.is_empty());
+        let sizes: Vec<_> = b.rows.iter().map(|r| (r.gaussians, r.width)).collect();
+        assert_eq!(sizes, [(300, 32), (300, 48), (600, 32), (600, 48)]);
+        // The CPU row is its own peer.
+        assert!(b.rows.iter().all(|r| r.cpu_over_this == Some(1.0)));
+        assert!(
+            b.rows
+                .iter()
+                .all(|r| r.backend == "cpu" && r.total_ms > 0.0)
+        );
+    }
 
     #[test]
     fn the_scene_fills_the_camera_and_times_are_positive() {

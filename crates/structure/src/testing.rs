@@ -291,3 +291,37 @@ pub fn time_geometric_solvers(
         sparse_ms: ms[1],
     })
 }
+
+/// `gsgtrack bench structure`'s table: [`time_geometric_solvers`] for
+/// every depth resolution (`(width, height)` of the depth grid, stride 2)
+/// and edge count, as Markdown rows with the Schur / sparse time ratio
+/// measured in the same run. An edge count of 0 is an error.
+pub fn geometric_bench_table(
+    edges: &[usize],
+    resolutions: &[(usize, usize)],
+    iterations: usize,
+    repeat: usize,
+) -> Result<String, crate::StructureError> {
+    let mut t = String::from(
+        "| edges | depth resolution | residuals | depth variables | Schur ms | plain sparse ms | Schur / sparse |\n|---|---|---|---|---|---|---|\n",
+    );
+    for &(dw, dh) in resolutions {
+        for &n in edges {
+            if n == 0 {
+                return Err(crate::StructureError::Size(
+                    "a benchmark case needs at least 1 edge".into(),
+                ));
+            }
+            let r = time_geometric_solvers(n, dw * 2, dh * 2, iterations, repeat)?;
+            t += &format!(
+                "| {n} | {dw}x{dh} | {} | {} | {:.1} | {:.1} | {:.2} |\n",
+                r.residuals,
+                r.depth_variables,
+                r.schur_ms,
+                r.sparse_ms,
+                r.schur_ms / r.sparse_ms
+            );
+        }
+    }
+    Ok(t)
+}

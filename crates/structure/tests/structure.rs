@@ -299,3 +299,17 @@ fn weighted_median_takes_the_half_weight_point() {
         Some(2.0)
     );
 }
+
+#[test]
+fn the_geometric_bench_table_has_a_row_per_case_and_refuses_no_edges() {
+    use gsgtrack_structure::testing::geometric_bench_table;
+    let t = geometric_bench_table(&[1, 2], &[(8, 6)], 2, 1).unwrap_or_else(|e| panic!("{e}"));
+    let rows: Vec<&str> = t.lines().skip(2).collect();
+    assert_eq!(rows.len(), 2, "{t}");
+    assert!(
+        rows[0].starts_with("| 1 | 8x6 |") && rows[1].starts_with("| 2 | 8x6 |"),
+        "{t}"
+    );
+    let err = geometric_bench_table(&[0], &[(8, 6)], 2, 1).unwrap_err();
+    assert!(err.to_string().contains("at least 1 edge"), "{err}");
+}

@@ -388,6 +388,15 @@ impl<'a> Synthesizer<'a> {
         &self.poses
     }
 
+    /// The object's total rotation over the sequence, degrees (the sum of
+    /// the frame-to-frame geodesic angles).
+    pub fn total_rotation_deg(&self) -> f64 {
+        self.poses
+            .windows(2)
+            .map(|w| w[0].rotation_distance(&w[1]).to_degrees())
+            .sum()
+    }
+
     /// Renders frame `i`.
     pub fn frame(&self, i: usize) -> SynthFrame {
         let p = &self.params;

@@ -9,13 +9,13 @@
 //! `scripts/dust3r_worker.py`).
 
 mod file;
+mod profile;
 mod simulated;
 mod worker;
 
 pub use file::{FilePrior, NPZ_MEMBER_MAX_BYTES, NpyArray, parse_npz, read_npz};
-pub use simulated::{
-    GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior, SimulatedProfile, profile_serde,
-};
+pub use profile::{SimulatedProfile, profile_serde};
+pub use simulated::{GroundTruthFrame, GroundTruthSource, PairKind, SimulatedPrior};
 pub use worker::{WORKER_PROTOCOL, WorkerPrior, decode_reply, encode_reply, npy_bytes, serve};
 
 use crate::TrackError;
