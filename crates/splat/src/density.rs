@@ -21,8 +21,14 @@ pub struct DensityParams {
     pub percent_dense: f32,
     /// Prune below this opacity (0.005).
     pub min_opacity: f32,
-    /// Prune Gaussians whose screen radius exceeded this many pixels
-    /// (3DGS: 20, after the first opacity reset); `None` disables it.
+    /// Prune Gaussians whose screen radius exceeded this many pixels;
+    /// `None` (the default) disables it. 3DGS's paper and code set 20, but
+    /// in its reference implementation the test never fires (clone and
+    /// split zero the radii just before it; graphdeco-inria/gaussian-splatting
+    /// issues 544 and 643), so `None` is what 3DGS does. Enabled at a
+    /// 128-pixel crop it starved the tracker's model: mapping alone with
+    /// true poses scored 21.8 dB with 20 and 24.2 without (README "What it
+    /// reaches").
     pub max_screen_radius: Option<f32>,
     /// Prune Gaussians larger than this fraction of the extent (0.1).
     pub max_world_fraction: f32,
@@ -43,7 +49,7 @@ impl Default for DensityParams {
             grad_threshold: 2e-4,
             percent_dense: 0.01,
             min_opacity: 0.005,
-            max_screen_radius: Some(20.0),
+            max_screen_radius: None,
             max_world_fraction: 0.1,
             split_children: 2,
             max_gaussians: None,

@@ -13,7 +13,10 @@ pub struct Keyframe {
     pub view: View,
     /// Pose.
     pub cam_from_obj: SE3<f64>,
-    /// Depth target (crop pixels, 0 = none).
+    /// Depth target (crop pixels, 0 = none), fixed when the keyframe is
+    /// mapped. Its graph node's depth starts equal and then follows the
+    /// later geometric optimisations; mapping keeps this one
+    /// (`docs/ARCHITECTURE.md`, "Decisions").
     pub depth: Vec<f32>,
     /// Its confidence.
     pub confidence: Vec<f32>,
@@ -61,9 +64,6 @@ impl KeyframeStore {
         self.frames.iter().find(|k| k.view.frame == frame)
     }
 
-    /// Step 6's test for frame `frame` at `cam_from_obj`: a keyframe when
-    /// its rotation geodesic distance to every stored keyframe exceeds
-    /// `rotation_threshold_deg`, or when `max_interval` (if positive)
     /// Sets the pose of stored keyframe `frame` (a refinement moved it);
     /// `false` if it is not stored.
     pub fn set_pose(&mut self, frame: usize, cam_from_obj: SE3<f64>) -> bool {
@@ -76,6 +76,9 @@ impl KeyframeStore {
         }
     }
 
+    /// Step 6's test for frame `frame` at `cam_from_obj`: a keyframe when
+    /// its rotation geodesic distance to every stored keyframe exceeds
+    /// `rotation_threshold_deg`, or when `max_interval` (if positive)
     /// frames passed since the newest keyframe.
     pub fn is_keyframe(&self, frame: usize, cam_from_obj: &SE3<f64>, cfg: &KeyframeConfig) -> bool {
         cfg.is_keyframe_among(

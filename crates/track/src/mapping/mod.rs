@@ -508,8 +508,9 @@ pub struct MappingConfig {
     /// Learning rate of the higher SH coefficients (3DGS: 2.5e-3 / 20).
     pub lr_sh: f32,
     /// Density-control thresholds (3DGS's defaults; the paper's "size
-    /// threshold 3" is not specific enough to map onto them, so 3DGS's
-    /// screen-radius limit of 20 pixels is kept), with a model-size cap of
+    /// threshold 3" is not specific enough to map onto them; no
+    /// screen-radius cull, as in 3DGS's reference code, see
+    /// `DensityParams::max_screen_radius`), with a model-size cap of
     /// 12000 (ours) that keeps the per-frame cost bounded, and without
     /// clone and split (`densify = false`, ours): the model grows by the
     /// entropy-guided insertion only. At the working size the first
