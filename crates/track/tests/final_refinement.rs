@@ -7,7 +7,7 @@
 mod common;
 
 use gsgtrack_splat::CpuRenderer;
-use gsgtrack_track::{Tracker, TrackerConfig};
+use gsgtrack_track::Tracker;
 
 /// Mean PSNR of the model over the stored keyframes' visible masks, at
 /// their stored poses.
@@ -27,13 +27,7 @@ fn keyframes_psnr(tracker: &Tracker<CpuRenderer>) -> f64 {
 }
 
 fn tracker(final_iterations: usize) -> Tracker<CpuRenderer> {
-    let mut cfg = TrackerConfig::default();
-    cfg.crop.size = [48, 48];
-    cfg.init.iterations = 60;
-    cfg.init.max_gaussians = 1500;
-    cfg.tracking.iterations = 10;
-    cfg.mapping.iterations = 30;
-    cfg.mapping.density.max_gaussians = Some(3000);
+    let mut cfg = common::small_config();
     cfg.keyframe.max_interval = 1;
     cfg.mapping.final_iterations = final_iterations;
     let (frames, prior) = common::mustard(10, 2, true, &cfg);

@@ -24,13 +24,7 @@ fn first_view_psnr(tracker: &Tracker<CpuRenderer>) -> f64 {
 /// Tracks 31 frames, each a keyframe, and returns the first view's PSNR
 /// after the first frame and after the last.
 fn run(random_keyframes: usize) -> (f64, f64, usize) {
-    let mut cfg = TrackerConfig::default();
-    cfg.crop.size = [48, 48];
-    cfg.init.iterations = 60;
-    cfg.init.max_gaussians = 1500;
-    cfg.tracking.iterations = 10;
-    cfg.mapping.iterations = 30;
-    cfg.mapping.density.max_gaussians = Some(3000);
+    let mut cfg = common::small_config();
     cfg.mapping.random_keyframes = random_keyframes;
     // And the mapping settings it was measured with (before 2026-12-17):
     // under today's defaults (no clone/split, means learning rate 3e-4,

@@ -192,6 +192,16 @@ pub fn refine<R: Renderer>(
     Ok((mean, poses))
 }
 
+/// 3DGS's camera extent of the views' poses (density control's scene
+/// size).
+fn views_extent(views: &[MapView<'_>]) -> f32 {
+    let translations: Vec<[f64; 3]> = views
+        .iter()
+        .map(|v| (*v.pose.translation()).into())
+        .collect();
+    camera_extent(&translations)
+}
+
 /// What step 9 made of a keyframe.
 #[derive(Clone, Debug)]
 pub struct MappingOutcome {
@@ -300,15 +310,11 @@ pub fn map_keyframe<R: Renderer>(
             refine_pose: m.refine_past_poses && !given && Some(k.view.frame) != gauge,
         });
     }
-    let translations: Vec<[f64; 3]> = views
-        .iter()
-        .map(|v| (*v.pose.translation()).into())
-        .collect();
     let settings = RefineSettings {
         iterations: m.iterations,
         densify_every: m.densify_every,
         density: &density,
-        extent: camera_extent(&translations),
+        extent: views_extent(&views),
         depth_weight: m.depth_weight,
         pose_lr: (
             cfg.tracking.lr_translation * 0.2,
@@ -381,10 +387,6 @@ pub fn refine_final<R: Renderer>(
             refine_pose: false,
         })
         .collect();
-    let translations: Vec<[f64; 3]> = views
-        .iter()
-        .map(|v| (*v.pose.translation()).into())
-        .collect();
     // The keyframes' pruning rule, without clone and split.
     let density = DensityParams {
         densify: false,
@@ -394,7 +396,7 @@ pub fn refine_final<R: Renderer>(
         iterations: m.final_iterations,
         densify_every: m.densify_every,
         density: &density,
-        extent: camera_extent(&translations),
+        extent: views_extent(&views),
         depth_weight: m.depth_weight,
         pose_lr: (0.0, 0.0),
         photometric_in_mask: m.photometric_in_mask,

@@ -13,6 +13,19 @@ use gsgtrack_track::Frame;
 use gsgtrack_track::TrackerConfig;
 use gsgtrack_track::prior::{GroundTruthFrame, SimulatedPrior};
 
+/// The defaults at a small scale for the mapping tests (48 x 48 crops,
+/// fewer iterations and Gaussians), so a 30-frame run takes seconds.
+pub fn small_config() -> TrackerConfig {
+    let mut cfg = TrackerConfig::default();
+    cfg.crop.size = [48, 48];
+    cfg.init.iterations = 60;
+    cfg.init.max_gaussians = 1500;
+    cfg.tracking.iterations = 10;
+    cfg.mapping.iterations = 30;
+    cfg.mapping.density.max_gaussians = Some(3000);
+    cfg
+}
+
 /// `frames` frames of the mustard bottle's `ho3d` sequence `seed` at
 /// 160 x 120, as tracker frames (with the hand's mask when `occluder`),
 /// and the simulated prior of `cfg` on their ground truth.
