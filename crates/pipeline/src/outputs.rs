@@ -30,6 +30,19 @@ use crate::error::Result;
 /// The name of the run report in an output folder.
 pub const RUN_JSON: &str = "run.json";
 
+/// `run.json`'s record of the final refinement.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FinalRefinement {
+    /// Iterations run.
+    pub iterations: usize,
+    /// Keyframes it rendered in turn.
+    pub keyframes: usize,
+    /// The mean loss of its last epoch.
+    pub loss: f64,
+    /// Its wall time, seconds (part of `seconds`).
+    pub seconds: f64,
+}
+
 /// `run.json`: what a run was and how it went (keys in alphabetical order,
 /// as earlier versions wrote them).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -38,7 +51,8 @@ pub struct RunReport {
     pub config: TrackerConfig,
     /// Structure-graph edges the pruners dropped.
     pub edges_pruned: usize,
-    /// Frames per second of this segment (tracking only).
+    /// Frames per second of this segment (tracking and the final
+    /// refinement).
     pub fps: f64,
     /// Frames tracked in all.
     pub frames: usize,
@@ -48,6 +62,10 @@ pub struct RunReport {
     pub keyframes: usize,
     /// Frames without a mask.
     pub lost: usize,
+    /// The final refinement over every keyframe
+    /// (`mapping.final_iterations`), when it ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_refinement: Option<FinalRefinement>,
     /// The object diameter the tracker estimated, metres.
     pub object_diameter_m: f64,
     /// The process's peak resident memory, MiB (Linux).

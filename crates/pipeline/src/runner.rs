@@ -250,7 +250,14 @@ pub fn track_sequence(
             tracker.keyframes().len()
         );
     }
-    tracker.refine_final().context("final refinement")?;
+    let t_final = Instant::now();
+    let final_loss = tracker.refine_final().context("final refinement")?;
+    let final_refinement = final_loss.map(|loss| crate::outputs::FinalRefinement {
+        iterations: final_iterations,
+        keyframes: tracker.keyframes().len(),
+        loss,
+        seconds: t_final.elapsed().as_secs_f64(),
+    });
     let elapsed = t0.elapsed().as_secs_f64();
     render_estimated_views(&mut tracker, &seq, out)?;
     let kf: Vec<(usize, _)> = tracker
@@ -278,6 +285,7 @@ pub fn track_sequence(
             .flat_map(|r| &r.pruning)
             .filter(|p| !p.keep)
             .count(),
+        final_refinement,
         fps,
         frames: n,
         gaussians: rec.model.len(),

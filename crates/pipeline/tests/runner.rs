@@ -98,6 +98,14 @@ fn a_stopped_and_resumed_run_writes_what_an_uninterrupted_one_does() {
         report.keyframes,
         report.per_frame.iter().filter(|r| r.keyframe).count()
     );
+    // The final refinement ran over the stored keyframes and is recorded.
+    let f = report.final_refinement.as_ref().unwrap();
+    assert_eq!(f.iterations, cfg.mapping.final_iterations);
+    assert!(f.keyframes >= 2 && f.keyframes <= report.keyframes, "{f:?}");
+    assert!(
+        f.loss.is_finite() && f.loss > 0.0 && f.seconds <= report.seconds,
+        "{f:?}"
+    );
     // Every judged edge carries what the simulated prior injected, and the
     // report's pruner scores are those of its own records.
     let records: Vec<_> = report
