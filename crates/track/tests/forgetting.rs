@@ -7,7 +7,6 @@
 mod common;
 
 use gsgtrack_splat::CpuRenderer;
-use gsgtrack_track::tracking::TrackingPhotometric;
 use gsgtrack_track::{Tracker, TrackerConfig};
 
 /// PSNR of the model on the first keyframe's visible mask, at its stored
@@ -26,21 +25,12 @@ fn first_view_psnr(tracker: &Tracker<CpuRenderer>) -> f64 {
 fn run(random_keyframes: usize) -> (f64, f64, usize) {
     let mut cfg = common::small_config();
     cfg.mapping.random_keyframes = random_keyframes;
-    // And the mapping settings it was measured with (before 2026-12-17):
-    // under today's defaults (no clone/split, means learning rate 3e-4,
-    // mapping depth weight 0.1),
-    // which are better on the 60-frame sequences, this small sequence's
-    // first view goes from 25.0 dB to 20.3 (16.3 without random past
-    // keyframes), an open question (README "Where it departs").
-    cfg.mapping.density.densify = true;
-    cfg.mapping.lr_means = 3.2e-5;
-    cfg.mapping.depth_weight = 0.5;
+    // Today's defaults otherwise (2026-12-22). Until then this test kept
+    // older mapping settings (clone and split, means learning rate 3.2e-5,
+    // depth weight 0.5) and the older tracking domain, because the
+    // defaults of the day lost the first view here (25.0 -> 20.3 dB); the
+    // defaults now keep it.
     cfg.keyframe.max_interval = 1;
-    // This test is about mapping: it keeps the tracking domain it was
-    // measured with. With the 2026-12-16 default (`covered_at_start`) the
-    // poses of this small sequence differ and the first view ends at
-    // 19.1 dB (17.9 without random past keyframes): see the README.
-    cfg.tracking.photometric = TrackingPhotometric::Covered;
     let (frames, prior) = common::mustard(31, 2, true, &cfg);
     let mut tracker = Tracker::new(cfg, Box::new(prior), CpuRenderer::new()).unwrap();
     tracker.step(&frames[0]).unwrap();
@@ -62,8 +52,8 @@ fn the_first_view_stays_within_1_db_after_30_keyframes() {
     assert_eq!(keyframes, 31);
     assert!(before > 15.0, "the first frame's model: {before:.2} dB");
     assert!(after > before - 1.0, "{before:.2} dB -> {after:.2} dB");
-    // Measured 22.8 -> 23.2 dB, and 16.4 dB with only the newest keyframes
-    // revisited: the test sees forgetting when there is some.
+    // Measured 24.97 -> 24.19 dB, and 17.76 dB with only the newest
+    // keyframes revisited: the test sees forgetting when there is some.
     assert!(
         forgot < before - 1.0,
         "without random past keyframes: {before:.2} dB -> {forgot:.2} dB"
