@@ -23,8 +23,8 @@ pub struct PnpBenchRow {
     pub ms: f64,
     /// RANSAC iterations (ours only).
     pub iterations: Option<usize>,
-    /// Inliers of the answer.
-    pub inliers: usize,
+    /// Inliers of the answer (`None` when the peer did not say).
+    pub inliers: Option<usize>,
     /// Rotation error against the case's true pose, when it has one.
     pub rotation_error_deg: Option<f64>,
     /// Translation error against the case's true pose, when it has one.
@@ -82,7 +82,7 @@ pub fn bench_pnp(case: &Path, repeat: usize, python: &str) -> Result<PnpBench> {
         solver: "gsgtrack (P3P + LM)".into(),
         ms: median(times),
         iterations: Some(r.iterations),
-        inliers: r.num_inliers,
+        inliers: Some(r.num_inliers),
         rotation_error_deg: e.map(|x| x.0),
         translation_error_mm: e.map(|x| x.1),
     }];
@@ -105,7 +105,7 @@ pub fn bench_pnp(case: &Path, repeat: usize, python: &str) -> Result<PnpBench> {
                     .as_f64()
                     .context("the OpenCV peer gave no median_ms")?,
                 iterations: None,
-                inliers: p["inliers"].as_u64().unwrap_or(0) as usize,
+                inliers: p["inliers"].as_u64().map(|n| n as usize),
                 rotation_error_deg: p["rotation_error_deg"].as_f64(),
                 translation_error_mm: p["translation_error_m"].as_f64().map(|x| x * 1e3),
             });
@@ -142,7 +142,7 @@ pub fn pnp_bench_table(b: &PnpBench) -> String {
             r.solver,
             r.ms,
             r.iterations.map_or("-".into(), |i| i.to_string()),
-            r.inliers,
+            r.inliers.map_or("-".into(), |i| i.to_string()),
             opt(r.rotation_error_deg),
             opt(r.translation_error_mm)
         );

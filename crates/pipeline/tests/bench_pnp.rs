@@ -17,7 +17,8 @@ fn ours_recovers_the_case_and_a_missing_peer_is_a_note() {
     let b = bench_pnp(&case(), 1, "/nonexistent/python").unwrap();
     assert_eq!(b.rows.len(), 1);
     let r = &b.rows[0];
-    assert!(r.inliers > b.matches / 2, "{} of {}", r.inliers, b.matches);
+    let inliers = r.inliers.unwrap();
+    assert!(inliers > b.matches / 2, "{inliers} of {}", b.matches);
     assert!(r.rotation_error_deg.unwrap() < 0.5, "{r:?}");
     assert!(r.translation_error_mm.unwrap() < 10.0, "{r:?}");
     assert!(b.peer_note.as_deref().unwrap().contains("no OpenCV peer"));

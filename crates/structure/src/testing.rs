@@ -302,16 +302,17 @@ pub fn geometric_bench_table(
     iterations: usize,
     repeat: usize,
 ) -> Result<String, crate::StructureError> {
+    // Checked before anything is timed.
+    if edges.contains(&0) {
+        return Err(crate::StructureError::Size(
+            "a benchmark case needs at least 1 edge".into(),
+        ));
+    }
     let mut t = String::from(
         "| edges | depth resolution | residuals | depth variables | Schur ms | plain sparse ms | Schur / sparse |\n|---|---|---|---|---|---|---|\n",
     );
     for &(dw, dh) in resolutions {
         for &n in edges {
-            if n == 0 {
-                return Err(crate::StructureError::Size(
-                    "a benchmark case needs at least 1 edge".into(),
-                ));
-            }
             let r = time_geometric_solvers(n, dw * 2, dh * 2, iterations, repeat)?;
             t += &format!(
                 "| {n} | {dw}x{dh} | {} | {} | {:.1} | {:.1} | {:.2} |\n",

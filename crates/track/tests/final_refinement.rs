@@ -6,6 +6,7 @@
 
 mod common;
 
+use gsgtrack_lie::SE3;
 use gsgtrack_splat::CpuRenderer;
 use gsgtrack_track::Tracker;
 
@@ -26,6 +27,18 @@ fn keyframes_psnr(tracker: &Tracker<CpuRenderer>) -> f64 {
         / kfs.len() as f64
 }
 
+/// Every frame's reported pose, then every stored keyframe's.
+fn all_poses(t: &Tracker<CpuRenderer>) -> (Vec<SE3<f64>>, Vec<SE3<f64>>) {
+    (
+        t.results().iter().map(|r| r.cam_from_obj).collect(),
+        t.keyframes()
+            .as_slice()
+            .iter()
+            .map(|k| k.cam_from_obj)
+            .collect(),
+    )
+}
+
 fn tracker(final_iterations: usize) -> Tracker<CpuRenderer> {
     let mut cfg = common::small_config();
     cfg.keyframe.max_interval = 1;
@@ -41,13 +54,7 @@ fn tracker(final_iterations: usize) -> Tracker<CpuRenderer> {
 #[test]
 fn the_final_refinement_fits_every_keyframe_better_and_moves_no_pose() {
     let mut t = tracker(300);
-    let poses: Vec<_> = t.results().iter().map(|r| r.cam_from_obj).collect();
-    let kf_poses: Vec<_> = t
-        .keyframes()
-        .as_slice()
-        .iter()
-        .map(|k| k.cam_from_obj)
-        .collect();
+    let poses = all_poses(&t);
     let before = keyframes_psnr(&t);
     let n_before = t.map().len();
     let loss = t.refine_final().unwrap();
@@ -62,15 +69,7 @@ fn the_final_refinement_fits_every_keyframe_better_and_moves_no_pose() {
     // No new Gaussians (opacity pruning may remove some).
     assert!(t.map().len() <= n_before);
     assert!(after > before + 0.5, "{before:.2} dB -> {after:.2} dB");
-    let poses_after: Vec<_> = t.results().iter().map(|r| r.cam_from_obj).collect();
-    let kf_after: Vec<_> = t
-        .keyframes()
-        .as_slice()
-        .iter()
-        .map(|k| k.cam_from_obj)
-        .collect();
-    assert_eq!(poses, poses_after);
-    assert_eq!(kf_poses, kf_after);
+    assert_eq!(poses, all_poses(&t));
 }
 
 #[test]

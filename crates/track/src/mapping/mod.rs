@@ -14,7 +14,7 @@ use crate::TrackError;
 use crate::config::TrackerConfig;
 use crate::frame::View;
 use crate::insert::candidates;
-use crate::keyframes::KeyframeStore;
+use crate::keyframes::{Keyframe, KeyframeStore};
 use crate::map::GaussianMap;
 use crate::occlusion::{
     OcclusionConfig, PixelClass, alpha_loss, classify, gaps_if, masked_target, object_weights,
@@ -39,6 +39,20 @@ pub struct MapView<'a> {
     pub pose: SE3<f64>,
     /// Refine this view's pose with the model.
     pub refine_pose: bool,
+}
+
+impl<'a> MapView<'a> {
+    /// A stored keyframe as a view of a refinement: its crop, depth
+    /// target and pose, the pose refined when `refine_pose`.
+    pub fn of_keyframe(k: &'a Keyframe, refine_pose: bool) -> Self {
+        Self {
+            view: &k.view,
+            depth: &k.depth,
+            confidence: &k.confidence,
+            pose: k.cam_from_obj,
+            refine_pose,
+        }
+    }
 }
 
 /// What a refinement needs besides the views.
@@ -302,13 +316,10 @@ pub fn map_keyframe<R: Renderer>(
     let gauge = stored.first().map(|k| k.view.frame);
     for &i in &chosen {
         let k = &stored[i];
-        views.push(MapView {
-            view: &k.view,
-            depth: &k.depth,
-            confidence: &k.confidence,
-            pose: k.cam_from_obj,
-            refine_pose: m.refine_past_poses && !given && Some(k.view.frame) != gauge,
-        });
+        views.push(MapView::of_keyframe(
+            k,
+            m.refine_past_poses && !given && Some(k.view.frame) != gauge,
+        ));
     }
     let settings = RefineSettings {
         iterations: m.iterations,
@@ -379,13 +390,7 @@ pub fn refine_final<R: Renderer>(
     let views: Vec<MapView<'_>> = keyframes
         .as_slice()
         .iter()
-        .map(|k| MapView {
-            view: &k.view,
-            depth: &k.depth,
-            confidence: &k.confidence,
-            pose: k.cam_from_obj,
-            refine_pose: false,
-        })
+        .map(|k| MapView::of_keyframe(k, false))
         .collect();
     // The keyframes' pruning rule, without clone and split.
     let density = DensityParams {
