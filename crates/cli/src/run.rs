@@ -133,6 +133,7 @@ pub fn run(a: Args) -> Result<()> {
         } else {
             MaskSource::PerFrame
         },
+        ..RunOptions::default()
     };
     let video = a.video.as_deref().zip(a.intrinsics.as_deref());
     let seq = input_sequence(a.seq.as_deref(), video, &a.out, a.frames)?;

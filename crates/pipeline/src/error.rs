@@ -30,6 +30,15 @@ pub enum PipelineError {
     /// Bad input, said in words (the file or field is named).
     #[error("{0}")]
     Invalid(String),
+    /// The run was asked to stop ([`crate::RunOptions::interrupt`]) before
+    /// frame `frame`; the checkpoint to resume from is kept.
+    #[error("interrupted before frame {frame}; {} is kept, resume to go on", checkpoint.display())]
+    Interrupted {
+        /// The first frame not tracked.
+        frame: usize,
+        /// The checkpoint written.
+        checkpoint: std::path::PathBuf,
+    },
     /// An error with what was being done when it happened.
     #[error("{context}: {inner}")]
     Context {

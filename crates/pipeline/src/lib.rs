@@ -43,4 +43,4 @@ pub mod video;
 
 pub use error::{Context, PipelineError, Result};
 pub use prior::PriorChoice;
-pub use runner::{MaskSource, RunOptions, RunSummary, track_sequence};
+pub use runner::{Interrupt, MaskPropagator, MaskSource, RunOptions, RunSummary, track_sequence};

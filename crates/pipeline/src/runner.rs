@@ -1,7 +1,9 @@
 //! The sequence runner: a sequence folder in, the outputs of
 //! [`crate::outputs`] out, with checkpoints and `--resume`.
 
+use std::fmt;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 use gsgtrack_eval::io::Sequence;
@@ -14,7 +16,7 @@ use gsgtrack_track::{FrameStatus, Tracker, TrackerConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::checkpoint::{CHECKPOINT_FILE, Checkpoint};
-use crate::error::{Context, Result, bail};
+use crate::error::{Context, PipelineError, Result, bail};
 use crate::outputs::{RUN_JSON, RunReport, render_estimated_views, write_reconstruction};
 use crate::prior::PriorChoice;
 use crate::sequence::{load_frame, validate_sequence};
@@ -33,6 +35,33 @@ pub struct RunOptions {
     pub progress: bool,
     /// Where each frame's object mask comes from.
     pub masks: MaskSource,
+    /// Asked before each frame whether to stop (an embedding interpreter's
+    /// Ctrl-C, a GUI's cancel button): on `true` the run keeps a checkpoint
+    /// and returns [`PipelineError::Interrupted`], so a later run with
+    /// `resume` goes on where it stopped.
+    pub interrupt: Option<Interrupt>,
+}
+
+/// A stop request polled between frames ([`RunOptions::interrupt`]).
+#[derive(Clone)]
+pub struct Interrupt(pub Arc<dyn Fn() -> bool + Send + Sync>);
+
+impl Interrupt {
+    /// Stops when `f` returns `true`.
+    pub fn new(f: impl Fn() -> bool + Send + Sync + 'static) -> Self {
+        Self(Arc::new(f))
+    }
+
+    /// Whether to stop now.
+    pub fn requested(&self) -> bool {
+        (self.0)()
+    }
+}
+
+impl fmt::Debug for Interrupt {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("Interrupt(..)")
+    }
 }
 
 /// Where each frame's object mask comes from.
@@ -63,6 +92,7 @@ impl Default for RunOptions {
             limit: None,
             progress: false,
             masks: MaskSource::PerFrame,
+            interrupt: None,
         }
     }
 }
@@ -162,7 +192,7 @@ pub fn track_sequence(
         Tracker::new(cfg.clone(), prior, opened.renderer)?
     };
     let save_checkpoint = |tracker: &Tracker<Box<dyn Renderer + Send>>,
-                           background: &Option<ColourModel>|
+                           background: Option<&ColourModel>|
      -> Result<()> {
         Checkpoint {
             config: cfg.clone(),
@@ -170,7 +200,7 @@ pub fn track_sequence(
             prior: prior_spec.clone(),
             state: tracker.state(),
             masks: opts.masks.spelling(),
-            mask_background: background.clone(),
+            mask_background: background.cloned(),
         }
         .write(&ckpt_path)
     };
@@ -193,11 +223,23 @@ pub fn track_sequence(
     let given = cfg.tracking.method == gsgtrack_track::tracking::TrackingMethod::Given;
     // A resumed run goes on with the checkpoint's background colours, so it
     // repeats an uninterrupted one.
+    let propagation_config = match &opts.masks {
+        MaskSource::Propagate { config, .. } => config.clone(),
+        MaskSource::PerFrame => PropagationConfig::default(),
+    };
     let mut propagation = Propagation {
-        background: resumed_background,
-        ..Propagation::default()
+        masks: MaskPropagator::new(propagation_config, resumed_background),
+        ious: Vec::new(),
     };
     for i in start..n {
+        if i > start && opts.interrupt.as_ref().is_some_and(Interrupt::requested) {
+            bar.finish_and_clear();
+            save_checkpoint(&tracker, propagation.masks.background())?;
+            return Err(PipelineError::Interrupted {
+                frame: i,
+                checkpoint: ckpt_path,
+            });
+        }
         let rgb = seq.rgb(i)?;
         let mask = frame_mask(
             &mut tracker,
@@ -234,13 +276,13 @@ pub fn track_sequence(
             if r.keyframe { ", keyframe" } else { "" }
         ));
         if cfg.checkpoint_every > 0 && (i + 1) % cfg.checkpoint_every == 0 && i + 1 < n {
-            save_checkpoint(&tracker, &propagation.background)?;
+            save_checkpoint(&tracker, propagation.masks.background())?;
         }
     }
     bar.finish_and_clear();
     if n < seq.len() {
         // Stopped early (--frames): keep a checkpoint so --resume goes on.
-        save_checkpoint(&tracker, &propagation.background)?;
+        save_checkpoint(&tracker, propagation.masks.background())?;
     } else if ckpt_path.is_file() {
         std::fs::remove_file(&ckpt_path)
             .with_context(|| format!("cannot remove {}", ckpt_path.display()))?;
@@ -326,14 +368,84 @@ pub fn peak_rss_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
-/// What mask propagation carries from frame to frame.
-#[derive(Default)]
-struct Propagation {
+/// Masks of the frames after the first, propagated from the model at the
+/// tracker's predicted pose and the frame's colours
+/// ([`gsgtrack_track::masks::propagate_mask`], whose rule and limits its
+/// documentation gives): what `gsgtrack run --mask FIRST.png` does, for
+/// embedders that feed frames themselves.
+#[derive(Clone, Debug)]
+pub struct MaskPropagator {
+    config: PropagationConfig,
     /// The object's colours, from the first frame's mask (built when first
     /// needed).
     object: Option<ColourModel>,
     /// The background's, learnt frame by frame (saved in checkpoints).
     background: Option<ColourModel>,
+}
+
+impl MaskPropagator {
+    /// A propagator with `config`, going on from `background` (a
+    /// checkpoint's background colours) when given.
+    pub fn new(config: PropagationConfig, background: Option<ColourModel>) -> Self {
+        Self {
+            config,
+            object: None,
+            background,
+        }
+    }
+
+    /// The background colours learnt so far (what a checkpoint keeps).
+    pub fn background(&self) -> Option<&ColourModel> {
+        self.background.as_ref()
+    }
+
+    /// The mask of the frame with colours `rgb` (interleaved, `width x
+    /// height`, intrinsics `intrinsics`), or `None` when the tracker has no
+    /// pose to predict from yet. `first` gives the first frame's colours
+    /// and mask; it is called once, when the object's colours are first
+    /// needed.
+    pub fn propagate<R: Renderer>(
+        &mut self,
+        tracker: &mut Tracker<R>,
+        intrinsics: gsgtrack_splat::Intrinsics,
+        (rgb, width, height): (&[f32], usize, usize),
+        first: impl FnOnce() -> Result<(Vec<f32>, Vec<bool>)>,
+    ) -> Result<Option<Vec<bool>>> {
+        let Some(pose) = tracker.predicted_pose() else {
+            return Ok(None);
+        };
+        let object = match &mut self.object {
+            Some(o) => o,
+            slot => {
+                let (first_rgb, first_mask) = first()?;
+                slot.insert(ColourModel::from_masked(
+                    &first_rgb,
+                    &first_mask,
+                    self.config.bins,
+                ))
+            }
+        };
+        let background = self
+            .background
+            .get_or_insert_with(|| ColourModel::new(object.bins()));
+        let cam = Camera::new(intrinsics, width, height, pose.cast())?;
+        let render = tracker.render(&cam)?;
+        let p = propagate_mask(
+            rgb,
+            &render.alpha,
+            width,
+            height,
+            object,
+            background,
+            &self.config,
+        );
+        Ok(Some(p.mask))
+    }
+}
+
+/// What mask propagation carries from frame to frame in a run.
+struct Propagation {
+    masks: MaskPropagator,
     /// IoU of each propagated mask against the sequence's own, where it
     /// has one.
     ious: Vec<f64>,
@@ -351,7 +463,7 @@ fn frame_mask<R: Renderer>(
     out: &Path,
     state: &mut Propagation,
 ) -> Result<Option<Vec<bool>>> {
-    let MaskSource::Propagate { first, config } = source else {
+    let MaskSource::Propagate { first, .. } = source else {
         return Ok(None);
     };
     let first_mask = || -> Result<Vec<bool>> {
@@ -369,44 +481,26 @@ fn frame_mask<R: Renderer>(
     if i == 0 {
         return first_mask().map(Some);
     }
-    let Some(pose) = tracker.predicted_pose() else {
+    let Some(mask) = state.masks.propagate(
+        tracker,
+        seq.intrinsics,
+        (rgb, seq.width, seq.height),
+        || Ok((seq.rgb(0)?, first_mask()?)),
+    )?
+    else {
         return Ok(None);
     };
-    if state.object.is_none() {
-        state.object = Some(ColourModel::from_masked(
-            &seq.rgb(0)?,
-            &first_mask()?,
-            config.bins,
-        ));
-    }
-    let Some(object) = state.object.as_ref() else {
-        return Ok(None);
-    };
-    let background = state
-        .background
-        .get_or_insert_with(|| ColourModel::new(object.bins()));
-    let cam = Camera::new(seq.intrinsics, seq.width, seq.height, pose.cast())?;
-    let render = tracker.render(&cam)?;
-    let p = propagate_mask(
-        rgb,
-        &render.alpha,
-        seq.width,
-        seq.height,
-        object,
-        background,
-        config,
-    );
     if let Some(truth) = seq.mask(i)? {
-        state.ious.push(mask_iou(&p.mask, &truth));
+        state.ious.push(mask_iou(&mask, &truth));
     }
     let dir = out.join("masks");
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let bytes: Vec<u8> = p.mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
+    let bytes: Vec<u8> = mask.iter().map(|&m| if m { 255 } else { 0 }).collect();
     write_gray8(
         &dir.join(format!("{}.png", seq.frames[i])),
         seq.width,
         seq.height,
         &bytes,
     )?;
-    Ok(Some(p.mask))
+    Ok(Some(mask))
 }
