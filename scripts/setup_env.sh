@@ -1,7 +1,9 @@
 # Sourced by scripts/test.sh (and usable by hand: `source scripts/setup_env.sh`).
 # Makes what the tests need available and exports where it is:
-#   GSGTRACK_PYTHON  a Python with the pinned gtsam, numpy and Pillow (scripts/requirements.txt),
-#                    in .venv/ unless GSGTRACK_PYTHON is already set.
+#   GSGTRACK_PYTHON  a Python with the pinned gtsam, numpy, Pillow, maturin and pytest
+#                    (scripts/requirements.txt), in .venv/ unless GSGTRACK_PYTHON is
+#                    already set; the Python package (python/) is built into it by
+#                    scripts/test.sh.
 # and installs a Vulkan driver for the wgpu backend's tests when there is none:
 #   Mesa's lavapipe (software Vulkan) from mesa-vulkan-drivers + libvulkan1,
 # and ffmpeg for the video-input tests (`run --video`) when it is missing.
@@ -21,7 +23,7 @@ _gsg_setup_python() {
         return 0
     fi
     local venv="${GSGTRACK_VENV:-$PWD/.venv}"
-    if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import gtsam, numpy, PIL" 2>/dev/null; then
+    if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import gtsam, numpy, PIL, maturin, pytest" 2>/dev/null; then
         echo "setup: creating $venv from scripts/requirements.txt" >&2
         python3 -m venv "$venv" || { _gsg_fail "python3 -m venv failed"; return; }
         "$venv/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt \
