@@ -119,6 +119,52 @@ impl View {
         self.crop.width * self.crop.height
     }
 
+    /// The view at half its working size, for coarse-to-fine tracking:
+    /// each pixel a 2 x 2 block of this one (colours averaged; the mask set
+    /// where at least three of the four are (no background claimed), the occluder where any is; an
+    /// odd last row or column dropped), the crop's scale and the
+    /// intrinsics halved, so that the same pose projects the object onto
+    /// the same place. `None` below 8 x 8 pixels.
+    pub fn half(&self) -> Option<Self> {
+        let (w, h) = (self.width() / 2, self.height() / 2);
+        if w < 4 || h < 4 {
+            return None;
+        }
+        let sw = self.width();
+        let block = |x: usize, y: usize| {
+            let i = 2 * y * sw + 2 * x;
+            [i, i + 1, i + sw, i + sw + 1]
+        };
+        let mut rgb = Vec::with_capacity(w * h * 3);
+        let mut mask = Vec::with_capacity(w * h);
+        let mut occluder = self.occluder.as_ref().map(|_| Vec::with_capacity(w * h));
+        for y in 0..h {
+            for x in 0..w {
+                let b = block(x, y);
+                for c in 0..3 {
+                    rgb.push(b.iter().map(|&i| self.rgb[3 * i + c]).sum::<f32>() * 0.25);
+                }
+                mask.push(b.iter().filter(|&&i| self.mask[i]).count() >= 3);
+                if let (Some(out), Some(o)) = (occluder.as_mut(), self.occluder.as_ref()) {
+                    out.push(b.iter().any(|&i| o[i]));
+                }
+            }
+        }
+        Some(Self {
+            frame: self.frame,
+            crop: Crop {
+                scale: self.crop.scale * 0.5,
+                width: w,
+                height: h,
+                ..self.crop
+            },
+            intrinsics: self.intrinsics.scaled(0.5, 0.5),
+            rgb,
+            mask,
+            occluder,
+        })
+    }
+
     /// The mask as per-pixel loss weights (1 inside, 0 outside).
     pub fn mask_weights(&self) -> Vec<f32> {
         self.mask

@@ -374,6 +374,10 @@ pub struct TrackingConfig {
     /// 94.3 / 88.8 against 92.8 / 85.4 and 93.6 / 87.7) at 1.2x the speed;
     /// 30 loses a little (91.8 / 84.0 on the mustard bottle).
     pub iterations: usize,
+    /// Iterations at half the working size before the `iterations` at full
+    /// size (coarse to fine; ours, default 0: none). A half-size iteration
+    /// costs about a quarter of a full one.
+    pub coarse_iterations: usize,
     /// Stop when the pose update norm falls below this (paper: 1e-4).
     pub stop_update_norm: f64,
     /// Adam learning rate of the translation, metres (ours).
@@ -431,6 +435,7 @@ impl Default for TrackingConfig {
             enabled: true,
             method: TrackingMethod::Photometric,
             iterations: 50,
+            coarse_iterations: 0,
             stop_update_norm: 1e-4,
             lr_translation: 1e-3,
             lr_rotation: 5e-3,

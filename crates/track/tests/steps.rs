@@ -374,3 +374,37 @@ fn the_farthest_edge_is_the_largest_kept_pose_verdict() {
     assert_eq!(farthest_edge_deg(&[rec(true, f64::INFINITY)]), None);
     assert_eq!(farthest_edge_deg(&[]), None);
 }
+
+#[test]
+fn a_half_view_projects_the_object_onto_the_same_place() {
+    let v = View::of(&square_frame(0, 64, 64), [32, 32], 0.1).unwrap();
+    let h = v.half().unwrap();
+    assert_eq!((h.width(), h.height()), (16, 16));
+    assert_eq!(h.crop.scale, v.crop.scale * 0.5);
+    // A point seen at (u, v) in the view lands at (u / 2, v / 2) in the
+    // half view: the intrinsics halve in continuous pixel coordinates.
+    let p = Vector3::new(0.01, -0.02, 0.5);
+    let (a, b) = (
+        v.intrinsics.project(&p).unwrap(),
+        h.intrinsics.project(&p).unwrap(),
+    );
+    assert!((a / 2.0 - b).norm() < 1e-12, "{a} {b}");
+    // Colours are the 2 x 2 means; the mask keeps its area.
+    let m = |x: usize, y: usize, c: usize| v.rgb[3 * (y * 32 + x) + c];
+    let mean = (m(2, 4, 1) + m(3, 4, 1) + m(2, 5, 1) + m(3, 5, 1)) / 4.0;
+    assert!((h.rgb[3 * (2 * 16 + 1) + 1] - mean).abs() < 1e-6);
+    // The mask where three of the block's four are set.
+    for (i, &set) in h.mask.iter().enumerate() {
+        let (x, y) = (i % 16, i / 16);
+        let n = [(0, 0), (1, 0), (0, 1), (1, 1)]
+            .iter()
+            .filter(|(dx, dy)| v.mask[(2 * y + dy) * 32 + 2 * x + dx])
+            .count();
+        assert_eq!(set, n >= 3, "({x}, {y})");
+    }
+    assert!(h.mask.iter().any(|&m| m) && !h.mask.iter().all(|&m| m));
+    // 16 -> 8 -> 4, then too small to halve.
+    let q = h.half().and_then(|q| q.half()).unwrap();
+    assert_eq!(q.width(), 4);
+    assert!(q.half().is_none());
+}
