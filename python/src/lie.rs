@@ -107,6 +107,28 @@ macro_rules! group_methods {
     };
 }
 
+/// [`group_methods`] plus the `rotation` and `translation` getters of the
+/// groups that have both (SE(3), Sim(3)).
+macro_rules! group_methods_with_parts {
+    ($py:ident, $dim:literal, $name:literal, $to_matrix:expr, $from_matrix:expr, $read_matrix:path, { $($extra:tt)* }) => {
+        group_methods!($py, $dim, $name, $to_matrix, $from_matrix, $read_matrix, {
+            /// The rotation part.
+            #[getter]
+            fn rotation(&self) -> SO3 {
+                SO3(*self.0.rotation())
+            }
+
+            /// The translation `t` (3,).
+            #[getter]
+            fn translation<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
+                vector_out(py, self.0.translation().as_slice())
+            }
+
+            $($extra)*
+        });
+    };
+}
+
 /// A rotation, SO(3). Tangent: the rotation vector `phi` (3,).
 #[pyclass(module = "gsgtrack.lie", frozen, from_py_object)]
 #[derive(Clone, Copy)]
@@ -147,7 +169,7 @@ group_methods!(
 #[derive(Clone, Copy)]
 pub struct SE3(pub gsgtrack_lie::SE3<f64>);
 
-group_methods!(
+group_methods_with_parts!(
     SE3,
     6,
     "SE3",
@@ -155,18 +177,6 @@ group_methods!(
     |m| gsgtrack_lie::SE3::from_matrix4(m).map(SE3),
     matrix4,
     {
-        /// The rotation part.
-        #[getter]
-        fn rotation(&self) -> SO3 {
-            SO3(*self.0.rotation())
-        }
-
-        /// The translation `t` (3,).
-        #[getter]
-        fn translation<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
-            vector_out(py, self.0.translation().as_slice())
-        }
-
         /// The adjoint `Ad` (6 x 6): `X * exp(d) = exp(Ad d) * X`.
         fn adjoint<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
             matrix_out(py, &self.0.adjoint())
@@ -181,7 +191,7 @@ group_methods!(
 #[derive(Clone, Copy)]
 pub struct Sim3(pub gsgtrack_lie::Sim3<f64>);
 
-group_methods!(
+group_methods_with_parts!(
     Sim3,
     7,
     "Sim3",
@@ -189,18 +199,6 @@ group_methods!(
     |m| gsgtrack_lie::Sim3::from_matrix4(m).map(Sim3),
     matrix4,
     {
-        /// The rotation part.
-        #[getter]
-        fn rotation(&self) -> SO3 {
-            SO3(*self.0.rotation())
-        }
-
-        /// The translation `t` (3,).
-        #[getter]
-        fn translation<'py>(&self, py: Python<'py>) -> Bound<'py, PyAny> {
-            vector_out(py, self.0.translation().as_slice())
-        }
-
         /// The scale `s`.
         #[getter]
         fn scale(&self) -> f64 {
