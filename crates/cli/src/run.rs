@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use gsgtrack_pipeline::video::input_sequence;
-use gsgtrack_pipeline::{MaskSource, PriorChoice, RunOptions, track_sequence};
+use gsgtrack_pipeline::{
+    Interrupt, MaskSource, PipelineError, PriorChoice, RunOptions, track_sequence,
+};
 use gsgtrack_splat::Backend;
 use gsgtrack_track::TrackerConfig;
 use gsgtrack_track::masks::PropagationConfig;
@@ -117,6 +119,27 @@ impl RendererArg {
     }
 }
 
+/// The exit status of a run stopped by Ctrl-C (128 + SIGINT, as a shell
+/// reports it).
+const INTERRUPTED_EXIT: i32 = 130;
+
+/// Ctrl-C (SIGINT) as a stop request: the first asks the run to stop
+/// before the next frame, keeping a checkpoint; a second, while the first
+/// is pending, ends the process at once. `None` (Ctrl-C kills, as before)
+/// if the handler cannot be installed.
+fn stop_on_ctrl_c() -> Option<Interrupt> {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let flag = Arc::new(AtomicBool::new(false));
+    let sigint = signal_hook::consts::SIGINT;
+    // Registered first, so it sees the flag before the second handler
+    // sets it: a repeated Ctrl-C exits.
+    signal_hook::flag::register_conditional_shutdown(sigint, INTERRUPTED_EXIT, flag.clone())
+        .ok()?;
+    signal_hook::flag::register(sigint, flag.clone()).ok()?;
+    Some(Interrupt::new(move || flag.load(Ordering::Relaxed)))
+}
+
 pub fn run(a: Args) -> Result<()> {
     let mut cfg = load_config(a.config.as_deref(), &a.set)?;
     a.renderer.apply(&mut cfg);
@@ -133,11 +156,20 @@ pub fn run(a: Args) -> Result<()> {
         } else {
             MaskSource::PerFrame
         },
-        ..RunOptions::default()
+        interrupt: stop_on_ctrl_c(),
     };
     let video = a.video.as_deref().zip(a.intrinsics.as_deref());
     let seq = input_sequence(a.seq.as_deref(), video, &a.out, a.frames)?;
-    let s = track_sequence(&cfg, &seq, &a.out, &opts)?;
+    let s = match track_sequence(&cfg, &seq, &a.out, &opts) {
+        Err(PipelineError::Interrupted { frame, checkpoint }) => {
+            eprintln!(
+                "stopped (Ctrl-C) before frame {frame}; {} is kept: the same command with --resume goes on",
+                checkpoint.display()
+            );
+            std::process::exit(INTERRUPTED_EXIT);
+        }
+        r => r?,
+    };
     println!(
         "tracked {} frames ({} keyframes) at {:.2} fps into {}",
         s.frames,

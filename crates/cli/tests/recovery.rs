@@ -1,6 +1,7 @@
 //! Crash safety, determinism and bounded memory of `gsgtrack run`: a run
 //! killed (SIGKILL) at an arbitrary frame and resumed writes the same bytes
-//! as an uninterrupted one; one thread and two give the same bytes; and
+//! as an uninterrupted one, and so does one stopped by Ctrl-C (which keeps
+//! a checkpoint at the frame it stopped); one thread and two give the same bytes; and
 //! 1,000 frames track in bounded memory because the structure graph keeps a
 //! fixed number of keyframes.
 
@@ -131,6 +132,56 @@ fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
     for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
         assert_eq!(na, nb);
         assert!(ba == bb, "{na} differs after the kill and resume");
+    }
+}
+
+#[test]
+fn ctrl_c_stops_before_the_next_frame_with_a_checkpoint_and_resume_goes_on() {
+    let dir = tmpdir("sigint");
+    let frames = 8;
+    let seq = synth_ho3d(&dir, frames, 1, (320, 240));
+    let cfg = dir.join("small.toml");
+    // No periodic checkpoints: the one to resume from is Ctrl-C's own.
+    std::fs::write(
+        &cfg,
+        SMALL.replace("checkpoint_every = 2", "checkpoint_every = 0"),
+    )
+    .unwrap();
+    let full = dir.join("full");
+    ok(run_cmd(&cfg, &seq, &full).output().unwrap());
+    let out = dir.join("stopped");
+    let child = run_cmd(&cfg, &seq, &out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while std::fs::read_dir(out.join("poses")).map_or(0, |d| d.count()) < 3 {
+        assert!(t0.elapsed() < Duration::from_secs(300));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    let done = std::fs::read_dir(out.join("poses")).unwrap().count();
+    assert!(
+        err.contains(&format!("stopped (Ctrl-C) before frame {done};")) && err.contains("--resume"),
+        "{err}"
+    );
+    assert!(done < frames && out.join("checkpoint.bin").is_file());
+    assert!(!out.join("run.json").exists());
+    ok(run_cmd(&cfg, &seq, &out).arg("--resume").output().unwrap());
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["resumed_at"].as_u64(), Some(done as u64));
+    for ((na, ba), (nb, bb)) in outputs(&full).iter().zip(&outputs(&out)) {
+        assert_eq!(na, nb);
+        assert!(ba == bb, "{na} differs after Ctrl-C and resume");
     }
 }
 
