@@ -137,6 +137,9 @@ class Tracker:
     @property
     def config(self) -> str:
         """The configuration in use, TOML."""
+    def render(self, cam_from_obj: Optional[npt.ArrayLike] = None) -> dict[str, npt.NDArray[np.float32]]:
+        """The model through the full camera at cam_from_obj (None: the last
+        pose): rgb (H x W x 3), alpha (H x W), depth (H x W, sum w_i z_i)."""
     def finish(self, refine: bool = True) -> Reconstruction:
         """Ends tracking (after the final refinement when refine)."""
 

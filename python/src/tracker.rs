@@ -268,6 +268,48 @@ impl Tracker {
         poses_array(py, &poses)
     }
 
+    /// Renders the model through the full camera (`K`, `width` x `height`)
+    /// at `cam_from_obj` (4 x 4; None: the last frame's pose) and returns a
+    /// dict: `rgb` (H x W x 3 float32, over black), `alpha` (H x W, the
+    /// accumulated opacity) and `depth` (H x W, metres, `sum w_i z_i`: not
+    /// divided by alpha). For overlays and for comparing the model with a
+    /// frame.
+    #[pyo3(signature = (cam_from_obj=None))]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        cam_from_obj: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let pose = match cam_from_obj {
+            Some(m) => Some(
+                gsgtrack_lie::SE3::from_matrix4(&crate::arrays::matrix4(m, "cam_from_obj")?)
+                    .map_err(|e| PyValueError::new_err(format!("cam_from_obj: {e}")))?,
+            ),
+            None => None,
+        };
+        let (w, h, k) = (self.width, self.height, self.intrinsics.to_f32());
+        let out = self.with_state(py, |st| -> Result<_, StepError> {
+            let pose = pose.or_else(|| st.poses.last().copied()).ok_or_else(|| {
+                StepError::Usage("cam_from_obj: no frame tracked yet; give a pose".into())
+            })?;
+            let tracker = st.tracker.as_mut().ok_or_else(|| {
+                StepError::Usage(
+                    "this tracker has finished; render the Reconstruction's model in a viewer"
+                        .into(),
+                )
+            })?;
+            let cam = gsgtrack_splat::Camera::new(k, w, h, pose.cast())
+                .map_err(|e| StepError::Track(e.into()))?;
+            Ok(tracker.render(&cam)?)
+        });
+        let out = out.map_err(|e| self.raise(py, e))?;
+        let d = PyDict::new(py);
+        d.set_item("rgb", crate::arrays::image3_out(py, out.rgb, (h, w, 3))?)?;
+        d.set_item("alpha", crate::arrays::image2_out(py, out.alpha, (h, w))?)?;
+        d.set_item("depth", crate::arrays::image2_out(py, out.depth, (h, w))?)?;
+        Ok(d)
+    }
+
     /// The configuration in use, as TOML text.
     #[getter]
     fn config(&self) -> PyResult<String> {

@@ -46,7 +46,7 @@ def test_step_equals_cli_to_the_last_bit(builtin, cli_run, seq):
     assert not np.allclose(ref[0], ref[-1])
 
 
-def test_last_and_finish(builtin, cli_run, tmp_path):
+def test_last_render_and_finish(builtin, cli_run, seq, tmp_path):
     t, poses = builtin
     last = t.last
     assert last["frame"] == FRAMES - 1
@@ -58,6 +58,20 @@ def test_last_and_finish(builtin, cli_run, tmp_path):
     assert last["keyframe"] == ref["keyframe"] and last["gaussians"] == ref["gaussians"]
     assert [p["keep"] for p in last["pruning"]] == [p["keep"] for p in ref["pruning"]]
     assert t.frames == FRAMES and np.array_equal(t.poses, poses)
+    # The model rendered at the last pose lies on the last frame's mask.
+    _, frames = read_frames(seq)
+    r = t.render()
+    assert r["rgb"].shape == (240, 320, 3) and r["alpha"].shape == (240, 320)
+    on = r["alpha"] > 0.5
+    mask = frames[-1]["mask"]
+    assert (on & mask).sum() / (on | mask).sum() > 0.6
+    # At a given pose: 15 cm to the side, the silhouette leaves the mask.
+    aside = np.eye(4)
+    aside[0, 3] = 0.15
+    moved = t.render(aside @ poses[-1])["alpha"] > 0.5
+    assert (moved & mask).sum() < 0.2 * (on & mask).sum()
+    with pytest.raises(ValueError, match="cam_from_obj"):
+        t.render(np.ones((4, 4)))
     rec = t.finish()
     assert rec.gaussians == run["gaussians"]
     assert np.array_equal(rec.poses, poses)
