@@ -42,6 +42,43 @@ fn shape_error(name: &str, want: &str, obj: &Bound<'_, PyAny>) -> PyErr {
     PyValueError::new_err(format!("{name}: expected {want}, got {}", describe(obj)))
 }
 
+/// `obj` as `f32` values in row-major order when it is a `float32` or
+/// `float64` array; a shape error (naming `want`) when it is one of a shape
+/// other than `shape`; `None` when it is neither dtype.
+fn float_values(
+    obj: &Bound<'_, PyAny>,
+    shape: &[usize],
+    name: &str,
+    want: &str,
+) -> PyResult<Option<Vec<f32>>> {
+    let values = if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'_, f32>>() {
+        let v = a.as_array();
+        (v.shape() == shape).then(|| v.iter().copied().collect())
+    } else if let Ok(a) = obj.extract::<PyReadonlyArrayDyn<'_, f64>>() {
+        let v = a.as_array();
+        (v.shape() == shape).then(|| v.iter().map(|&x| x as f32).collect())
+    } else {
+        return Ok(None);
+    };
+    values.map(Some).ok_or_else(|| shape_error(name, want, obj))
+}
+
+/// [`float_values`] that must be a float array, every value finite.
+fn finite_floats(
+    obj: &Bound<'_, PyAny>,
+    shape: &[usize],
+    name: &str,
+    want: &str,
+) -> PyResult<Vec<f32>> {
+    let v = float_values(obj, shape, name, want)?.ok_or_else(|| shape_error(name, want, obj))?;
+    if !v.iter().all(|x| x.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name} holds NaN or infinite values"
+        )));
+    }
+    Ok(v)
+}
+
 /// An `H x W x 3` colour image as interleaved RGB in `[0, 1]`: `uint8`
 /// (divided by 255, as the sequence reader does) or `float32` / `float64`
 /// already in `[0, 1]`.
@@ -53,29 +90,16 @@ pub fn rgb_image(
 ) -> PyResult<Vec<f32>> {
     let want =
         format!("an array of shape ({height}, {width}, 3), dtype uint8 (or float32 in [0, 1])");
-    let check = |shape: &[usize]| shape == [height, width, 3];
+    let shape = [height, width, 3];
     if let Ok(a) = obj.extract::<PyReadonlyArray3<'_, u8>>() {
         let v = a.as_array();
-        if !check(v.shape()) {
+        if v.shape() != shape {
             return Err(shape_error(name, &want, obj));
         }
         return Ok(v.iter().map(|&x| f32::from(x) / 255.0).collect());
     }
-    let floats: Vec<f32> = if let Ok(a) = obj.extract::<PyReadonlyArray3<'_, f32>>() {
-        let v = a.as_array();
-        if !check(v.shape()) {
-            return Err(shape_error(name, &want, obj));
-        }
-        v.iter().copied().collect()
-    } else if let Ok(a) = obj.extract::<PyReadonlyArray3<'_, f64>>() {
-        let v = a.as_array();
-        if !check(v.shape()) {
-            return Err(shape_error(name, &want, obj));
-        }
-        v.iter().map(|&x| x as f32).collect()
-    } else {
-        return Err(shape_error(name, &want, obj));
-    };
+    let floats =
+        float_values(obj, &shape, name, &want)?.ok_or_else(|| shape_error(name, &want, obj))?;
     if !floats.iter().all(|x| (0.0..=1.0).contains(x)) {
         return Err(PyValueError::new_err(format!(
             "{name}: float colours must lie in [0, 1] (NaN and infinity refused); pass uint8 for 0-255"
@@ -121,27 +145,7 @@ pub fn float_image(
     name: &str,
 ) -> PyResult<Vec<f32>> {
     let want = format!("an array of shape ({height}, {width}), dtype float32");
-    let v: Vec<f32> = if let Ok(a) = obj.extract::<PyReadonlyArray2<'_, f32>>() {
-        let v = a.as_array();
-        if v.shape() != [height, width] {
-            return Err(shape_error(name, &want, obj));
-        }
-        v.iter().copied().collect()
-    } else if let Ok(a) = obj.extract::<PyReadonlyArray2<'_, f64>>() {
-        let v = a.as_array();
-        if v.shape() != [height, width] {
-            return Err(shape_error(name, &want, obj));
-        }
-        v.iter().map(|&x| x as f32).collect()
-    } else {
-        return Err(shape_error(name, &want, obj));
-    };
-    if !v.iter().all(|x| x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name} holds NaN or infinite values"
-        )));
-    }
-    Ok(v)
+    finite_floats(obj, &[height, width], name, &want)
 }
 
 /// An `H x W x 3` float pointmap as one point per pixel.
@@ -152,26 +156,7 @@ pub fn points_image(
     name: &str,
 ) -> PyResult<Vec<[f32; 3]>> {
     let want = format!("an array of shape ({height}, {width}, 3), dtype float32");
-    let flat: Vec<f32> = if let Ok(a) = obj.extract::<PyReadonlyArray3<'_, f32>>() {
-        let v = a.as_array();
-        if v.shape() != [height, width, 3] {
-            return Err(shape_error(name, &want, obj));
-        }
-        v.iter().copied().collect()
-    } else if let Ok(a) = obj.extract::<PyReadonlyArray3<'_, f64>>() {
-        let v = a.as_array();
-        if v.shape() != [height, width, 3] {
-            return Err(shape_error(name, &want, obj));
-        }
-        v.iter().map(|&x| x as f32).collect()
-    } else {
-        return Err(shape_error(name, &want, obj));
-    };
-    if !flat.iter().all(|x| x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name} holds NaN or infinite values"
-        )));
-    }
+    let flat = finite_floats(obj, &[height, width, 3], name, &want)?;
     Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
@@ -188,13 +173,19 @@ pub fn float64s(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, Vec<u
     Ok((v.iter().copied().collect(), v.shape().to_vec()))
 }
 
-/// A fixed-size vector of `N` finite numbers.
-pub fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; N]> {
-    let (v, shape) = float64s(obj, name)?;
-    if shape != [N] {
+/// [`float64s`] of exactly `shape` (`what` names it in the error), every
+/// value finite.
+fn finite_float64s(
+    obj: &Bound<'_, PyAny>,
+    shape: &[usize],
+    name: &str,
+    what: &str,
+) -> PyResult<Vec<f64>> {
+    let (v, got) = float64s(obj, name)?;
+    if got != shape {
         return Err(PyValueError::new_err(format!(
-            "{name}: expected a vector of {N} numbers, got shape {}",
-            shape_str(&shape)
+            "{name}: expected {what}, got shape {}",
+            shape_str(&got)
         )));
     }
     if !v.iter().all(|x| x.is_finite()) {
@@ -202,6 +193,12 @@ pub fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f
             "{name} holds NaN or infinite values"
         )));
     }
+    Ok(v)
+}
+
+/// A fixed-size vector of `N` finite numbers.
+pub fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f64; N]> {
+    let v = finite_float64s(obj, &[N], name, &format!("a vector of {N} numbers"))?;
     let mut out = [0.0; N];
     out.copy_from_slice(&v);
     Ok(out)
@@ -209,35 +206,13 @@ pub fn vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f
 
 /// A finite 3 x 3 matrix.
 pub fn matrix3(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix3<f64>> {
-    let (v, shape) = float64s(obj, name)?;
-    if shape != [3, 3] {
-        return Err(PyValueError::new_err(format!(
-            "{name}: expected a 3 x 3 matrix, got shape {}",
-            shape_str(&shape)
-        )));
-    }
-    if !v.iter().all(|x| x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name} holds NaN or infinite values"
-        )));
-    }
+    let v = finite_float64s(obj, &[3, 3], name, "a 3 x 3 matrix")?;
     Ok(Matrix3::from_row_slice(&v))
 }
 
 /// A finite 4 x 4 matrix.
 pub fn matrix4(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Matrix4<f64>> {
-    let (v, shape) = float64s(obj, name)?;
-    if shape != [4, 4] {
-        return Err(PyValueError::new_err(format!(
-            "{name}: expected a 4 x 4 matrix, got shape {}",
-            shape_str(&shape)
-        )));
-    }
-    if !v.iter().all(|x| x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name} holds NaN or infinite values"
-        )));
-    }
+    let v = finite_float64s(obj, &[4, 4], name, "a 4 x 4 matrix")?;
     Ok(Matrix4::from_row_slice(&v))
 }
 

@@ -86,8 +86,9 @@ pub fn resolve_config(
     toml::to_string(&cfg).map_err(other_err)
 }
 
-/// JSON text as Python objects.
-fn json_to_py<'py>(py: Python<'py>, v: &serde_json::Value) -> PyResult<Bound<'py, PyAny>> {
+/// A value as Python objects, through its JSON form (`json.loads`, so
+/// exactly what the CLI prints with `--json`).
+pub fn json_to_py<'py>(py: Python<'py>, v: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
     let text = serde_json::to_string(v).map_err(other_err)?;
     py.import("json")?.call_method1("loads", (text,))
 }
@@ -225,8 +226,7 @@ pub fn solve_g2o<'py>(
     let s = py
         .detach(|| solve_g2o_file(&path, &opts))
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    let v = serde_json::to_value(&s).map_err(other_err)?;
-    json_to_py(py, &v)
+    json_to_py(py, &s)
 }
 
 /// The worker threads the solver's linearisation and factorisation use
@@ -260,7 +260,7 @@ pub fn evaluate<'py>(
             "auc_max and model_scale must be positive",
         ));
     }
-    let summary = py.detach(|| -> Result<serde_json::Value, PyErrLater> {
+    let summary = py.detach(|| -> Result<serde_json::Value, gsgtrack_eval::EvalError> {
         let gt = Sequence::open(&gt_dir)?;
         let m = match &model {
             Some(m) => GroundTruthModel::from_mesh_file(m, model_scale, 50_000)?,
@@ -283,15 +283,6 @@ pub fn evaluate<'py>(
         }
         Ok(summary_json(&e))
     });
-    let summary = summary.map_err(|PyErrLater(e)| eval_err(e))?;
+    let summary = summary.map_err(eval_err)?;
     json_to_py(py, &summary)
-}
-
-/// An evaluation error carried out of the GIL-free section.
-struct PyErrLater(gsgtrack_eval::EvalError);
-
-impl From<gsgtrack_eval::EvalError> for PyErrLater {
-    fn from(e: gsgtrack_eval::EvalError) -> Self {
-        Self(e)
-    }
 }

@@ -29,7 +29,8 @@ struct State {
     last: Option<FrameResult>,
     /// Every frame's `cam_from_obj` (kept after `finish`).
     poses: Vec<gsgtrack_lie::SE3<f64>>,
-    /// The first frame's colours and mask (for mask propagation).
+    /// The first frame's colours and mask, until mask propagation has
+    /// built the object's colours from them.
     first: Option<(Vec<f32>, Vec<bool>)>,
     /// Masks of frames stepped without one.
     propagator: MaskPropagator,
@@ -97,8 +98,7 @@ impl Tracker {
 /// A frame's result as a dict: `run.json`'s per-frame record, its poses as
 /// 4 x 4 arrays.
 fn result_dict<'py>(py: Python<'py>, r: &FrameResult) -> PyResult<Bound<'py, PyAny>> {
-    let text = serde_json::to_string(r).map_err(other_err)?;
-    let d = py.import("json")?.call_method1("loads", (text,))?;
+    let d = crate::functions::json_to_py(py, r)?;
     for (key, pose) in [
         ("cam_from_obj", &r.cam_from_obj),
         ("start_cam_from_obj", &r.start_cam_from_obj),
@@ -200,14 +200,16 @@ impl Tracker {
                     ));
                 }
                 None => {
-                    let first = st.first.clone();
+                    // Asked for once, when the object's colours are first
+                    // needed: taken, not copied, and not kept after.
+                    let first = &mut st.first;
                     st.propagator
                         .propagate(
                             tracker,
                             intrinsics.to_f32(),
                             (&rgb, w, h),
                             || {
-                                first.ok_or_else(|| {
+                                first.take().ok_or_else(|| {
                                     gsgtrack_pipeline::PipelineError::Invalid(
                                         "the first frame's colours are not kept".into(),
                                     )

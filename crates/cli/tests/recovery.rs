@@ -65,6 +65,22 @@ fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
+/// Asserts that `b` holds the same [`outputs`] as `a`, byte for byte
+/// (`after` says what happened to `b`).
+fn assert_same_outputs(a: &Path, b: &Path, after: &str) {
+    let (a, b) = (outputs(a), outputs(b));
+    assert_eq!(a.len(), b.len());
+    for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
+        assert_eq!(na, nb);
+        assert!(ba == bb, "{na} differs after {after}");
+    }
+}
+
+/// How many pose files a run has written so far.
+fn poses_written(out: &Path) -> usize {
+    std::fs::read_dir(out.join("poses")).map_or(0, |d| d.count())
+}
+
 #[test]
 fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
     let dir = tmpdir("kill");
@@ -86,12 +102,7 @@ fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
         .spawn()
         .unwrap();
     let t0 = Instant::now();
-    let done = || {
-        std::fs::read_dir(out.join("poses"))
-            .map(|d| d.count())
-            .unwrap_or(0)
-    };
-    while done() < kill_after {
+    while poses_written(&out) < kill_after {
         assert!(child.try_wait().unwrap().is_none(), "the run ended early");
         assert!(t0.elapsed() < Duration::from_secs(300));
         std::thread::sleep(Duration::from_millis(20));
@@ -127,12 +138,7 @@ fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
         "resumed at {at} after a kill at {kill_after}"
     );
     assert!(!out.join("checkpoint.bin").exists());
-    let (a, b) = (outputs(&full), outputs(&out));
-    assert_eq!(a.len(), b.len());
-    for ((na, ba), (nb, bb)) in a.iter().zip(&b) {
-        assert_eq!(na, nb);
-        assert!(ba == bb, "{na} differs after the kill and resume");
-    }
+    assert_same_outputs(&full, &out, "the kill and resume");
 }
 
 #[test]
@@ -156,7 +162,7 @@ fn ctrl_c_stops_before_the_next_frame_with_a_checkpoint_and_resume_goes_on() {
         .spawn()
         .unwrap();
     let t0 = Instant::now();
-    while std::fs::read_dir(out.join("poses")).map_or(0, |d| d.count()) < 3 {
+    while poses_written(&out) < 3 {
         assert!(t0.elapsed() < Duration::from_secs(300));
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -168,7 +174,7 @@ fn ctrl_c_stops_before_the_next_frame_with_a_checkpoint_and_resume_goes_on() {
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(130), "{err}");
-    let done = std::fs::read_dir(out.join("poses")).unwrap().count();
+    let done = poses_written(&out);
     assert!(
         err.contains(&format!("stopped (Ctrl-C) before frame {done};")) && err.contains("--resume"),
         "{err}"
@@ -179,10 +185,7 @@ fn ctrl_c_stops_before_the_next_frame_with_a_checkpoint_and_resume_goes_on() {
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(run["resumed_at"].as_u64(), Some(done as u64));
-    for ((na, ba), (nb, bb)) in outputs(&full).iter().zip(&outputs(&out)) {
-        assert_eq!(na, nb);
-        assert!(ba == bb, "{na} differs after Ctrl-C and resume");
-    }
+    assert_same_outputs(&full, &out, "Ctrl-C and resume");
 }
 
 #[test]

@@ -375,23 +375,7 @@ impl<R: Renderer> Tracker<R> {
         // Step 5: pose tracking against the frozen model.
         let (model, r) = (self.map.model(), &mut self.renderer);
         let outcome = if cfg.tracking.enabled && !pnp && self.given.is_none() {
-            let mut from = start;
-            let mut coarse_iterations = 0;
-            if cfg.tracking.coarse_iterations > 0
-                && let Some(half) = view.half()
-            {
-                let coarse = tracking::TrackingConfig {
-                    iterations: cfg.tracking.coarse_iterations,
-                    ..cfg.tracking.clone()
-                };
-                let o = tracking::track_pose(r, model, &half, &start, &coarse, &cfg.occlusion)?;
-                from = o.pose;
-                coarse_iterations = o.iterations;
-            }
-            let mut o =
-                tracking::track_pose(r, model, &view, &from, &cfg.tracking, &cfg.occlusion)?;
-            o.iterations += coarse_iterations;
-            o
+            tracking::track_coarse_to_fine(r, model, &view, &start, &cfg.tracking, &cfg.occlusion)?
         } else {
             tracking::hold(r, model, &view, &start)?
         };

@@ -287,6 +287,31 @@ pub fn track_pose<R: Renderer>(
     })
 }
 
+/// [`track_pose`] on the view at half size for `cfg.coarse_iterations`
+/// (when set and the view can be halved, [`View::half`]), then at full size
+/// from where it ended; the outcome counts both levels' iterations.
+pub fn track_coarse_to_fine<R: Renderer>(
+    r: &mut R,
+    model: &GaussianModel,
+    view: &View,
+    start: &SE3<f64>,
+    cfg: &TrackingConfig,
+    occlusion: &OcclusionConfig,
+) -> Result<TrackOutcome, TrackError> {
+    let half = (cfg.coarse_iterations > 0).then(|| view.half()).flatten();
+    let Some(half) = half else {
+        return track_pose(r, model, view, start, cfg, occlusion);
+    };
+    let coarse = TrackingConfig {
+        iterations: cfg.coarse_iterations,
+        ..cfg.clone()
+    };
+    let c = track_pose(r, model, &half, start, &coarse, occlusion)?;
+    let mut o = track_pose(r, model, view, &c.pose, cfg, occlusion)?;
+    o.iterations += c.iterations;
+    Ok(o)
+}
+
 /// The object pixels a render covers (alpha above `cover_alpha`) as
 /// weights, and `target` premultiplied by the render's alpha there.
 fn covered_pixels(
@@ -375,8 +400,10 @@ pub struct TrackingConfig {
     /// 30 loses a little (91.8 / 84.0 on the mustard bottle).
     pub iterations: usize,
     /// Iterations at half the working size before the `iterations` at full
-    /// size (coarse to fine; ours, default 0: none). A half-size iteration
-    /// costs about a quarter of a full one.
+    /// size (coarse to fine; ours, default 0: none). At the 128 x 128
+    /// working size a half-size iteration still costs about half a full
+    /// one, and 30 + 20 tracked worse than 50 at full size (README "Coarse
+    /// to fine").
     pub coarse_iterations: usize,
     /// Stop when the pose update norm falls below this (paper: 1e-4).
     pub stop_update_norm: f64,
