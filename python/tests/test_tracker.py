@@ -285,3 +285,30 @@ def test_evaluate_equals_cli(gsgtrack_bin, cli_run, seq, tmp_path):
     assert mine == theirs
     assert 0 <= mine["adds_auc_10cm"] <= 100 and "psnr" in mine
     assert (tmp_path / "report" / "index.html").is_file()
+
+
+def test_file_prior_as_the_cli_and_as_a_callable(gsgtrack_bin, tmp_path):
+    """Pairs from the real DUSt3R (crates/pipeline/tests/fixtures/dust3r):
+    FilePrior given to the tracker, and called from Python, repeat
+    `gsgtrack run --prior file:DIR`."""
+    from conftest import REPO
+
+    fx = REPO / "crates" / "pipeline" / "tests" / "fixtures" / "dust3r"
+    out = tmp_path / "cli"
+    cli(gsgtrack_bin, "run", "--quiet", "--config", fx / "run.toml", "--seq", fx,
+        "--prior", f"file:{fx / 'pairs'}", "--out", out)
+    ref = cli_poses(out, fx)
+    prior = gsgtrack.FilePrior(fx / "pairs")
+    _, direct = track(fx, fx / "run.toml", prior)
+    assert np.array_equal(direct, ref), np.abs(direct - ref).max()
+    calls = []
+
+    def wrapped(u, v):
+        calls.append((u["frame"], v["frame"]))
+        return prior(u, v)
+
+    _, via = track(fx, fx / "run.toml", wrapped)
+    assert np.array_equal(via, ref)
+    assert (0, 1) in calls
+    with pytest.raises(gsgtrack.PriorError, match="does not exist"):
+        gsgtrack.FilePrior(tmp_path / "no-such-folder")
