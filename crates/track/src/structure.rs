@@ -194,6 +194,15 @@ pub fn add_keyframe(
             r.injected = prior.injected(r.u, r.v);
         }
     }
+    if cfg.fit_depth_to_model != DepthFit::None {
+        fit_edges_to_model(
+            graph,
+            view.frame,
+            &out.depth,
+            cfg.geometric.min_confidence,
+            cfg.fit_depth_to_model,
+        );
+    }
     if cfg.seed_depth_from_edges
         && seed_missing_depth(graph, view.frame, cfg.geometric.min_confidence) > 0
         && let Some(n) = graph.node(view.frame)
@@ -256,6 +265,152 @@ pub fn add_keyframe(
         }
     }
     Ok(out)
+}
+
+/// How [`fit_edges_to_model`] corrects an edge's pointmap of the current
+/// view towards the model.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthFit {
+    /// No correction: the edge's Sim(3), fitted to the reference node, is
+    /// all (the default).
+    #[default]
+    None,
+    /// One depth factor per edge.
+    Scale,
+    /// A depth factor affine in the image coordinates, `a + b x + c y`.
+    Affine,
+}
+
+/// Corrects, for each edge of node `frame`, the current view's placed
+/// pointmap along its camera rays by a smooth depth factor (`fit`) fitted
+/// where the model already covers the view (`rendered > 0`, the render's
+/// depth at the tracked pose): a pair prior bends each pair's depth
+/// differently (DUSt3R's smooth depth error; the simulated prior's depth
+/// field), and a Sim(3) fitted on the reference side leaves the current
+/// side's bend. Uncorrected, the newly visible surface seeded from it
+/// (see [`seed_missing_depth`]) meets the model at a step and drifts the
+/// model's scale. The factor is a confidence-weighted least-squares fit of
+/// `rendered / placed depth`, refitted once without the residuals beyond 3
+/// median absolute deviations, and clamped to `[0.8, 1.25]`; edges with
+/// fewer than 30 covered pixels are left as they are. Returns how many
+/// edges were corrected.
+pub fn fit_edges_to_model(
+    graph: &mut StructureGraph,
+    frame: usize,
+    rendered: &[f32],
+    min_confidence: f32,
+    fit: DepthFit,
+) -> usize {
+    let Some(n) = graph.node(frame).filter(|_| fit != DepthFit::None) else {
+        return 0;
+    };
+    let (w, h, pose) = (n.width, n.height, n.cam_from_obj);
+    let basis = |i: usize| {
+        let x = ((i % w) as f64 + 0.5) / w as f64 * 2.0 - 1.0;
+        let y = ((i / w) as f64 + 0.5) / h as f64 * 2.0 - 1.0;
+        match fit {
+            DepthFit::Affine => vec![1.0, x, y],
+            _ => vec![1.0],
+        }
+    };
+    let mut corrected = 0;
+    for (u, v) in graph.edges_of(frame) {
+        if v != frame {
+            continue;
+        }
+        let Some(e) = graph.edge(u, v) else {
+            continue;
+        };
+        let s = e.world_from_edge;
+        let placed: Vec<Option<nalgebra::Vector3<f64>>> = e
+            .maps
+            .points_v
+            .iter()
+            .map(|p| {
+                let q = pose.act(&s.act(&point_f64(p)));
+                (q.z > 0.0 && q.z.is_finite()).then_some(q)
+            })
+            .collect();
+        let samples: Vec<(usize, f64, f64)> = (0..placed.len().min(rendered.len()))
+            .filter_map(|i| {
+                let q = placed[i]?;
+                let c = *e.maps.confidence_v.get(i)?;
+                (rendered[i] > 0.0 && c >= min_confidence)
+                    .then(|| (i, f64::from(rendered[i]) / q.z, f64::from(c)))
+            })
+            .collect();
+        if samples.len() < 30 {
+            continue;
+        }
+        let Some(mut coef) = weighted_fit(&samples, &basis, None) else {
+            continue;
+        };
+        let eval = |c: &nalgebra::DVector<f64>, i: usize| {
+            basis(i)
+                .iter()
+                .zip(c.iter())
+                .map(|(b, a)| b * a)
+                .sum::<f64>()
+        };
+        let mut dev: Vec<f64> = samples
+            .iter()
+            .map(|&(i, r, _)| (r - eval(&coef, i)).abs())
+            .collect();
+        dev.sort_by(f64::total_cmp);
+        let mad = dev[dev.len() / 2].max(1e-6);
+        if let Some(c) = weighted_fit(&samples, &basis, Some((&coef, 3.0 * mad))) {
+            coef = c;
+        }
+        let obj_from_cam = pose.inverse();
+        let edge_from_world = s.inverse();
+        let points: Vec<[f32; 3]> = placed
+            .iter()
+            .enumerate()
+            .map(|(i, q)| match q {
+                Some(q) => {
+                    let f = eval(&coef, i).clamp(0.8, 1.25);
+                    let x = edge_from_world.act(&obj_from_cam.act(&(q * f)));
+                    [x.x as f32, x.y as f32, x.z as f32]
+                }
+                None => e.maps.points_v[i],
+            })
+            .collect();
+        if let Some(e) = graph.edge_mut(u, v) {
+            e.maps.points_v = points;
+            corrected += 1;
+        }
+    }
+    corrected
+}
+
+/// Weighted least squares of `ratio ~ basis(i) . coef` over `samples`
+/// `(pixel, ratio, weight)`, leaving out those farther than `trim.1` from
+/// `trim.0`'s fit.
+fn weighted_fit(
+    samples: &[(usize, f64, f64)],
+    basis: &dyn Fn(usize) -> Vec<f64>,
+    trim: Option<(&nalgebra::DVector<f64>, f64)>,
+) -> Option<nalgebra::DVector<f64>> {
+    let m = basis(0).len();
+    let mut ata = nalgebra::DMatrix::<f64>::zeros(m, m);
+    let mut atb = nalgebra::DVector::<f64>::zeros(m);
+    let mut used = 0;
+    for &(i, r, wt) in samples {
+        let b = nalgebra::DVector::from_vec(basis(i));
+        if let Some((c, limit)) = trim
+            && (r - b.dot(c)).abs() > limit
+        {
+            continue;
+        }
+        ata += &b * b.transpose() * wt;
+        atb += &b * (r * wt);
+        used += 1;
+    }
+    if used < 30 {
+        return None;
+    }
+    ata.cholesky().map(|c| c.solve(&atb))
 }
 
 /// Gives the mask pixels of node `frame` that have no depth (the model
@@ -324,6 +479,18 @@ pub struct GraphConfig {
     /// see [`seed_missing_depth`]): the growth of the model into newly
     /// visible surface.
     pub seed_depth_from_edges: bool,
+    /// Before seeding, bend each edge's current-view pointmap onto the
+    /// model where the model covers the view (ours, default `none`; see
+    /// [`fit_edges_to_model`] and README "The model's geometry"). With
+    /// `scale`, on the four 60-frame `ho3d` sequences the object's
+    /// distance error fell on every one (mean 5.1% to 4.1%) and ADD
+    /// AUC@10cm rose from 75.2 to 80.3 (`reference` prior) and 87.7 to
+    /// 89.5 (`dust3r`), but the rotation error rose under `hard` and the
+    /// first view's PSNR fell by 2.2 dB in the forgetting test (its
+    /// factors run to 1.3 there: the edges and the model disagree on the
+    /// scale, and the fit follows the model); `affine` lost one
+    /// sequence's rotation (31 degrees).
+    pub fit_depth_to_model: DepthFit,
     /// Take only the rotation from the geometric optimisation and keep the
     /// tracked translation (the object centre's position in the camera)
     /// (ours; see the README).
@@ -385,6 +552,7 @@ impl Default for GraphConfig {
             optimize: true,
             geometric: GeometricParams::default(),
             seed_depth_from_edges: true,
+            fit_depth_to_model: DepthFit::None,
             keep_tracked_translation: true,
             refuse_beyond_edges_deg: 3.0,
         }

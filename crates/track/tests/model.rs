@@ -13,7 +13,7 @@ use gsgtrack_track::keyframes::KeyframeStore;
 use gsgtrack_track::map::GaussianMap;
 use gsgtrack_track::mapping::map_keyframe;
 use gsgtrack_track::occlusion::{OcclusionConfig, PixelClass, alpha_loss, classify};
-use gsgtrack_track::structure::{node_of, seed_missing_depth};
+use gsgtrack_track::structure::{DepthFit, fit_edges_to_model, node_of, seed_missing_depth};
 use gsgtrack_track::{Frame, TrackerConfig, View};
 use nalgebra::Vector3;
 
@@ -168,6 +168,84 @@ fn seeding_gives_uncovered_mask_pixels_the_edges_depth_and_keeps_the_rest() {
     // Below the confidence threshold nothing is seeded.
     let (mut g, _) = plane_graph(depth);
     assert_eq!(seed_missing_depth(&mut g, 1, 6.0), 0);
+}
+
+#[test]
+fn the_edges_pointmap_is_bent_onto_the_model_where_it_covers_before_seeding() {
+    let f = frame(false);
+    let n = W * W;
+    let x_of = |i: usize| ((i % W) as f64 + 0.5) / W as f64 * 2.0 - 1.0;
+    // The model covers the left half of the square, 2% nearer than the
+    // edge's plane (0.5 m) and tilted by 10% across the image; the right
+    // half is uncovered.
+    let covered = |i: usize| f.mask[i] && i % W < 16;
+    let model_depth = |i: usize| 0.49 * (1.0 + 0.1 * x_of(i));
+    let rendered: Vec<f32> = (0..n)
+        .map(|i| {
+            if covered(i) {
+                model_depth(i) as f32
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let seeded_after = |fit: DepthFit| {
+        let (mut g, _) = plane_graph(rendered.clone());
+        let corrected = fit_edges_to_model(&mut g, 1, &rendered, 2.0, fit);
+        seed_missing_depth(&mut g, 1, 2.0);
+        (corrected, g.node(1).unwrap().depth.clone())
+    };
+    // No fit: the right half gets the edge's own depth.
+    let (c, d) = seeded_after(DepthFit::None);
+    assert_eq!(c, 0);
+    let right: Vec<usize> = (0..n).filter(|&i| f.mask[i] && i % W >= 16).collect();
+    assert!(right.iter().all(|&i| (d[i] - 0.5).abs() < 1e-5));
+    // One factor: the covered half's mean ratio, 0.98 (the tilt averages
+    // out over the left half only approximately).
+    let (c, d) = seeded_after(DepthFit::Scale);
+    assert_eq!(c, 1);
+    let mean_ratio = (0..n)
+        .filter(|&i| covered(i))
+        .map(|i| model_depth(i) / 0.5)
+        .sum::<f64>()
+        / (0..n).filter(|&i| covered(i)).count() as f64;
+    for &i in &right {
+        assert!(
+            (f64::from(d[i]) - 0.5 * mean_ratio).abs() < 1e-4,
+            "pixel {i}: {} against {}",
+            d[i],
+            0.5 * mean_ratio
+        );
+    }
+    // Affine: the model's tilt continues into the uncovered half.
+    let (_, d) = seeded_after(DepthFit::Affine);
+    for &i in &right {
+        assert!(
+            (f64::from(d[i]) - model_depth(i)).abs() < 1e-4,
+            "pixel {i}: {} against {}",
+            d[i],
+            model_depth(i)
+        );
+    }
+    // The covered pixels keep the model's depth.
+    assert!((0..n).filter(|&i| covered(i)).all(|i| d[i] == rendered[i]));
+    // Too few covered pixels (under 30): the edge is left as it is.
+    let sparse: Vec<f32> = (0..n)
+        .map(|i| {
+            if covered(i) && i % 5 == 0 {
+                rendered[i]
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let few = (0..n).filter(|&i| sparse[i] > 0.0).count();
+    assert!(few < 30, "{few}");
+    let (mut g, _) = plane_graph(sparse.clone());
+    assert_eq!(
+        fit_edges_to_model(&mut g, 1, &sparse, 2.0, DepthFit::Scale),
+        0
+    );
 }
 
 #[test]
