@@ -150,6 +150,12 @@ pub struct EdgeRecord {
     /// `None`; the tracker fills it in.
     #[serde(default)]
     pub injected: Option<PairKind>,
+    /// The depth factor that fitted the edge's current-view pointmap onto
+    /// the tracker's model where it covers the view (the model's depth
+    /// over the edge's, at the image centre), when the tracker fitted one
+    /// (`graph.fit_depth_to_model`); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_fit: Option<f64>,
 }
 
 /// Pruners run in order, with a log of every decision.
@@ -209,6 +215,7 @@ impl PrunerChain {
             keep,
             verdicts,
             injected: None,
+            depth_fit: None,
         };
         self.log.push(rec.clone());
         Ok(rec)

@@ -25,6 +25,7 @@ fn record(injected: Option<PairKind>, verdicts: &[(&str, bool)]) -> EdgeRecord {
         keep: verdicts.iter().all(|v| v.keep),
         verdicts,
         injected,
+        depth_fit: None,
     }
 }
 
@@ -122,4 +123,16 @@ fn unlabelled_logs_score_nothing_and_merging_sums_the_counts() {
     let names: Vec<&str> = merged.iter().map(|r| r.pruner.as_str()).collect();
     assert_eq!(names, ["new", "confidence", "chamfer", "pose", "chain"]);
     assert_eq!(merged.last().unwrap().judged, 8);
+}
+
+#[test]
+fn the_depth_fit_is_written_only_when_there_is_one_and_round_trips() {
+    let mut r = record(None, &[("confidence", true)]);
+    let json = serde_json::to_string(&r).unwrap();
+    assert!(!json.contains("depth_fit"), "{json}");
+    assert_eq!(serde_json::from_str::<EdgeRecord>(&json).unwrap(), r);
+    r.depth_fit = Some(1.0625);
+    let json = serde_json::to_string(&r).unwrap();
+    assert!(json.contains("\"depth_fit\":1.0625"), "{json}");
+    assert_eq!(serde_json::from_str::<EdgeRecord>(&json).unwrap(), r);
 }

@@ -195,13 +195,19 @@ pub fn add_keyframe(
         }
     }
     if cfg.fit_depth_to_model != DepthFit::None {
-        fit_edges_to_model(
+        let fits = fit_edges_to_model(
             graph,
             view.frame,
             &out.depth,
             cfg.geometric.min_confidence,
             cfg.fit_depth_to_model,
         );
+        for r in &mut out.pruning {
+            r.depth_fit = fits
+                .iter()
+                .find(|(u, _)| *u == r.u && r.v == view.frame)
+                .map(|f| f.1);
+        }
     }
     if cfg.seed_depth_from_edges
         && seed_missing_depth(graph, view.frame, cfg.geometric.min_confidence) > 0
@@ -293,17 +299,18 @@ pub enum DepthFit {
 /// model's scale. The factor is a confidence-weighted least-squares fit of
 /// `rendered / placed depth`, refitted once without the residuals beyond 3
 /// median absolute deviations, and clamped to `[0.8, 1.25]`; edges with
-/// fewer than 30 covered pixels are left as they are. Returns how many
-/// edges were corrected.
+/// fewer than 30 covered pixels are left as they are. Returns the
+/// corrected edges' source frames, each with its factor at the image
+/// centre (the fitted `a`; for `scale` the factor itself).
 pub fn fit_edges_to_model(
     graph: &mut StructureGraph,
     frame: usize,
     rendered: &[f32],
     min_confidence: f32,
     fit: DepthFit,
-) -> usize {
+) -> Vec<(usize, f64)> {
     let Some(n) = graph.node(frame).filter(|_| fit != DepthFit::None) else {
-        return 0;
+        return Vec::new();
     };
     let (w, h, pose) = (n.width, n.height, n.cam_from_obj);
     let basis = |i: usize| {
@@ -314,7 +321,7 @@ pub fn fit_edges_to_model(
             _ => vec![1.0],
         }
     };
-    let mut corrected = 0;
+    let mut corrected = Vec::new();
     for (u, v) in graph.edges_of(frame) {
         if v != frame {
             continue;
@@ -378,7 +385,7 @@ pub fn fit_edges_to_model(
             .collect();
         if let Some(e) = graph.edge_mut(u, v) {
             e.maps.points_v = points;
-            corrected += 1;
+            corrected.push((u, coef[0]));
         }
     }
     corrected

@@ -197,18 +197,24 @@ fn the_edges_pointmap_is_bent_onto_the_model_where_it_covers_before_seeding() {
     };
     // No fit: the right half gets the edge's own depth.
     let (c, d) = seeded_after(DepthFit::None);
-    assert_eq!(c, 0);
+    assert!(c.is_empty());
     let right: Vec<usize> = (0..n).filter(|&i| f.mask[i] && i % W >= 16).collect();
     assert!(right.iter().all(|&i| (d[i] - 0.5).abs() < 1e-5));
     // One factor: the covered half's mean ratio, 0.98 (the tilt averages
     // out over the left half only approximately).
     let (c, d) = seeded_after(DepthFit::Scale);
-    assert_eq!(c, 1);
+    assert_eq!(c.len(), 1);
     let mean_ratio = (0..n)
         .filter(|&i| covered(i))
         .map(|i| model_depth(i) / 0.5)
         .sum::<f64>()
         / (0..n).filter(|&i| covered(i)).count() as f64;
+    assert_eq!(c[0].0, 0, "the edge's source");
+    assert!(
+        (c[0].1 - mean_ratio).abs() < 1e-6,
+        "{:?} against {mean_ratio}",
+        c[0]
+    );
     for &i in &right {
         assert!(
             (f64::from(d[i]) - 0.5 * mean_ratio).abs() < 1e-4,
@@ -242,10 +248,7 @@ fn the_edges_pointmap_is_bent_onto_the_model_where_it_covers_before_seeding() {
     let few = (0..n).filter(|&i| sparse[i] > 0.0).count();
     assert!(few < 30, "{few}");
     let (mut g, _) = plane_graph(sparse.clone());
-    assert_eq!(
-        fit_edges_to_model(&mut g, 1, &sparse, 2.0, DepthFit::Scale),
-        0
-    );
+    assert!(fit_edges_to_model(&mut g, 1, &sparse, 2.0, DepthFit::Scale).is_empty());
 }
 
 #[test]

@@ -324,6 +324,7 @@ fn a_correction_beyond_every_edge_is_refused() {
         keep,
         verdicts,
         injected: None,
+        depth_fit: None,
     };
     let tracked = turned(0.0);
     let records = vec![
@@ -364,6 +365,7 @@ fn the_farthest_edge_is_the_largest_kept_pose_verdict() {
             reason: String::new(),
         }],
         injected: None,
+        depth_fit: None,
     };
     assert_eq!(
         farthest_edge_deg(&[rec(true, 3.0), rec(true, 7.5), rec(false, 50.0)]),
