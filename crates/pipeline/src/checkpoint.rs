@@ -30,8 +30,9 @@ pub const CHECKPOINT_MAGIC: &[u8; 8] = b"GSGTCKPT";
 /// body changes shape, so an old checkpoint is refused by name instead of
 /// misread. Format 1 was JSON (`checkpoint.json`); format 5 added the mask
 /// source and the propagation's background colours; format 6 the injected
-/// failure of each judged edge.
-pub const CHECKPOINT_FORMAT: u32 = 6;
+/// failure of each judged edge; format 7 its fitted depth factor
+/// (`EdgeRecord::depth_fit`).
+pub const CHECKPOINT_FORMAT: u32 = 7;
 
 /// The checkpoint: the whole tracker state (3DGS model, optimiser moments,
 /// structure graph, keyframes, random generator, per-frame results) plus

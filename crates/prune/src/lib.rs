@@ -153,8 +153,9 @@ pub struct EdgeRecord {
     /// The depth factor that fitted the edge's current-view pointmap onto
     /// the tracker's model where it covers the view (the model's depth
     /// over the edge's, at the image centre), when the tracker fitted one
-    /// (`graph.fit_depth_to_model`); absent otherwise.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// (`graph.fit_depth_to_model`); `None` (`null`) otherwise. Always
+    /// written: the checkpoints' binary format has no optional fields.
+    #[serde(default)]
     pub depth_fit: Option<f64>,
 }
 

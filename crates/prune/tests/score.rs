@@ -126,11 +126,15 @@ fn unlabelled_logs_score_nothing_and_merging_sums_the_counts() {
 }
 
 #[test]
-fn the_depth_fit_is_written_only_when_there_is_one_and_round_trips() {
+fn the_depth_fit_round_trips_and_older_logs_without_it_still_read() {
     let mut r = record(None, &[("confidence", true)]);
     let json = serde_json::to_string(&r).unwrap();
-    assert!(!json.contains("depth_fit"), "{json}");
+    assert!(json.contains("\"depth_fit\":null"), "{json}");
     assert_eq!(serde_json::from_str::<EdgeRecord>(&json).unwrap(), r);
+    // A log written before the field existed.
+    let older = json.replace(",\"depth_fit\":null", "");
+    assert!(!older.contains("depth_fit"), "{older}");
+    assert_eq!(serde_json::from_str::<EdgeRecord>(&older).unwrap(), r);
     r.depth_fit = Some(1.0625);
     let json = serde_json::to_string(&r).unwrap();
     assert!(json.contains("\"depth_fit\":1.0625"), "{json}");
