@@ -182,7 +182,7 @@ fn metric_scale(
 }
 
 /// The upper median (the element at `len / 2` after sorting).
-fn median(mut v: Vec<f64>) -> Option<f64> {
+pub(crate) fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
         return None;
     }

@@ -10,10 +10,12 @@ use gsgtrack_structure::point_f64;
 use gsgtrack_structure::{
     Edge, GeometricReport, Node, StructureGraph, align_edge_to_source, optimize_current,
 };
+use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
 use crate::TrackError;
 use crate::frame::View;
+use crate::init::median;
 use crate::keyframes::KeyframeStore;
 use crate::prior::{PairPrior, infer_timed};
 use gsgtrack_prune::ChainConfig;
@@ -317,8 +319,8 @@ pub fn fit_edges_to_model(
         let x = ((i % w) as f64 + 0.5) / w as f64 * 2.0 - 1.0;
         let y = ((i / w) as f64 + 0.5) / h as f64 * 2.0 - 1.0;
         match fit {
-            DepthFit::Affine => vec![1.0, x, y],
-            _ => vec![1.0],
+            DepthFit::Affine => DVector::from_vec(vec![1.0, x, y]),
+            _ => DVector::from_element(1, 1.0),
         }
     };
     let mut corrected = Vec::new();
@@ -347,26 +349,19 @@ pub fn fit_edges_to_model(
                     .then(|| (i, f64::from(rendered[i]) / q.z, f64::from(c)))
             })
             .collect();
-        if samples.len() < 30 {
-            continue;
-        }
+        // Too few samples: no fit, the edge stays as it is.
         let Some(mut coef) = weighted_fit(&samples, &basis, None) else {
             continue;
         };
-        let eval = |c: &nalgebra::DVector<f64>, i: usize| {
-            basis(i)
+        let Some(mad) = median(
+            samples
                 .iter()
-                .zip(c.iter())
-                .map(|(b, a)| b * a)
-                .sum::<f64>()
+                .map(|&(i, r, _)| (r - basis(i).dot(&coef)).abs())
+                .collect(),
+        ) else {
+            continue;
         };
-        let mut dev: Vec<f64> = samples
-            .iter()
-            .map(|&(i, r, _)| (r - eval(&coef, i)).abs())
-            .collect();
-        dev.sort_by(f64::total_cmp);
-        let mad = dev[dev.len() / 2].max(1e-6);
-        if let Some(c) = weighted_fit(&samples, &basis, Some((&coef, 3.0 * mad))) {
+        if let Some(c) = weighted_fit(&samples, &basis, Some((&coef, 3.0 * mad.max(1e-6)))) {
             coef = c;
         }
         let obj_from_cam = pose.inverse();
@@ -376,7 +371,7 @@ pub fn fit_edges_to_model(
             .enumerate()
             .map(|(i, q)| match q {
                 Some(q) => {
-                    let f = eval(&coef, i).clamp(0.8, 1.25);
+                    let f = basis(i).dot(&coef).clamp(0.8, 1.25);
                     let x = edge_from_world.act(&obj_from_cam.act(&(q * f)));
                     [x.x as f32, x.y as f32, x.z as f32]
                 }
@@ -391,20 +386,23 @@ pub fn fit_edges_to_model(
     corrected
 }
 
+/// The fewest samples [`fit_edges_to_model`] fits a factor to.
+const MIN_FIT_SAMPLES: usize = 30;
+
 /// Weighted least squares of `ratio ~ basis(i) . coef` over `samples`
 /// `(pixel, ratio, weight)`, leaving out those farther than `trim.1` from
-/// `trim.0`'s fit.
+/// `trim.0`'s fit; `None` with fewer than [`MIN_FIT_SAMPLES`] left.
 fn weighted_fit(
     samples: &[(usize, f64, f64)],
-    basis: &dyn Fn(usize) -> Vec<f64>,
-    trim: Option<(&nalgebra::DVector<f64>, f64)>,
-) -> Option<nalgebra::DVector<f64>> {
+    basis: &dyn Fn(usize) -> DVector<f64>,
+    trim: Option<(&DVector<f64>, f64)>,
+) -> Option<DVector<f64>> {
     let m = basis(0).len();
     let mut ata = nalgebra::DMatrix::<f64>::zeros(m, m);
-    let mut atb = nalgebra::DVector::<f64>::zeros(m);
+    let mut atb = DVector::<f64>::zeros(m);
     let mut used = 0;
     for &(i, r, wt) in samples {
-        let b = nalgebra::DVector::from_vec(basis(i));
+        let b = basis(i);
         if let Some((c, limit)) = trim
             && (r - b.dot(c)).abs() > limit
         {
@@ -414,7 +412,7 @@ fn weighted_fit(
         atb += &b * (r * wt);
         used += 1;
     }
-    if used < 30 {
+    if used < MIN_FIT_SAMPLES {
         return None;
     }
     ata.cholesky().map(|c| c.solve(&atb))

@@ -200,8 +200,8 @@ fn the_edges_pointmap_is_bent_onto_the_model_where_it_covers_before_seeding() {
     assert!(c.is_empty());
     let right: Vec<usize> = (0..n).filter(|&i| f.mask[i] && i % W >= 16).collect();
     assert!(right.iter().all(|&i| (d[i] - 0.5).abs() < 1e-5));
-    // One factor: the covered half's mean ratio, 0.98 (the tilt averages
-    // out over the left half only approximately).
+    // One factor: the covered half's mean ratio (0.98 times the tilt's
+    // mean over the left half, where x < 0).
     let (c, d) = seeded_after(DepthFit::Scale);
     assert_eq!(c.len(), 1);
     let mean_ratio = (0..n)
