@@ -76,9 +76,16 @@ fn assert_same_outputs(a: &Path, b: &Path, after: &str) {
     }
 }
 
-/// How many pose files a run has written so far.
+/// How many pose files a run has written so far (finished ones, not the
+/// temporary a write goes through).
 fn poses_written(out: &Path) -> usize {
-    std::fs::read_dir(out.join("poses")).map_or(0, |d| d.count())
+    std::fs::read_dir(out.join("poses")).map_or(0, |d| {
+        d.filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "txt"))
+        })
+        .count()
+    })
 }
 
 #[test]
@@ -113,9 +120,17 @@ fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
         !out.join("run.json").exists(),
         "the run finished before it was killed"
     );
-    // Nothing half-written: every pose file there is complete.
+    // Nothing half-written: every pose file there is complete. A kill
+    // between a write and its rename leaves at most that one temporary,
+    // which the resumed run sweeps (the byte comparison below lists every
+    // file in poses/).
+    let mut temporaries = 0;
     for e in std::fs::read_dir(out.join("poses")).unwrap() {
         let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "tmp") {
+            temporaries += 1;
+            continue;
+        }
         assert!(
             p.extension().is_some_and(|x| x == "txt"),
             "{} left behind",
@@ -124,6 +139,10 @@ fn killed_at_a_random_frame_and_resumed_gives_the_same_bytes() {
         let text = std::fs::read_to_string(&p).unwrap();
         assert_eq!(text.split_whitespace().count(), 16, "{}", p.display());
     }
+    assert!(temporaries <= 1, "{temporaries} temporaries left behind");
+    // As a kill between write and rename would leave one (the sweep is
+    // tested whatever the kill hit).
+    std::fs::write(out.join("poses").join("000099.txt.tmp"), b"1 0 0").unwrap();
     let resumed = ok(run_cmd(&cfg, &seq, &out).arg("--resume").output().unwrap());
     assert!(
         String::from_utf8_lossy(&resumed.stdout).contains(&format!("tracked {frames} frames")),

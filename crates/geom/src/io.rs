@@ -45,3 +45,29 @@ pub fn write_atomic_with(
     }
     result
 }
+
+/// Removes the temporaries ([`temporary_path`]) that a process killed
+/// between its write and its rename left in `dir` (not recursive), and
+/// returns how many it removed. The targets themselves are untouched: a
+/// kill never leaves one half-written, only a `.tmp` beside it. A missing
+/// `dir` removes nothing.
+pub fn remove_temporaries(dir: &Path) -> std::io::Result<usize> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(e),
+    };
+    let mut removed = 0;
+    for entry in entries {
+        let entry = entry?;
+        let is_temporary = entry
+            .file_name()
+            .to_str()
+            .is_some_and(|n| n.len() > ".tmp".len() && n.ends_with(".tmp"));
+        if is_temporary && entry.file_type()?.is_file() {
+            std::fs::remove_file(entry.path())?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}

@@ -4,7 +4,7 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_geom::io::{temporary_path, write_atomic, write_atomic_with};
+use gsgtrack_geom::io::{remove_temporaries, temporary_path, write_atomic, write_atomic_with};
 use gsgtrack_geom::{GeomError, Pinhole, pixel_centre};
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -112,5 +112,17 @@ fn atomic_write_replaces_and_cleans_up() {
     assert!(!temporary_path(&path).exists());
     // A missing folder is an error, not a panic.
     assert!(write_atomic(&dir.join("missing/x.txt"), b"x").is_err());
+    // What a kill between write and rename leaves: the temporary is swept,
+    // the targets and other files stay.
+    std::fs::write(temporary_path(&path), b"half").unwrap();
+    std::fs::write(dir.join("000004.txt.tmp"), b"1 0").unwrap();
+    std::fs::write(dir.join(".tmp"), b"not ours").unwrap();
+    std::fs::create_dir_all(dir.join("folder.tmp")).unwrap();
+    assert_eq!(remove_temporaries(&dir).unwrap(), 2);
+    assert!(!temporary_path(&path).exists());
+    assert!(!dir.join("000004.txt.tmp").exists());
+    assert_eq!(std::fs::read(&path).unwrap(), b"second");
+    assert!(dir.join(".tmp").exists() && dir.join("folder.tmp").is_dir());
+    assert_eq!(remove_temporaries(&dir.join("missing")).unwrap(), 0);
     std::fs::remove_dir_all(&dir).unwrap();
 }

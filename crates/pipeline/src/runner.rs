@@ -158,6 +158,12 @@ pub fn track_sequence(
     let prior = prior_choice.build(&seq, cfg)?;
     std::fs::create_dir_all(out.join("poses"))
         .with_context(|| format!("cannot create {}", out.display()))?;
+    // A run killed between a write and its rename leaves a `.tmp` beside
+    // the target; this run writes those files again.
+    for dir in [out.to_path_buf(), out.join("poses")] {
+        gsgtrack_geom::io::remove_temporaries(&dir)
+            .with_context(|| format!("cannot clear temporaries in {}", dir.display()))?;
+    }
     let ckpt_path = out.join(CHECKPOINT_FILE);
     let seq_name = seq.dir.display().to_string();
     let opened = gsgtrack_splat::backend::open(cfg.renderer)?;
