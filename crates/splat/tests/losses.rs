@@ -130,6 +130,31 @@ fn loss_gradients_match_finite_differences() {
             );
         }
     }
+    // The masked loss: its value is the masked metric's (not the whole
+    // image's), its gradient the finite differences'.
+    let sm: Vec<f32> = (0..w * h)
+        .map(|i| f32::from(u8::from(i % w < w / 2 && i / w > 1)))
+        .collect();
+    let win = SsimWindow::gaussian_splatting();
+    let f = |v: &[f32]| {
+        loss::ssim_loss_masked(v, &t, w, h, 3, &win, Some(&sm))
+            .unwrap()
+            .0
+    };
+    let (val, g) = loss::ssim_loss_masked(&x, &t, w, h, 3, &win, Some(&sm)).unwrap();
+    let s = loss::ssim(&x, &t, w, h, 3, &win, Some(&sm)).unwrap();
+    assert!((val - (1.0 - s)).abs() < 1e-12);
+    assert!((val - loss::ssim_loss(&x, &t, w, h, 3, &win).unwrap().0).abs() > 1e-6);
+    for (i, (a, b)) in g.iter().zip(&fd_grad(&f, &x, 1e-3)).enumerate() {
+        assert!(
+            (f64::from(*a) - b).abs() < 1e-4 + 1e-3 * b.abs(),
+            "masked ssim entry {i}: {a} vs {b}"
+        );
+    }
+    assert!(
+        loss::ssim_loss_masked(&x, &t, w, h, 3, &win, Some(&sm[1..])).is_err(),
+        "a mask of the wrong size is an error"
+    );
     assert!(
         (loss::ssim(&x, &x, w, h, 3, &SsimWindow::scikit_image(), None).unwrap() - 1.0).abs()
             < 1e-12

@@ -206,6 +206,16 @@ impl TrackerConfig {
         }
         pos("mapping.lr_means", f64::from(self.mapping.lr_means))?;
         nonneg("mapping.depth_weight", self.mapping.depth_weight)?;
+        let w = self.mapping.ssim_weight;
+        if !(0.0..=1.0).contains(&w) {
+            return Err(format!("mapping.ssim_weight must be in [0, 1], got {w}"));
+        }
+        let f = self.mapping.final_lr_means_fraction;
+        if !(f > 0.0 && f <= 1.0) {
+            return Err(format!(
+                "mapping.final_lr_means_fraction must be in (0, 1], got {f}"
+            ));
+        }
         if self.mapping.sh_degree > 3 {
             return Err(format!(
                 "mapping.sh_degree must be 0 to 3, got {}",

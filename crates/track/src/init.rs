@@ -11,7 +11,7 @@ use nalgebra::Vector3;
 use crate::TrackError;
 use crate::config::TrackerConfig;
 use crate::frame::{Frame, View};
-use crate::insert::candidates;
+use crate::insert::{candidates, confident_interior};
 use crate::map::GaussianMap;
 use crate::mapping::{MapView, RefineSettings, refine};
 use crate::prior::PairPrediction;
@@ -56,10 +56,14 @@ pub fn initialise<R: Renderer>(
     rng: &mut Rng,
 ) -> Result<Initialisation, TrackError> {
     let (w, h) = (view.width(), view.height());
+    let min_c = MIN_CONFIDENCE.max(cfg.init.min_confidence);
+    let confident = if cfg.init.whole_neighbourhood {
+        confident_interior(&pred.confidence_u, w, h, min_c)
+    } else {
+        pred.confidence_u.iter().map(|&c| c >= min_c).collect()
+    };
     let usable_at = |i: usize| {
-        view.mask[i]
-            && pred.confidence_u[i] >= MIN_CONFIDENCE.max(cfg.init.min_confidence)
-            && pred.points_u[i][2] > 0.0
+        view.mask[i] && confident.get(i).copied().unwrap_or(false) && pred.points_u[i][2] > 0.0
     };
     let usable: Vec<usize> = (0..w * h).filter(|&i| usable_at(i)).collect();
     if usable.len() < 20 {
@@ -104,11 +108,13 @@ pub fn initialise<R: Renderer>(
         density: &density,
         extent: gsgtrack_splat::density::camera_extent(&[centroid.into()]),
         depth_weight: cfg.init.depth_weight,
+        ssim_weight: cfg.mapping.ssim_weight,
         pose_lr: (0.0, 0.0),
         photometric_in_mask: false,
         ignore_occluded: false,
         occlusion: &cfg.occlusion,
         round_robin: false,
+        means_lr_final_fraction: 1.0,
     };
     let views = [MapView {
         view,
@@ -230,6 +236,11 @@ pub struct InitConfig {
     /// Prior confidence a first-frame pixel needs to seed geometry (at
     /// least [`MIN_CONFIDENCE`], the paper's 2; ours).
     pub min_confidence: f32,
+    /// A first-frame pixel needs that confidence over its whole 3 x 3
+    /// window (ours; default off; see
+    /// [`crate::insert::confident_interior`] and
+    /// `graph.seed_whole_neighbourhood`).
+    pub whole_neighbourhood: bool,
 }
 
 impl Default for InitConfig {
@@ -242,6 +253,7 @@ impl Default for InitConfig {
             iterations: 325,
             depth_weight: 0.5,
             min_confidence: 2.0,
+            whole_neighbourhood: false,
         }
     }
 }

@@ -198,6 +198,26 @@ pub fn normals(points: &[Option<Vector3<f64>>], width: usize, height: usize) -> 
         .collect()
 }
 
+/// The pixels whose confidence and every neighbour's (the 3 x 3 window
+/// inside the image) reach `min`: the confident set eroded by one pixel.
+/// A network's flying pixels at a depth edge come with low confidence, but
+/// independently per pixel a few of them reach any threshold; none has a
+/// whole confident neighbourhood, while a confident surface loses only its
+/// outermost pixel. `confidence` is `width x height`, row-major.
+pub fn confident_interior(confidence: &[f32], width: usize, height: usize, min: f32) -> Vec<bool> {
+    let ok: Vec<bool> = confidence.iter().map(|&c| c >= min).collect();
+    (0..width * height)
+        .map(|i| {
+            let (x, y) = (i % width, i / width);
+            ok.get(i).copied().unwrap_or(false)
+                && (y.saturating_sub(1)..(y + 2).min(height)).all(|yy| {
+                    (x.saturating_sub(1)..(x + 2).min(width))
+                        .all(|xx| ok.get(yy * width + xx).copied().unwrap_or(false))
+                })
+        })
+        .collect()
+}
+
 /// Insertion candidates from per-pixel camera-frame `points` of `view`
 /// seen at `cam_from_obj`: every pixel with a point (and, if given, where
 /// `uncovered` is true), moved to the object frame, with its normal, colour,

@@ -68,6 +68,11 @@ impl GaussianMap {
         &self.adam
     }
 
+    /// The optimiser's learning rates, to schedule them (the moments stay).
+    pub fn learning_rates_mut(&mut self) -> &mut gsgtrack_splat::adam::LearningRates {
+        &mut self.adam.lr
+    }
+
     /// The frame that inserted each Gaussian.
     pub fn tags(&self) -> &[u32] {
         &self.tags

@@ -212,7 +212,12 @@ pub fn add_keyframe(
         }
     }
     if cfg.seed_depth_from_edges
-        && seed_missing_depth(graph, view.frame, cfg.geometric.min_confidence) > 0
+        && seed_missing_depth(
+            graph,
+            view.frame,
+            cfg.geometric.min_confidence,
+            cfg.seed_whole_neighbourhood,
+        ) > 0
         && let Some(n) = graph.node(view.frame)
     {
         out.depth = n.depth.clone();
@@ -422,10 +427,17 @@ fn weighted_fit(
 /// does not cover them yet: newly visible surface) the depth of their
 /// point in the surviving edges' pointmaps, placed by each edge's Sim(3)
 /// and seen from the node's pose; where several edges see a pixel, the one
-/// with the highest confidence (at least `min_confidence`) wins. The
+/// with the highest confidence (at least `min_confidence`; with
+/// `whole_neighbourhood`, in the pixel's 3 x 3 window of that edge too, see
+/// [`crate::insert::confident_interior`]) wins. The
 /// geometric optimisation then refines these depths with the rest, and
 /// step 9 inserts Gaussians there. Returns how many pixels were seeded.
-pub fn seed_missing_depth(graph: &mut StructureGraph, frame: usize, min_confidence: f32) -> usize {
+pub fn seed_missing_depth(
+    graph: &mut StructureGraph,
+    frame: usize,
+    min_confidence: f32,
+    whole_neighbourhood: bool,
+) -> usize {
     let Some(n) = graph.node(frame) else {
         return 0;
     };
@@ -439,8 +451,13 @@ pub fn seed_missing_depth(graph: &mut StructureGraph, frame: usize, min_confiden
         } else {
             (&e.maps.points_u, &e.maps.confidence_u)
         };
+        let confident = if whole_neighbourhood && conf.len() == n.width * n.height {
+            crate::insert::confident_interior(conf, n.width, n.height, min_confidence)
+        } else {
+            conf.iter().map(|&c| c >= min_confidence).collect()
+        };
         for i in 0..n.depth.len().min(points.len()).min(conf.len()) {
-            if !n.mask[i] || n.depth[i] > 0.0 || conf[i] < min_confidence || conf[i] <= best[i].1 {
+            if !n.mask[i] || n.depth[i] > 0.0 || !confident[i] || conf[i] <= best[i].1 {
                 continue;
             }
             let q = n
@@ -484,6 +501,14 @@ pub struct GraphConfig {
     /// see [`seed_missing_depth`]): the growth of the model into newly
     /// visible surface.
     pub seed_depth_from_edges: bool,
+    /// A pixel is seeded from an edge only where the edge's confidence
+    /// reaches `geometric.min_confidence` over its whole 3 x 3 window (ours;
+    /// see [`crate::insert::confident_interior`]), not at the pixel alone:
+    /// flying pixels at a depth edge have low confidence, but a few of
+    /// them pass any threshold in each edge, and the most confident edge
+    /// wins a pixel, so they grew floaters behind the silhouette (README
+    /// "Flying pixels").
+    pub seed_whole_neighbourhood: bool,
     /// Before seeding, bend each edge's current-view pointmap onto the
     /// model where the model covers the view (ours, default `none`; see
     /// [`fit_edges_to_model`] and README "The model's geometry"). With
@@ -557,6 +582,7 @@ impl Default for GraphConfig {
             optimize: true,
             geometric: GeometricParams::default(),
             seed_depth_from_edges: true,
+            seed_whole_neighbourhood: true,
             fit_depth_to_model: DepthFit::None,
             keep_tracked_translation: true,
             refuse_beyond_edges_deg: 3.0,

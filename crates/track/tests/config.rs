@@ -203,4 +203,11 @@ fn bad_overrides_are_refused_naming_the_override() {
     // Well-typed but impossible: validation names the field.
     let e = err("crop.size=[8, 8]");
     assert!(e.contains("crop.size must be at least 16 x 16"), "{e}");
+    let e = err("mapping.ssim_weight=1.5");
+    assert!(e.contains("mapping.ssim_weight must be in [0, 1]"), "{e}");
+    let e = err("mapping.final_lr_means_fraction=0");
+    assert!(
+        e.contains("mapping.final_lr_means_fraction must be in (0, 1]"),
+        "{e}"
+    );
 }

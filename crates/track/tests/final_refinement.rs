@@ -40,9 +40,16 @@ fn all_poses(t: &Tracker<CpuRenderer>) -> (Vec<SE3<f64>>, Vec<SE3<f64>>) {
 }
 
 fn tracker(final_iterations: usize) -> Tracker<CpuRenderer> {
+    tracker_with(final_iterations, 1.0)
+}
+
+/// [`tracker`] whose final refinement lowers the means' learning rate to
+/// `fraction` of `mapping.lr_means`.
+fn tracker_with(final_iterations: usize, fraction: f32) -> Tracker<CpuRenderer> {
     let mut cfg = common::small_config();
     cfg.keyframe.max_interval = 1;
     cfg.mapping.final_iterations = final_iterations;
+    cfg.mapping.final_lr_means_fraction = fraction;
     let (frames, prior) = common::mustard(10, 2, true, &cfg);
     let mut t = Tracker::new(cfg, Box::new(prior), CpuRenderer::new()).unwrap();
     for f in &frames {
@@ -78,4 +85,28 @@ fn no_final_iterations_leave_the_model_as_it_is() {
     let model = t.model().clone();
     assert_eq!(t.refine_final().unwrap(), None);
     assert_eq!(t.model(), &model);
+}
+
+#[test]
+fn a_falling_means_rate_acts_in_the_final_refinement_only_and_is_restored_after_it() {
+    let mut constant = tracker_with(300, 1.0);
+    let mut falling = tracker_with(300, 0.01);
+    // The fraction only acts in the final refinement.
+    assert_eq!(constant.model(), falling.model());
+    constant.refine_final().unwrap();
+    falling.refine_final().unwrap();
+    assert_ne!(constant.model(), falling.model());
+    let (a, b) = (keyframes_psnr(&constant), keyframes_psnr(&falling));
+    eprintln!("constant rate {a:.2} dB, falling to 1% {b:.2} dB");
+    // On this small model it fits the keyframes about as well (27.5 and
+    // 27.3 dB); on the 60-frame can with true poses and the perfect prior
+    // it gained 1.5 dB (README "What limits the model").
+    assert!(
+        (b - a).abs() < 1.0,
+        "constant rate {a:.2} dB, falling {b:.2} dB"
+    );
+    assert_eq!(
+        falling.map().adam().lr.means,
+        common::small_config().mapping.lr_means
+    );
 }

@@ -152,7 +152,7 @@ fn seeding_gives_uncovered_mask_pixels_the_edges_depth_and_keeps_the_rest() {
         .map(|i| if f.mask[i] && i % W < 16 { 0.49 } else { 0.0 })
         .collect();
     let (mut g, _) = plane_graph(depth.clone());
-    let seeded = seed_missing_depth(&mut g, 1, 2.0);
+    let seeded = seed_missing_depth(&mut g, 1, 2.0, false);
     let right = (0..n).filter(|&i| f.mask[i] && i % W >= 16).count();
     assert_eq!(seeded, right);
     let d = &g.node(1).unwrap().depth;
@@ -167,7 +167,48 @@ fn seeding_gives_uncovered_mask_pixels_the_edges_depth_and_keeps_the_rest() {
     }
     // Below the confidence threshold nothing is seeded.
     let (mut g, _) = plane_graph(depth);
-    assert_eq!(seed_missing_depth(&mut g, 1, 6.0), 0);
+    assert_eq!(seed_missing_depth(&mut g, 1, 6.0, false), 0);
+}
+
+#[test]
+fn flying_pixels_confident_by_chance_are_not_seeded_under_the_neighbourhood_rule() {
+    let f = frame(false);
+    let n = W * W;
+    // The square's outer 2-pixel ring flies (1.6 times deeper, confidence
+    // 1.5, below the threshold of 2) except every fifth of its pixels,
+    // confident by chance (2.5).
+    let ring = |i: usize| {
+        let (x, y) = (i % W, i / W);
+        f.mask[i] && !((10..22).contains(&x) && (10..22).contains(&y))
+    };
+    let lucky = |i: usize| ring(i) && i.is_multiple_of(5);
+    let seeded = |whole: bool| {
+        let (mut g, v) = plane_graph(vec![0.0; n]);
+        let e = g.edge_mut(0, 1).unwrap();
+        for i in (0..n).filter(|&i| ring(i)) {
+            let p = v.intrinsics.unproject_pixel(i, W, 0.25 * 1.6);
+            e.maps.points_v[i] = [p.x as f32, p.y as f32, p.z as f32];
+            e.maps.confidence_v[i] = if lucky(i) { 2.5 } else { 1.5 };
+        }
+        seed_missing_depth(&mut g, 1, 2.0, whole);
+        g.node(1).unwrap().depth.clone()
+    };
+    // Pixel by pixel, the lucky ones are seeded at the flying depth.
+    let alone = seeded(false);
+    assert!((0..n).any(lucky));
+    for i in (0..n).filter(|&i| ring(i)) {
+        let expect = if lucky(i) { 0.8 } else { 0.0 };
+        assert!((alone[i] - expect).abs() < 1e-5, "pixel {i}: {}", alone[i]);
+    }
+    // Over the whole window none is, and the surface loses only the
+    // one-pixel rim beside the ring.
+    let whole = seeded(true);
+    for i in (0..n).filter(|&i| f.mask[i]) {
+        let (x, y) = (i % W, i / W);
+        let inner = (11..21).contains(&x) && (11..21).contains(&y);
+        let expect = if inner { 0.5 } else { 0.0 };
+        assert!((whole[i] - expect).abs() < 1e-5, "pixel {i}: {}", whole[i]);
+    }
 }
 
 #[test]
@@ -192,7 +233,7 @@ fn the_edges_pointmap_is_bent_onto_the_model_where_it_covers_before_seeding() {
     let seeded_after = |fit: DepthFit| {
         let (mut g, _) = plane_graph(rendered.clone());
         let corrected = fit_edges_to_model(&mut g, 1, &rendered, 2.0, fit);
-        seed_missing_depth(&mut g, 1, 2.0);
+        seed_missing_depth(&mut g, 1, 2.0, false);
         (corrected, g.node(1).unwrap().depth.clone())
     };
     // No fit: the right half gets the edge's own depth.

@@ -8,7 +8,7 @@
 pub mod edt;
 mod ssim;
 
-pub use ssim::{SsimWindow, ssim, ssim_loss};
+pub use ssim::{SsimWindow, ssim, ssim_loss, ssim_loss_masked};
 
 use crate::SplatError;
 

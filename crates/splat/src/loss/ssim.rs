@@ -287,8 +287,25 @@ pub fn ssim_loss(
     channels: usize,
     window: &SsimWindow,
 ) -> Result<(f64, Vec<f32>), SplatError> {
-    check_sizes(render, target, w, h, channels, None)?;
-    let (wts, total) = mean_weights(w, h, window, None);
+    ssim_loss_masked(render, target, w, h, channels, window, None)
+}
+
+/// [`ssim_loss`] with the SSIM map averaged over `mask`'s pixels (weights
+/// in `[0, 1]`, one per pixel) instead of all of them: `1 - ` the masked
+/// mean SSIM and its gradient with respect to `render`. The windows still
+/// read every pixel; a pixel outside the mask gets a gradient only through
+/// the windows of masked pixels that reach it.
+pub fn ssim_loss_masked(
+    render: &[f32],
+    target: &[f32],
+    w: usize,
+    h: usize,
+    channels: usize,
+    window: &SsimWindow,
+    mask: Option<&[f32]>,
+) -> Result<(f64, Vec<f32>), SplatError> {
+    check_sizes(render, target, w, h, channels, mask)?;
+    let (wts, total) = mean_weights(w, h, window, mask);
     if total <= 0.0 {
         return Err(SplatError::Size("SSIM over no pixels".into()));
     }

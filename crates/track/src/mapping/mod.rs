@@ -7,7 +7,7 @@
 use gsgtrack_lie::SE3;
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_splat::density::{DensityParams, DensityStats, camera_extent};
-use gsgtrack_splat::loss;
+use gsgtrack_splat::loss::{self, SsimWindow};
 use gsgtrack_splat::{OutputGrads, RenderSettings, Renderer};
 
 use crate::TrackError;
@@ -69,6 +69,14 @@ pub struct RefineSettings<'a> {
     pub extent: f32,
     /// Weight of the depth loss.
     pub depth_weight: f64,
+    /// Weight `lambda` of the D-SSIM term: the photometric loss is
+    /// `(1 - lambda) L1 + lambda (1 - SSIM)` (3DGS: 0.2; 0: L1 alone).
+    pub ssim_weight: f64,
+    /// The means' learning rate falls log-linearly from the map's own to
+    /// this fraction of it over the iterations (3DGS's position schedule,
+    /// which ends at 0.01); 1: constant. The map's rate is restored at the
+    /// end.
+    pub means_lr_final_fraction: f32,
     /// Pose learning rates `(translation, rotation)`.
     pub pose_lr: (f64, f64),
     /// L1 photometric loss inside the masks only (else over the whole crop
@@ -134,9 +142,15 @@ pub fn refine<R: Renderer>(
     let mut recent = Vec::new();
     let others = views.len() - 1;
     let mut order: Vec<usize> = (0..views.len()).collect();
+    let lr_means = map.learning_rates_mut().means;
+    let decay = s.means_lr_final_fraction;
     for it in 0..s.iterations {
         if map.is_empty() {
             break;
+        }
+        if decay != 1.0 && s.iterations > 1 {
+            let t = it as f32 / (s.iterations - 1) as f32;
+            map.learning_rates_mut().means = lr_means * decay.powf(t);
         }
         let k = if s.round_robin {
             let e = it % views.len();
@@ -156,8 +170,16 @@ pub fn refine<R: Renderer>(
         let v = &views[k];
         let cam = v.view.camera(&poses[k])?;
         let out = r.render(map.model(), &cam, &settings)?;
-        let (l1, g_rgb) = loss::l1_rgb(&out.rgb, &targets[k], weights[k].as_deref())?;
+        let (l1, mut g_rgb) = loss::l1_rgb(&out.rgb, &targets[k], weights[k].as_deref())?;
         let mut total = l1;
+        if s.ssim_weight > 0.0 {
+            let lambda = s.ssim_weight;
+            let (ls, g_ssim) = ssim_term(&out.rgb, &targets[k], v.view, &classes[k])?;
+            total = (1.0 - lambda) * l1 + lambda * ls;
+            for (g, gs) in g_rgb.iter_mut().zip(&g_ssim) {
+                *g = (1.0 - lambda) as f32 * *g + lambda as f32 * gs;
+            }
+        }
         let g_alpha = if rule && s.occlusion.alpha_weight > 0.0 {
             let (la, g) = alpha_loss(&out.alpha, &classes[k], s.occlusion.alpha_weight);
             total += la;
@@ -202,8 +224,46 @@ pub fn refine<R: Renderer>(
             map.densify(&mut stats, s.density, s.extent, rng);
         }
     }
+    map.learning_rates_mut().means = lr_means;
     let mean = recent.iter().sum::<f64>() / recent.len().max(1) as f64;
     Ok((mean, poses))
+}
+
+/// The D-SSIM term of a view's photometric loss: `1 - SSIM` of the render
+/// against the masked target (3DGS's 11 x 11 Gaussian window) and its
+/// gradient with respect to the render. Under the occlusion rule
+/// (`classes` not empty) the SSIM map is averaged over the object pixels
+/// only, as the L1 term is, and the render's unknown pixels (which may
+/// hide the object) are replaced by the target's before the windows read
+/// them, so no gradient reaches them: a hand across the object neither
+/// erases what lies under it nor blurs the texture beside it.
+fn ssim_term(
+    rgb: &[f32],
+    target: &[f32],
+    view: &View,
+    classes: &[PixelClass],
+) -> Result<(f64, Vec<f32>), TrackError> {
+    let (w, h) = (view.width(), view.height());
+    let window = SsimWindow::gaussian_splatting();
+    if classes.is_empty() {
+        return Ok(loss::ssim_loss(rgb, target, w, h, 3, &window)?);
+    }
+    let unknown = |i: usize| classes[i / 3] == PixelClass::Unknown;
+    let seen: Vec<f32> = (0..rgb.len())
+        .map(|i| if unknown(i) { target[i] } else { rgb[i] })
+        .collect();
+    let weights = object_weights(classes);
+    if weights.iter().all(|&x| x == 0.0) {
+        return Ok((0.0, vec![0.0; rgb.len()]));
+    }
+    let (value, mut grad) =
+        loss::ssim_loss_masked(&seen, target, w, h, 3, &window, Some(&weights))?;
+    for (i, g) in grad.iter_mut().enumerate() {
+        if unknown(i) {
+            *g = 0.0;
+        }
+    }
+    Ok((value, grad))
 }
 
 /// 3DGS's camera extent of the views' poses (density control's scene
@@ -327,6 +387,7 @@ pub fn map_keyframe<R: Renderer>(
         density: &density,
         extent: views_extent(&views),
         depth_weight: m.depth_weight,
+        ssim_weight: m.ssim_weight,
         pose_lr: (
             cfg.tracking.lr_translation * 0.2,
             cfg.tracking.lr_rotation * 0.2,
@@ -335,6 +396,7 @@ pub fn map_keyframe<R: Renderer>(
         ignore_occluded: m.ignore_occluded,
         occlusion: &cfg.occlusion,
         round_robin: false,
+        means_lr_final_fraction: 1.0,
     };
     let (loss, poses) = refine(renderer, map, &views, &settings, rng)?;
     let prune_tag = (!m.prune_whole_model).then_some(tag);
@@ -403,11 +465,13 @@ pub fn refine_final<R: Renderer>(
         density: &density,
         extent: views_extent(&views),
         depth_weight: m.depth_weight,
+        ssim_weight: m.ssim_weight,
         pose_lr: (0.0, 0.0),
         photometric_in_mask: m.photometric_in_mask,
         ignore_occluded: m.ignore_occluded,
         occlusion: &cfg.occlusion,
         round_robin: true,
+        means_lr_final_fraction: m.final_lr_means_fraction,
     };
     let (loss, _) = refine(renderer, map, &views, &settings, rng)?;
     Ok(Some(loss))
@@ -438,6 +502,11 @@ pub struct MappingConfig {
     /// (`tracking.method = "given"`) the model scored 21.7 dB at 0.5,
     /// 23.1 at 0.1 and 23.4 at 0 (the can 19.2 at 0.5, 18.9 at 0).
     pub depth_weight: f64,
+    /// Weight `lambda` of the D-SSIM term in keyframe mapping and the
+    /// final refinement: `(1 - lambda) L1 + lambda (1 - SSIM)` (3DGS and
+    /// the paper's 3DGS mapping: 0.2; 0: L1 alone), over the object pixels
+    /// under the occlusion rule (see `ssim_term`).
+    pub ssim_weight: f64,
     /// Earlier keyframes rendered alongside the current one at each
     /// iteration, round robin (ours), so the model does not forget them.
     pub window: usize,
@@ -534,6 +603,12 @@ pub struct MappingConfig {
     /// final model's PSNR at the estimated poses from 19.7 to 21.4 dB
     /// (SSIM 0.76 to 0.80, IoU 0.83 to 0.86) for 12-19 s per run.
     pub final_iterations: usize,
+    /// The means' learning rate in the final refinement falls log-linearly
+    /// to this fraction of `lr_means` (ours, after 3DGS's position
+    /// schedule, which ends at 0.01; 1: constant). A constant rate keeps
+    /// every Gaussian moving by about `lr_means` a step to the end, a
+    /// fraction of a working pixel, which blurs fine texture.
+    pub final_lr_means_fraction: f32,
 }
 
 impl Default for MappingConfig {
@@ -543,6 +618,7 @@ impl Default for MappingConfig {
             densify_every: 25,
             lr_means: 3e-4,
             depth_weight: 0.1,
+            ssim_weight: 0.0,
             window: 2,
             random_keyframes: 2,
             refine_pose: true,
@@ -567,6 +643,7 @@ impl Default for MappingConfig {
                 ..DensityParams::default()
             },
             final_iterations: 1000,
+            final_lr_means_fraction: 1.0,
         }
     }
 }
