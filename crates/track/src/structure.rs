@@ -502,12 +502,15 @@ pub struct GraphConfig {
     /// visible surface.
     pub seed_depth_from_edges: bool,
     /// A pixel is seeded from an edge only where the edge's confidence
-    /// reaches `geometric.min_confidence` over its whole 3 x 3 window (ours;
-    /// see [`crate::insert::confident_interior`]), not at the pixel alone:
-    /// flying pixels at a depth edge have low confidence, but a few of
-    /// them pass any threshold in each edge, and the most confident edge
-    /// wins a pixel, so they grew floaters behind the silhouette (README
-    /// "Flying pixels").
+    /// reaches `geometric.min_confidence` over its whole 3 x 3 window (ours,
+    /// default off; see [`crate::insert::confident_interior`]), not at the
+    /// pixel alone. Flying pixels at a depth edge have low confidence, but
+    /// a few of them pass any threshold in each edge, and the most
+    /// confident edge wins a pixel, so they grow floaters behind the
+    /// silhouette. On, the IoU and rotation improved under the `reference`
+    /// prior, but surface whose confidence is near the threshold was
+    /// seeded less, and the forgetting test's first view fell by 2.1 dB
+    /// (README "What limits the model, and flying pixels").
     pub seed_whole_neighbourhood: bool,
     /// Before seeding, bend each edge's current-view pointmap onto the
     /// model where the model covers the view (ours, default `none`; see
@@ -582,7 +585,7 @@ impl Default for GraphConfig {
             optimize: true,
             geometric: GeometricParams::default(),
             seed_depth_from_edges: true,
-            seed_whole_neighbourhood: true,
+            seed_whole_neighbourhood: false,
             fit_depth_to_model: DepthFit::None,
             keep_tracked_translation: true,
             refuse_beyond_edges_deg: 3.0,
