@@ -98,6 +98,18 @@ impl Adam {
 
     /// One update of `model` from `grads` (both of the same length).
     pub fn step(&mut self, model: &mut GaussianModel, grads: &Gradients) -> Result<(), SplatError> {
+        let lr = self.lr;
+        self.step_with(model, grads, &lr)
+    }
+
+    /// [`Adam::step`] at the learning rates `lr` instead of [`Adam::lr`]
+    /// (a schedule; the stored rates stay as they are).
+    pub fn step_with(
+        &mut self,
+        model: &mut GaussianModel,
+        grads: &Gradients,
+        lr: &LearningRates,
+    ) -> Result<(), SplatError> {
         let n = model.len();
         if grads.means.len() != n {
             return Err(SplatError::Size(format!(
@@ -114,12 +126,12 @@ impl Adam {
         let log_scale_g: Vec<f32> = (0..n).flat_map(|i| grads.log_scale(model, i)).collect();
         let logit_g: Vec<f32> = (0..n).map(|i| grads.opacity_logit(model, i)).collect();
         let lrs = [
-            self.lr.means,
-            self.lr.rotations,
-            self.lr.log_scales,
-            self.lr.opacity_logits,
-            self.lr.colors,
-            self.lr.sh_rest,
+            lr.means,
+            lr.rotations,
+            lr.log_scales,
+            lr.opacity_logits,
+            lr.colors,
+            lr.sh_rest,
         ];
         let params: [&mut [f32]; 6] = [
             model.means.as_flattened_mut(),

@@ -11,7 +11,7 @@ use nalgebra::Vector3;
 use crate::TrackError;
 use crate::config::TrackerConfig;
 use crate::frame::{Frame, View};
-use crate::insert::{candidates, confident_interior};
+use crate::insert::{candidates, confident_pixels};
 use crate::map::GaussianMap;
 use crate::mapping::{MapView, RefineSettings, refine};
 use crate::prior::PairPrediction;
@@ -57,14 +57,14 @@ pub fn initialise<R: Renderer>(
 ) -> Result<Initialisation, TrackError> {
     let (w, h) = (view.width(), view.height());
     let min_c = MIN_CONFIDENCE.max(cfg.init.min_confidence);
-    let confident = if cfg.init.whole_neighbourhood {
-        confident_interior(&pred.confidence_u, w, h, min_c)
-    } else {
-        pred.confidence_u.iter().map(|&c| c >= min_c).collect()
-    };
-    let usable_at = |i: usize| {
-        view.mask[i] && confident.get(i).copied().unwrap_or(false) && pred.points_u[i][2] > 0.0
-    };
+    let confident = confident_pixels(
+        &pred.confidence_u,
+        w,
+        h,
+        min_c,
+        cfg.init.whole_neighbourhood,
+    );
+    let usable_at = |i: usize| view.mask[i] && confident[i] && pred.points_u[i][2] > 0.0;
     let usable: Vec<usize> = (0..w * h).filter(|&i| usable_at(i)).collect();
     if usable.len() < 20 {
         return Err(TrackError::Input(format!(
@@ -238,7 +238,7 @@ pub struct InitConfig {
     pub min_confidence: f32,
     /// A first-frame pixel needs that confidence over its whole 3 x 3
     /// window (ours; default off; see
-    /// [`crate::insert::confident_interior`] and
+    /// [`crate::insert::confident_pixels`] and
     /// `graph.seed_whole_neighbourhood`).
     pub whole_neighbourhood: bool,
 }

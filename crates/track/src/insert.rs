@@ -198,22 +198,31 @@ pub fn normals(points: &[Option<Vector3<f64>>], width: usize, height: usize) -> 
         .collect()
 }
 
-/// The pixels whose confidence and every neighbour's (the 3 x 3 window
-/// inside the image) reach `min`: the confident set eroded by one pixel.
-/// A network's flying pixels at a depth edge come with low confidence, but
-/// independently per pixel a few of them reach any threshold; none has a
-/// whole confident neighbourhood, while a confident surface loses only its
-/// outermost pixel. `confidence` is `width x height`, row-major.
-pub fn confident_interior(confidence: &[f32], width: usize, height: usize, min: f32) -> Vec<bool> {
-    let ok: Vec<bool> = confidence.iter().map(|&c| c >= min).collect();
+/// The pixels whose confidence reaches `min`; with `whole_window`, only
+/// those whose every neighbour's does too (the 3 x 3 window inside the
+/// image): the confident set eroded by one pixel. A network's flying
+/// pixels at a depth edge come with low confidence, but independently per
+/// pixel a few of them reach any threshold; none has a whole confident
+/// neighbourhood, while a confident surface loses only its outermost
+/// pixel. `confidence` is `width x height`, row-major (a shorter one
+/// counts as unconfident where it ends); the result has `width x height`
+/// entries.
+pub fn confident_pixels(
+    confidence: &[f32],
+    width: usize,
+    height: usize,
+    min: f32,
+    whole_window: bool,
+) -> Vec<bool> {
+    let ok = |i: usize| confidence.get(i).is_some_and(|&c| c >= min);
     (0..width * height)
         .map(|i| {
             let (x, y) = (i % width, i / width);
-            ok.get(i).copied().unwrap_or(false)
-                && (y.saturating_sub(1)..(y + 2).min(height)).all(|yy| {
-                    (x.saturating_sub(1)..(x + 2).min(width))
-                        .all(|xx| ok.get(yy * width + xx).copied().unwrap_or(false))
-                })
+            ok(i)
+                && (!whole_window
+                    || (y.saturating_sub(1)..(y + 2).min(height)).all(|yy| {
+                        (x.saturating_sub(1)..(x + 2).min(width)).all(|xx| ok(yy * width + xx))
+                    }))
         })
         .collect()
 }

@@ -68,11 +68,6 @@ impl GaussianMap {
         &self.adam
     }
 
-    /// The optimiser's learning rates, to schedule them (the moments stay).
-    pub fn learning_rates_mut(&mut self) -> &mut gsgtrack_splat::adam::LearningRates {
-        &mut self.adam.lr
-    }
-
     /// The frame that inserted each Gaussian.
     pub fn tags(&self) -> &[u32] {
         &self.tags
@@ -135,7 +130,18 @@ impl GaussianMap {
 
     /// One Adam step of the model on `grads`.
     pub fn adam_step(&mut self, grads: &Gradients) -> Result<(), TrackError> {
-        Ok(self.adam.step(&mut self.model, grads)?)
+        let lr = self.adam.lr;
+        self.adam_step_with(grads, &lr)
+    }
+
+    /// One Adam step of the model on `grads` at the learning rates `lr`
+    /// (a schedule; the optimiser's own rates stay as they are).
+    pub fn adam_step_with(
+        &mut self,
+        grads: &Gradients,
+        lr: &gsgtrack_splat::LearningRates,
+    ) -> Result<(), TrackError> {
+        Ok(self.adam.step_with(&mut self.model, grads, lr)?)
     }
 
     /// 3DGS density control (clone, split, prune) with the tags in step.

@@ -429,7 +429,7 @@ fn weighted_fit(
 /// and seen from the node's pose; where several edges see a pixel, the one
 /// with the highest confidence (at least `min_confidence`; with
 /// `whole_neighbourhood`, in the pixel's 3 x 3 window of that edge too, see
-/// [`crate::insert::confident_interior`]) wins. The
+/// [`crate::insert::confident_pixels`]) wins. The
 /// geometric optimisation then refines these depths with the rest, and
 /// step 9 inserts Gaussians there. Returns how many pixels were seeded.
 pub fn seed_missing_depth(
@@ -451,12 +451,14 @@ pub fn seed_missing_depth(
         } else {
             (&e.maps.points_u, &e.maps.confidence_u)
         };
-        let confident = if whole_neighbourhood && conf.len() == n.width * n.height {
-            crate::insert::confident_interior(conf, n.width, n.height, min_confidence)
-        } else {
-            conf.iter().map(|&c| c >= min_confidence).collect()
-        };
-        for i in 0..n.depth.len().min(points.len()).min(conf.len()) {
+        let confident = crate::insert::confident_pixels(
+            conf,
+            n.width,
+            n.height,
+            min_confidence,
+            whole_neighbourhood,
+        );
+        for i in 0..n.depth.len().min(points.len()).min(confident.len()) {
             if !n.mask[i] || n.depth[i] > 0.0 || !confident[i] || conf[i] <= best[i].1 {
                 continue;
             }
@@ -503,7 +505,7 @@ pub struct GraphConfig {
     pub seed_depth_from_edges: bool,
     /// A pixel is seeded from an edge only where the edge's confidence
     /// reaches `geometric.min_confidence` over its whole 3 x 3 window (ours,
-    /// default off; see [`crate::insert::confident_interior`]), not at the
+    /// default off; see [`crate::insert::confident_pixels`]), not at the
     /// pixel alone. Flying pixels at a depth edge have low confidence, but
     /// a few of them pass any threshold in each edge, and the most
     /// confident edge wins a pixel, so they grow floaters behind the

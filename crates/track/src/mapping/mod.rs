@@ -8,7 +8,7 @@ use gsgtrack_lie::SE3;
 use gsgtrack_lie::rng::Rng;
 use gsgtrack_splat::density::{DensityParams, DensityStats, camera_extent};
 use gsgtrack_splat::loss::{self, SsimWindow};
-use gsgtrack_splat::{OutputGrads, RenderSettings, Renderer};
+use gsgtrack_splat::{LearningRates, OutputGrads, RenderSettings, Renderer};
 
 use crate::TrackError;
 use crate::config::TrackerConfig;
@@ -74,8 +74,8 @@ pub struct RefineSettings<'a> {
     pub ssim_weight: f64,
     /// The means' learning rate falls log-linearly from the map's own to
     /// this fraction of it over the iterations (3DGS's position schedule,
-    /// which ends at 0.01); 1: constant. The map's rate is restored at the
-    /// end.
+    /// which ends at 0.01); 1: constant. The map's stored rate is not
+    /// changed.
     pub means_lr_final_fraction: f32,
     /// Pose learning rates `(translation, rotation)`.
     pub pose_lr: (f64, f64),
@@ -142,16 +142,21 @@ pub fn refine<R: Renderer>(
     let mut recent = Vec::new();
     let others = views.len() - 1;
     let mut order: Vec<usize> = (0..views.len()).collect();
-    let lr_means = map.learning_rates_mut().means;
+    let base_lr = map.adam().lr;
     let decay = s.means_lr_final_fraction;
     for it in 0..s.iterations {
         if map.is_empty() {
             break;
         }
-        if decay != 1.0 && s.iterations > 1 {
+        let lr = if decay != 1.0 && s.iterations > 1 {
             let t = it as f32 / (s.iterations - 1) as f32;
-            map.learning_rates_mut().means = lr_means * decay.powf(t);
-        }
+            LearningRates {
+                means: base_lr.means * decay.powf(t),
+                ..base_lr
+            }
+        } else {
+            base_lr
+        };
         let k = if s.round_robin {
             let e = it % views.len();
             if e == 0 {
@@ -211,7 +216,7 @@ pub fn refine<R: Renderer>(
                 depth: g_depth.as_deref(),
             },
         )?;
-        map.adam_step(&grads)?;
+        map.adam_step_with(&grads, &lr)?;
         stats.update(&grads, &out);
         if v.refine_pose {
             poses[k] = pose_adams[k].step(&poses[k], &grads.pose, s.pose_lr, 1.0).0;
@@ -224,7 +229,6 @@ pub fn refine<R: Renderer>(
             map.densify(&mut stats, s.density, s.extent, rng);
         }
     }
-    map.learning_rates_mut().means = lr_means;
     let mean = recent.iter().sum::<f64>() / recent.len().max(1) as f64;
     Ok((mean, poses))
 }
