@@ -1,6 +1,8 @@
 //! Pluggable pruners that judge the edges of the structure graph
 //! (step 7 of `docs/ARCHITECTURE.md`): pose consistency by PnP-RANSAC, geometry
-//! similarity by Chamfer distance, and pair-prior confidence.
+//! similarity by Chamfer distance, and pair-prior confidence; and ours,
+//! pointwise geometry agreement ([`PointwisePruner`], not in the tracker's
+//! default chain).
 //!
 //! A [`Pruner`] returns a [`Verdict`] (keep or drop, a score, the threshold
 //! it was compared with, a reason). A [`PrunerChain`], built from
@@ -25,7 +27,8 @@ use gsgtrack_structure::{StructureError, StructureGraph};
 use serde::{Deserialize, Serialize};
 
 pub use pruners::{
-    ChamferPruner, ConfidencePruner, PoseConsistencyPruner, chamfer_distance, edge_confidence,
+    ChamferPruner, ConfidencePruner, PointwisePruner, PoseConsistencyPruner, chamfer_distance,
+    edge_confidence, median_pixel_distance,
 };
 pub use score::{CHAIN, PairKind, PrunerScore, merge_scores, score_pruners};
 
@@ -106,6 +109,8 @@ pub enum PrunerConfig {
     Chamfer(ChamferPruner),
     /// [`PoseConsistencyPruner`].
     PoseConsistency(PoseConsistencyPruner),
+    /// [`PointwisePruner`].
+    Pointwise(PointwisePruner),
 }
 
 /// A chain's configuration: the pruners in order (cheap ones first).
@@ -186,6 +191,7 @@ impl PrunerChain {
                     PrunerConfig::Confidence(c) => Box::new(c.clone()),
                     PrunerConfig::Chamfer(c) => Box::new(c.clone()),
                     PrunerConfig::PoseConsistency(c) => Box::new(c.clone()),
+                    PrunerConfig::Pointwise(c) => Box::new(c.clone()),
                 }
             })
             .collect();

@@ -1,4 +1,4 @@
-//! The three pruners of the paper.
+//! The three pruners of the paper, and the pointwise one (ours).
 
 use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
 use gsgtrack_structure::{
@@ -294,6 +294,187 @@ impl Pruner for ChamferPruner {
                 "Chamfer of the aligned prediction of frame {frame} = {:.2} mm = {rel:.4} x diameter {} {}",
                 rel * ctx.object_diameter * 1000.0,
                 if keep { "<=" } else { ">" },
+                self.max_relative
+            ),
+        })
+    }
+}
+
+/// Drops an edge whose pointmaps disagree pixel by pixel with the nodes'
+/// own geometry (ours). Each side of the edge is aligned to its node alone
+/// (weighted, trimmed Umeyama Sim(3) on corresponding pixels,
+/// [`align_edge`] with the other node left out), and the median distance
+/// between a pixel's predicted point and the node's own point at that
+/// pixel, relative to the object diameter, is the side's score; the larger
+/// of the two decides. The target node's geometry is its depth where it
+/// has one (the model's render at the tracked pose).
+///
+/// Unlike the Chamfer distance, which pairs every point with its nearest
+/// neighbour and so forgives points that slid along the surface or along
+/// their rays, the pixel-wise distance sees a pointmap whose depths belong
+/// to another surface: a pair prior that failed on one view (the
+/// simulated `reference` profile's garbage, a smooth surface near the
+/// object's median depth) while the relative pose, and so pose
+/// consistency, stays right. A symmetric flip is not seen here (each side
+/// is aligned on its own; pose consistency catches it).
+///
+/// Not in the tracker's default chain: on held-out sequences it did not
+/// lower the rotation error (README "A pointwise pruner and a steadier
+/// rate"); `configs/ablations/with_pointwise_pruner.toml` adds it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PointwisePruner {
+    /// Threshold on the median pixel distance / object diameter.
+    pub max_relative: f64,
+    /// Pixels with confidence below this are left out.
+    pub min_confidence: f32,
+    /// An edge beyond `max_relative` is dropped only if its score is also
+    /// beyond this many times the best (lowest) score of the current
+    /// frame's other edges (ours; 0: the threshold alone; an edge with no
+    /// other edge to compare with: the threshold alone). The target side is
+    /// compared with the render at the tracked pose, so a tracked pose that
+    /// is off raises every edge's score; without the comparison the pruner
+    /// then drops every edge, and the graph can no longer correct the pose
+    /// (seen on a 100-frame sequence: the rotation ran away to 130
+    /// degrees). While the frame's best edge scores well below the
+    /// threshold, the threshold alone decides; the median of the other
+    /// edges instead of the best let too many failed pairs through (README
+    /// "A pointwise pruner and a steadier rate").
+    pub consensus_ratio: f64,
+}
+
+impl Default for PointwisePruner {
+    fn default() -> Self {
+        Self {
+            max_relative: 0.13,
+            min_confidence: 2.0,
+            consensus_ratio: 1.5,
+        }
+    }
+}
+
+/// The median of `|s(points[i]) - n.point_obj(i)|` over node `n`'s mask
+/// pixels with a depth and confidence `>= min_confidence`, or why there is
+/// none (fewer than 10 such pixels).
+pub fn median_pixel_distance(
+    s: &Sim3<f64>,
+    n: &Node,
+    points: &[[f32; 3]],
+    conf: &[f32],
+    min_confidence: f32,
+) -> Result<f64, String> {
+    let mut d: Vec<f64> = (0..n.mask.len().min(points.len()).min(conf.len()))
+        .filter(|&i| n.mask[i] && conf[i] >= min_confidence && n.depth[i] > 0.0)
+        .map(|i| (s.act(&point_f64(&points[i])) - n.point_obj(i)).norm())
+        .collect();
+    if d.len() < 10 {
+        return Err(format!(
+            "only {} confident pixels with a depth on frame {}",
+            d.len(),
+            n.frame
+        ));
+    }
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+    Ok(*m)
+}
+
+impl PointwisePruner {
+    /// Edge `(u, v)`'s score judged for frame `current` (the larger side's
+    /// median pixel distance / `diameter`, and that side's frame), or why
+    /// there is none.
+    fn score(
+        &self,
+        g: &StructureGraph,
+        u: usize,
+        v: usize,
+        current: usize,
+        diameter: f64,
+    ) -> Result<Result<(f64, usize), String>, PruneError> {
+        let e = g
+            .edge(u, v)
+            .ok_or_else(|| PruneError::Invalid(format!("no edge {u} -> {v}")))?;
+        // The reference side must be judged; the target side only where its
+        // node has geometry (a first render that covers nothing: not judged).
+        let reference = if u == current { v } else { u };
+        let mut worst: Option<(f64, usize)> = None;
+        for (f, other, points, conf) in [
+            (u, v, &e.maps.points_u, &e.maps.confidence_u),
+            (v, u, &e.maps.points_v, &e.maps.confidence_v),
+        ] {
+            let n = node(g, f)?;
+            let score = align_edge(g, u, v, self.min_confidence, Some(other))
+                .map_err(|err| err.to_string())
+                .and_then(|s| median_pixel_distance(&s, n, points, conf, self.min_confidence));
+            match score {
+                Ok(d) => {
+                    let rel = d / diameter;
+                    if worst.is_none_or(|(w, _)| rel > w) {
+                        worst = Some((rel, f));
+                    }
+                }
+                Err(reason) if f == reference => {
+                    return Ok(Err(format!("frame {reference}: {reason}")));
+                }
+                Err(_) => {}
+            }
+        }
+        Ok(worst.ok_or_else(|| "no side could be judged".to_string()))
+    }
+}
+
+impl Pruner for PointwisePruner {
+    fn name(&self) -> &'static str {
+        "pointwise"
+    }
+    fn judge(&self, ctx: &EdgeContext<'_>) -> Result<Verdict, PruneError> {
+        let g = ctx.graph;
+        let (rel, frame) = match self.score(g, ctx.u, ctx.v, ctx.current, ctx.object_diameter)? {
+            Ok(s) => s,
+            Err(reason) => {
+                return Ok(Verdict {
+                    pruner: "pointwise".into(),
+                    keep: false,
+                    score: f64::INFINITY,
+                    threshold: self.max_relative,
+                    reason,
+                });
+            }
+        };
+        // The other edges of the current frame: a tracked pose that is off
+        // raises every edge's score together (the render it is compared
+        // with shows another side of the object), a failed pair alone.
+        let mut others = Vec::new();
+        if self.consensus_ratio > 0.0 {
+            for (a, b) in g.edges_of(ctx.current) {
+                if (a, b) != (ctx.u, ctx.v)
+                    && let Ok((r, _)) = self.score(g, a, b, ctx.current, ctx.object_diameter)?
+                {
+                    others.push(r);
+                }
+            }
+        }
+        let best = others.into_iter().min_by(f64::total_cmp);
+        let beyond = rel > self.max_relative;
+        let outlier = best.is_none_or(|m| rel > self.consensus_ratio * m);
+        let keep = !(beyond && outlier);
+        let versus = match best {
+            Some(m) if beyond => format!(
+                "; the frame's best other edge: {m:.4}, so {} {:.1} x that",
+                if outlier { "beyond" } else { "within" },
+                self.consensus_ratio
+            ),
+            _ => String::new(),
+        };
+        Ok(Verdict {
+            pruner: self.name().into(),
+            keep,
+            score: rel,
+            threshold: self.max_relative,
+            reason: format!(
+                "median pixel distance of the aligned prediction of frame {frame} = {:.2} mm = {rel:.4} x diameter {} {}{versus}",
+                rel * ctx.object_diameter * 1000.0,
+                if beyond { ">" } else { "<=" },
                 self.max_relative
             ),
         })

@@ -4,10 +4,11 @@
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
 use gsgtrack_lie::rng::Rng;
+use gsgtrack_lie::{Action, LieGroup, Sim3};
 use gsgtrack_lie::{SE3, SO3};
 use gsgtrack_prune::{
-    ChainConfig, ChamferPruner, ConfidencePruner, EdgeContext, PoseConsistencyPruner, Pruner,
-    PrunerChain,
+    ChainConfig, ChamferPruner, ConfidencePruner, EdgeContext, PointwisePruner,
+    PoseConsistencyPruner, Pruner, PrunerChain, median_pixel_distance,
 };
 use gsgtrack_structure::testing::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
 use gsgtrack_structure::{Edge, Node, Pinhole, StructureGraph};
@@ -420,4 +421,173 @@ fn pose_consistency_by_consensus_keeps_agreeing_edges_when_tracking_lost_the_rot
         judge(&consensus, good_edge()).keep,
         judge(&plain, good_edge()).keep
     );
+}
+
+/// The current frame's side replaced by a smooth surface near the object's
+/// median depth along each pixel's ray, at normal confidence: a pair prior
+/// that failed on one view while the relative pose stayed right.
+fn median_surface_edge() -> Edge {
+    let (r, c, _) = nodes();
+    let mut e = good_edge();
+    // Edge frame = the reference camera; the current camera's points.
+    let cam_c_from_edge = c.cam_from_obj * r.cam_from_obj.inverse();
+    let mut zs: Vec<f32> = (0..c.mask.len())
+        .filter(|&i| c.mask[i])
+        .map(|i| c.depth[i])
+        .collect();
+    zs.sort_by(f32::total_cmp);
+    let z_med = f64::from(zs[zs.len() / 2]);
+    for i in 0..c.mask.len() {
+        if c.mask[i] {
+            let x = (i % W) as f64 / W as f64;
+            let z = z_med * (1.0 + 0.03 * (6.0 * x).sin());
+            let (px, py) = ((i % W) as f64 + 0.5, (i / W) as f64 + 0.5);
+            let p = cam_c_from_edge
+                .inverse()
+                .act(&c.intrinsics.unproject(px, py, z));
+            e.maps.points_v[i] = [p.x as f32, p.y as f32, p.z as f32];
+        }
+    }
+    e
+}
+
+#[test]
+fn pointwise_drops_a_side_whose_depths_belong_to_another_surface() {
+    // This scene's good pairs score under 0.01 (0.5 mm noise on a 12 cm
+    // ellipsoid); the surface at the median depth 0.05.
+    let p = PointwisePruner {
+        max_relative: 0.03,
+        ..PointwisePruner::default()
+    };
+    let good = judge(&p, good_edge());
+    assert!(good.keep, "{good:?}");
+    let bad = judge(&p, median_surface_edge());
+    assert!(
+        !bad.keep && bad.score > 3.0 * good.score,
+        "{bad:?} vs {good:?}"
+    );
+    assert!(bad.reason.contains("frame 1"), "{}", bad.reason);
+    // The reference side is judged as well.
+    let bad_ref = judge(&p, garbage_edge());
+    assert!(!bad_ref.keep, "{bad_ref:?}");
+    assert!(bad_ref.reason.contains("frame 0"), "{}", bad_ref.reason);
+    // Each side aligned on its own: the flip's geometry passes (pose
+    // consistency's job), like the Chamfer pruner's.
+    assert!(judge(&p, flipped_edge()).keep);
+}
+
+#[test]
+fn pointwise_median_is_the_median_of_the_pixel_distances() {
+    let (r, _, _) = nodes();
+    // Every predicted point is the node's own point moved 2 mm along x,
+    // but the first fifth (in pixel order) of them 50 mm: the median
+    // ignores them.
+    let on: Vec<usize> = (0..r.mask.len())
+        .filter(|&i| r.mask[i] && r.depth[i] > 0.0)
+        .collect();
+    let mut points = vec![[0.0f32; 3]; r.mask.len()];
+    for (k, &i) in on.iter().enumerate() {
+        let d = if k < on.len() / 5 { 0.05 } else { 0.002 };
+        let q = r.point_obj(i) + Vector3::new(d, 0.0, 0.0);
+        points[i] = [q.x as f32, q.y as f32, q.z as f32];
+    }
+    let conf = vec![5.0f32; r.mask.len()];
+    let id = Sim3::identity();
+    let m = median_pixel_distance(&id, &r, &points, &conf, 2.0).unwrap();
+    assert!((m - 0.002).abs() < 1e-6, "{m}");
+    // Too few confident pixels: a reason, not a number.
+    let low = vec![1.0f32; r.mask.len()];
+    let err = median_pixel_distance(&id, &r, &points, &low, 2.0).unwrap_err();
+    assert!(err.contains("only 0 confident pixels"), "{err}");
+}
+
+/// Frame 1 seen from reference frames 0, 2 and 3, tracked at `tracked`
+/// (its depth rendered there, as the tracker's model would), with good
+/// pairs except where `garbage` names the reference frame whose pair
+/// failed on frame 1's side.
+fn three_edges(tracked: SE3<f64>, garbage: Option<usize>) -> StructureGraph {
+    let e = ellipsoid();
+    let k = Pinhole::new(280.0, 280.0, 64.0, 48.0);
+    let truth = make_node(1, view(20.0), k, W, H, &e);
+    let mut g = StructureGraph::new();
+    g.add_node(make_node(1, tracked, k, W, H, &e)).unwrap();
+    for (f, deg) in [(0, 0.0), (2, -10.0), (3, 45.0)] {
+        let r = make_node(f, view(deg), k, W, H, &e);
+        let mut edge = make_edge(
+            &r,
+            &truth,
+            &truth.cam_from_obj,
+            &PredictionNoise {
+                sigma: 0.0005,
+                seed: f as u64,
+                ..Default::default()
+            },
+        );
+        if garbage == Some(f) {
+            let cam_c_from_edge = truth.cam_from_obj * r.cam_from_obj.inverse();
+            for i in 0..truth.mask.len() {
+                if truth.mask[i] {
+                    let (px, py) = ((i % W) as f64 + 0.5, (i / W) as f64 + 0.5);
+                    let p = cam_c_from_edge
+                        .inverse()
+                        .act(&truth.intrinsics.unproject(px, py, 0.45));
+                    edge.maps.points_v[i] = [p.x as f32, p.y as f32, p.z as f32];
+                }
+            }
+        }
+        g.add_node(r).unwrap();
+        g.add_edge(f, 1, edge).unwrap();
+    }
+    g
+}
+
+fn judge_all(p: &PointwisePruner, g: &StructureGraph) -> Vec<gsgtrack_prune::Verdict> {
+    [0, 2, 3]
+        .iter()
+        .map(|&u| {
+            let v = p
+                .judge(&EdgeContext {
+                    graph: g,
+                    u,
+                    v: 1,
+                    current: 1,
+                    object_diameter: ellipsoid().diameter(),
+                })
+                .unwrap();
+            eprintln!("{u} -> 1: {}", v.reason);
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn pointwise_keeps_the_edges_when_the_tracked_pose_is_off_and_drops_the_odd_one() {
+    // Good pairs at the right pose score under 0.01 in this scene.
+    let p = PointwisePruner {
+        max_relative: 0.012,
+        ..PointwisePruner::default()
+    };
+    let alone = PointwisePruner {
+        consensus_ratio: 0.0,
+        ..p.clone()
+    };
+    // Tracked 15 degrees off: every good edge scores beyond the threshold,
+    // and the threshold alone would drop them all.
+    let off = view(20.0)
+        * SE3::from_parts(
+            SO3::exp(&Vector3::new(0.0, 15f64.to_radians(), 0.0)),
+            Vector3::zeros(),
+        );
+    let g = three_edges(off, None);
+    let v = judge_all(&alone, &g);
+    assert!(v.iter().all(|v| !v.keep && v.score > 0.012), "{v:?}");
+    // Compared with the frame's other edges, none stands out.
+    let v = judge_all(&p, &g);
+    assert!(v.iter().all(|v| v.keep), "{v:?}");
+    assert!(v[0].reason.contains("best other edge"), "{}", v[0].reason);
+    // Tracked well, the pair that failed on frame 1 is the odd one out.
+    let g = three_edges(view(20.0), Some(3));
+    let v = judge_all(&p, &g);
+    assert!(v[0].keep && v[1].keep, "{v:?}");
+    assert!(!v[2].keep && v[2].score > 3.0 * v[0].score, "{v:?}");
 }

@@ -551,7 +551,10 @@ pub struct GraphConfig {
 /// tracked rotation between keyframes can be 10-20 degrees off before the
 /// graph corrects it, and symmetry flips score 150-180; Chamfer 8% of the
 /// diameter, because the reference profile's 4% low-frequency depth field
-/// alone gives good pairs 2-5%; PnP inliers within 2 crop pixels.
+/// alone gives good pairs 2-5%; PnP inliers within 2 crop pixels. The
+/// pointwise pruner (ours) is not in it: measured, it was no clear gain
+/// (README "A pointwise pruner and a steadier rate";
+/// `configs/ablations/with_pointwise_pruner.toml` adds it).
 pub fn tracker_chain() -> ChainConfig {
     use gsgtrack_prune::{ChamferPruner, ConfidencePruner, PoseConsistencyPruner, PrunerConfig};
     ChainConfig {

@@ -17,8 +17,10 @@ use serde::{Deserialize, Serialize};
 
 /// Step 4: where tracking starts. The previous pose (identity before any),
 /// turned, when `cfg.constant_velocity` is on and the previous frame was
-/// not lost, by the rotation rate between the last two keyframes (whose
-/// poses the structure graph corrected), applied about the object centre.
+/// not lost, by the rotation rate between the last keyframe and the one
+/// `cfg.velocity_span` keyframes before it (or the first keyframe, when
+/// there are fewer; whose poses the structure graph corrected), applied
+/// about the object centre.
 pub fn predict_start(
     keyframes: &[Keyframe],
     last_pose: Option<SE3<f64>>,
@@ -26,9 +28,19 @@ pub fn predict_start(
     cfg: &TrackingConfig,
 ) -> SE3<f64> {
     let start = last_pose.unwrap_or_else(SE3::identity);
+    // 0 is refused by the configuration's validation (read as 1 here);
+    // with fewer keyframes than the span needs, the longest span there is.
+    let span = cfg
+        .velocity_span
+        .max(1)
+        .min(keyframes.len().saturating_sub(1));
     if cfg.constant_velocity
         && !lost
-        && let [.., k0, k1] = keyframes
+        && span > 0
+        && let (k0, k1) = (
+            &keyframes[keyframes.len() - 1 - span],
+            &keyframes[keyframes.len() - 1],
+        )
         && k1.view.frame > k0.view.frame
     {
         let gap = (k1.view.frame - k0.view.frame) as f64;
@@ -416,6 +428,12 @@ pub struct TrackingConfig {
     /// between the last two keyframes (whose rotations the structure graph
     /// corrected) instead of the previous pose itself (ours; default on).
     pub constant_velocity: bool,
+    /// The rate of `constant_velocity` is measured over this many keyframe
+    /// intervals, back from the last keyframe (ours; 1: the last two
+    /// keyframes). A longer span averages out one keyframe's correction
+    /// error, which a one-interval rate carries into every frame until the
+    /// next keyframe; it follows a change of speed later.
+    pub velocity_span: usize,
     /// Use the distance-transform silhouette loss (paper: yes; default
     /// here: no). The mask is the *visible* object: where a hand covers it,
     /// the silhouette term pushes the rendered object out of the hand, which
@@ -467,6 +485,7 @@ impl Default for TrackingConfig {
             lr_translation: 1e-3,
             lr_rotation: 5e-3,
             constant_velocity: true,
+            velocity_span: 1,
             silhouette: false,
             silhouette_weight: 0.05,
             photometric_in_mask: false,

@@ -100,6 +100,15 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
     assert!(!g.graph.enabled);
     let s = TrackerConfig::load(&dir.join("silhouette.toml")).unwrap();
     assert!(s.tracking.silhouette && s.graph.enabled);
+    // The pointwise option: the default chain with the pointwise pruner
+    // (at its own defaults) before pose consistency, nothing else changed.
+    let p = TrackerConfig::load(&dir.join("with_pointwise_pruner.toml")).unwrap();
+    let mut want = TrackerConfig::default();
+    want.graph.pruners.pruners.insert(
+        2,
+        gsgtrack_prune::PrunerConfig::Pointwise(gsgtrack_prune::PointwisePruner::default()),
+    );
+    assert_eq!(p, want);
 }
 
 #[test]
@@ -205,6 +214,11 @@ fn bad_overrides_are_refused_naming_the_override() {
     assert!(e.contains("crop.size must be at least 16 x 16"), "{e}");
     let e = err("mapping.ssim_weight=1.5");
     assert!(e.contains("mapping.ssim_weight must be in [0, 1]"), "{e}");
+    let e = err("tracking.velocity_span=0");
+    assert!(
+        e.contains("tracking.velocity_span must be at least 1"),
+        "{e}"
+    );
     let e = err("mapping.final_lr_means_fraction=0");
     assert!(
         e.contains("mapping.final_lr_means_fraction must be in (0, 1]"),

@@ -177,6 +177,38 @@ fn tracking_starts_from_the_keyframes_rotation_rate() {
 }
 
 #[test]
+fn the_rotation_rate_over_a_longer_span_averages_the_keyframes() {
+    // Keyframes every 3 frames, the middle one corrected 3 degrees too far.
+    let kfs = [
+        keyframe(0, turned(0.0)),
+        keyframe(3, turned(6.0)),
+        keyframe(6, turned(9.0)),
+    ];
+    let last = turned(9.0);
+    let one = TrackingConfig::default();
+    assert_eq!(one.velocity_span, 1);
+    // Last interval: 3 degrees over 3 frames.
+    let start = predict_start(&kfs, Some(last), false, &one);
+    assert!((start.rotation_distance(&turned(10.0))).to_degrees() < 1e-9);
+    // Two intervals: 9 degrees over 6 frames.
+    let two = TrackingConfig {
+        velocity_span: 2,
+        ..TrackingConfig::default()
+    };
+    let start = predict_start(&kfs, Some(last), false, &two);
+    assert!((start.rotation_distance(&turned(10.5))).to_degrees() < 1e-9);
+    // Fewer keyframes than the span needs: the longest span there is.
+    let three = TrackingConfig {
+        velocity_span: 3,
+        ..TrackingConfig::default()
+    };
+    let start = predict_start(&kfs, Some(last), false, &three);
+    assert!((start.rotation_distance(&turned(10.5))).to_degrees() < 1e-9);
+    let start = predict_start(&kfs[..2], Some(last), false, &three);
+    assert!((start.rotation_distance(&turned(11.0))).to_degrees() < 1e-9);
+}
+
+#[test]
 fn pnp_on_placed_points_recovers_the_pose_and_writes_depth() {
     let v = view(2);
     let truth = SE3::exp(&Vector6::new(0.01, -0.02, 0.6, 0.1, -0.2, 0.05));
