@@ -224,6 +224,31 @@ impl ChamferPruner {
     }
 }
 
+/// A verdict on a distance between an aligned prediction and a node's
+/// geometry: `(frame, rel, diameter)` are the judged frame, the distance
+/// over the object diameter and the diameter (metres); `within` picks the
+/// comparison shown (`<=` or `>`), `suffix` is appended to the reason.
+fn distance_verdict(
+    pruner: &str,
+    measure: &str,
+    (frame, rel, diameter): (usize, f64, f64),
+    threshold: f64,
+    within: bool,
+    suffix: &str,
+) -> Verdict {
+    Verdict {
+        pruner: pruner.into(),
+        keep: within,
+        score: rel,
+        threshold,
+        reason: format!(
+            "{measure} of the aligned prediction of frame {frame} = {:.2} mm = {rel:.4} x diameter {} {threshold}{suffix}",
+            rel * diameter * 1000.0,
+            if within { "<=" } else { ">" },
+        ),
+    }
+}
+
 impl Pruner for ChamferPruner {
     fn name(&self) -> &'static str {
         "chamfer"
@@ -285,18 +310,14 @@ impl Pruner for ChamferPruner {
             _ => (rel, reference),
         };
         let keep = rel <= self.max_relative;
-        Ok(Verdict {
-            pruner: self.name().into(),
+        Ok(distance_verdict(
+            self.name(),
+            "Chamfer",
+            (frame, rel, ctx.object_diameter),
+            self.max_relative,
             keep,
-            score: rel,
-            threshold: self.max_relative,
-            reason: format!(
-                "Chamfer of the aligned prediction of frame {frame} = {:.2} mm = {rel:.4} x diameter {} {}",
-                rel * ctx.object_diameter * 1000.0,
-                if keep { "<=" } else { ">" },
-                self.max_relative
-            ),
-        })
+            "",
+        ))
     }
 }
 
@@ -466,18 +487,16 @@ impl Pruner for PointwisePruner {
             ),
             _ => String::new(),
         };
-        Ok(Verdict {
-            pruner: self.name().into(),
-            keep,
-            score: rel,
-            threshold: self.max_relative,
-            reason: format!(
-                "median pixel distance of the aligned prediction of frame {frame} = {:.2} mm = {rel:.4} x diameter {} {}{versus}",
-                rel * ctx.object_diameter * 1000.0,
-                if beyond { ">" } else { "<=" },
-                self.max_relative
-            ),
-        })
+        let mut v = distance_verdict(
+            self.name(),
+            "median pixel distance",
+            (frame, rel, ctx.object_diameter),
+            self.max_relative,
+            !beyond,
+            &versus,
+        );
+        v.keep = keep;
+        Ok(v)
     }
 }
 
