@@ -191,6 +191,19 @@ impl Default for ChamferPruner {
     }
 }
 
+/// The pixels of node `n` on which a side of an edge (`points`, with
+/// confidences `conf`) is compared with the node's own geometry: inside
+/// its mask, with a depth, and predicted with confidence `>= min`.
+fn judged_pixels<'a>(
+    n: &'a Node,
+    points: &[[f32; 3]],
+    conf: &'a [f32],
+    min: f32,
+) -> impl Iterator<Item = usize> + 'a {
+    (0..n.mask.len().min(points.len()).min(conf.len()))
+        .filter(move |&i| n.mask[i] && conf[i] >= min && n.depth[i] > 0.0)
+}
+
 impl ChamferPruner {
     /// Chamfer / diameter between `points` (confidence `conf`), placed by
     /// `s`, and node `n`'s own geometry, over `n`'s mask pixels with a
@@ -205,13 +218,11 @@ impl ChamferPruner {
         diameter: f64,
     ) -> Result<f64, String> {
         let (mut pred, mut own) = (Vec::new(), Vec::new());
-        for i in 0..n.mask.len().min(points.len()).min(conf.len()) {
-            if n.mask[i] && conf[i] >= self.min_confidence && n.depth[i] > 0.0 {
-                let p = s.act(&point_f64(&points[i]));
-                pred.push([p.x, p.y, p.z]);
-                let q = n.point_obj(i);
-                own.push([q.x, q.y, q.z]);
-            }
+        for i in judged_pixels(n, points, conf, self.min_confidence) {
+            let p = s.act(&point_f64(&points[i]));
+            pred.push([p.x, p.y, p.z]);
+            let q = n.point_obj(i);
+            own.push([q.x, q.y, q.z]);
         }
         if pred.len() < 10 {
             return Err(format!(
@@ -384,8 +395,7 @@ pub fn median_pixel_distance(
     conf: &[f32],
     min_confidence: f32,
 ) -> Result<f64, String> {
-    let mut d: Vec<f64> = (0..n.mask.len().min(points.len()).min(conf.len()))
-        .filter(|&i| n.mask[i] && conf[i] >= min_confidence && n.depth[i] > 0.0)
+    let mut d: Vec<f64> = judged_pixels(n, points, conf, min_confidence)
         .map(|i| (s.act(&point_f64(&points[i])) - n.point_obj(i)).norm())
         .collect();
     if d.len() < 10 {
@@ -402,8 +412,9 @@ pub fn median_pixel_distance(
 
 impl PointwisePruner {
     /// Edge `(u, v)`'s score judged for frame `current` (the larger side's
-    /// median pixel distance / `diameter`, and that side's frame), or why
-    /// there is none.
+    /// median pixel distance / `diameter`, and that side's frame; the target
+    /// is `current` if the edge touches it, else `v`, as in
+    /// [`EdgeContext::target_and_reference`]), or why there is none.
     fn score(
         &self,
         g: &StructureGraph,
@@ -415,32 +426,29 @@ impl PointwisePruner {
         let e = g
             .edge(u, v)
             .ok_or_else(|| PruneError::Invalid(format!("no edge {u} -> {v}")))?;
+        let side = |f: usize| -> Result<Result<f64, String>, PruneError> {
+            let (points, conf, other) = if f == u {
+                (&e.maps.points_u, &e.maps.confidence_u, v)
+            } else {
+                (&e.maps.points_v, &e.maps.confidence_v, u)
+            };
+            let n = node(g, f)?;
+            Ok(align_edge(g, u, v, self.min_confidence, Some(other))
+                .map_err(|err| err.to_string())
+                .and_then(|s| median_pixel_distance(&s, n, points, conf, self.min_confidence))
+                .map(|d| d / diameter))
+        };
         // The reference side must be judged; the target side only where its
         // node has geometry (a first render that covers nothing: not judged).
-        let reference = if u == current { v } else { u };
-        let mut worst: Option<(f64, usize)> = None;
-        for (f, other, points, conf) in [
-            (u, v, &e.maps.points_u, &e.maps.confidence_u),
-            (v, u, &e.maps.points_v, &e.maps.confidence_v),
-        ] {
-            let n = node(g, f)?;
-            let score = align_edge(g, u, v, self.min_confidence, Some(other))
-                .map_err(|err| err.to_string())
-                .and_then(|s| median_pixel_distance(&s, n, points, conf, self.min_confidence));
-            match score {
-                Ok(d) => {
-                    let rel = d / diameter;
-                    if worst.is_none_or(|(w, _)| rel > w) {
-                        worst = Some((rel, f));
-                    }
-                }
-                Err(reason) if f == reference => {
-                    return Ok(Err(format!("frame {reference}: {reason}")));
-                }
-                Err(_) => {}
-            }
-        }
-        Ok(worst.ok_or_else(|| "no side could be judged".to_string()))
+        let (target, reference) = if u == current { (u, v) } else { (v, u) };
+        let rel = match side(reference)? {
+            Ok(rel) => rel,
+            Err(reason) => return Ok(Err(format!("frame {reference}: {reason}"))),
+        };
+        Ok(Ok(match side(target)? {
+            Ok(t) if t > rel => (t, target),
+            _ => (rel, reference),
+        }))
     }
 }
 
@@ -465,8 +473,10 @@ impl Pruner for PointwisePruner {
         // The other edges of the current frame: a tracked pose that is off
         // raises every edge's score together (the render it is compared
         // with shows another side of the object), a failed pair alone.
+        // Needed only for an edge beyond the threshold.
+        let beyond = rel > self.max_relative;
         let mut others = Vec::new();
-        if self.consensus_ratio > 0.0 {
+        if beyond && self.consensus_ratio > 0.0 {
             for (a, b) in g.edges_of(ctx.current) {
                 if (a, b) != (ctx.u, ctx.v)
                     && let Ok((r, _)) = self.score(g, a, b, ctx.current, ctx.object_diameter)?
@@ -476,7 +486,6 @@ impl Pruner for PointwisePruner {
             }
         }
         let best = others.into_iter().min_by(f64::total_cmp);
-        let beyond = rel > self.max_relative;
         let outlier = best.is_none_or(|m| rel > self.consensus_ratio * m);
         let keep = !(beyond && outlier);
         let versus = match best {
