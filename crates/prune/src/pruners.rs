@@ -523,6 +523,18 @@ impl Pruner for PointwisePruner {
 /// one with the most (the tracked pose on a tie) is the reference. Two or
 /// more edges that agree with each other then outvote a tracked pose that
 /// has lost the rotation, instead of being dropped for disagreeing with it.
+///
+/// With `translation_consensus` (ours), only the translation is judged by
+/// consensus: the rotation is still compared with the tracked rotation,
+/// and an edge beyond `tau_t` of the tracked object position is kept when
+/// it is within `tau_t` of the most supported position among the tracked
+/// one and the implied positions of the frame's edges that pass the
+/// rotation test (the tracked one on a tie, so one edge cannot overrule
+/// tracking). Photometric tracking measures the object's distance worst (a
+/// model that grows slightly too large or too small carries the tracked
+/// distance with it), so edges to early keyframes, which hold the scale
+/// the first frame fixed, disagree with a drifted tracked position; they
+/// agree with each other.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PoseConsistencyPruner {
@@ -538,6 +550,10 @@ pub struct PoseConsistencyPruner {
     /// Compare with the consensus of the tracked pose and the edges'
     /// implied poses instead of the tracked pose alone (ours).
     pub consensus: bool,
+    /// Judge the translation against the consensus of the tracked position
+    /// and the edges' implied positions, the rotation against the tracked
+    /// rotation (ours; see the type's documentation).
+    pub translation_consensus: bool,
     /// The RANSAC.
     pub pnp: PnpParams,
 }
@@ -550,9 +566,23 @@ impl Default for PoseConsistencyPruner {
             min_confidence: 2.0,
             max_matches: 2000,
             consensus: false,
+            translation_consensus: false,
             pnp: PnpParams::default(),
         }
     }
+}
+
+/// Of `n` candidates, the index with the largest `support` and that
+/// support; the first (the tracked pose) on a tie.
+fn most_supported(n: usize, support: impl Fn(usize) -> usize) -> (usize, usize) {
+    let mut best = (0, support(0));
+    for i in 1..n {
+        let s = support(i);
+        if s > best.1 {
+            best = (i, s);
+        }
+    }
+    best
 }
 
 /// An edge's implied pose of its target frame.
@@ -691,14 +721,7 @@ impl PoseConsistencyPruner {
                 })
                 .count()
         };
-        // The most supported; the first (the tracked pose) on a tie.
-        let mut best = (0, support(0));
-        for i in 1..cands.len() {
-            let s = support(i);
-            if s > best.1 {
-                best = (i, s);
-            }
-        }
+        let best = most_supported(cands.len(), support);
         let (pose, name) = cands.swap_remove(best.0);
         Ok((
             pose,
@@ -707,6 +730,53 @@ impl PoseConsistencyPruner {
                 best.1,
                 cands.len() + 1
             ),
+        ))
+    }
+}
+
+impl PoseConsistencyPruner {
+    /// The object position in `target`'s camera that the translation of an
+    /// edge beyond `tau_t` of the tracked position is compared with under
+    /// `translation_consensus`, and what it is: among the tracked position
+    /// and the implied positions of `target`'s edges whose rotation passes
+    /// the test against the tracked rotation (`this` is the judged edge's
+    /// implied pose), the one with the most candidates within `tau_t` (the
+    /// tracked one on a tie). The description is left open for the caller
+    /// to close.
+    fn translation_reference(
+        &self,
+        g: &StructureGraph,
+        target: usize,
+        this: (usize, usize, &SE3<f64>),
+        tracked: &SE3<f64>,
+        diameter: f64,
+    ) -> Result<(Vector3<f64>, String), PruneError> {
+        let mut cands = vec![(*tracked.translation(), "tracked".to_string())];
+        for (a, b) in g.edges_of(target) {
+            let pose = if (a, b) == (this.0, this.1) {
+                Some(*this.2)
+            } else {
+                self.implied(g, a, b, target)?.ok().map(|x| x.cam_from_obj)
+            };
+            let Some(p) = pose else { continue };
+            if p.rotation_distance(tracked).to_degrees() <= self.max_rotation_deg {
+                let other = if a == target { b } else { a };
+                cands.push((*p.translation(), format!("edge {other}'s")));
+            }
+        }
+        let tol = self.max_translation_relative * diameter;
+        let support = |i: usize| {
+            cands
+                .iter()
+                .filter(|(q, _)| (cands[i].0 - q).norm() <= tol)
+                .count()
+        };
+        let best = most_supported(cands.len(), support);
+        let n = cands.len();
+        let (position, name) = cands.swap_remove(best.0);
+        Ok((
+            position,
+            format!("the consensus position ({name}; {} of {n} agree", best.1),
         ))
     }
 }
@@ -747,8 +817,26 @@ impl Pruner for PoseConsistencyPruner {
         let rel_pnp = res.cam_from_obj * nr.inverse();
         let rel_against = against * nr.inverse();
         let rot = rel_pnp.rotation_distance(&rel_against).to_degrees();
-        let trans =
+        let mut trans =
             (res.cam_from_obj.translation() - against.translation()).norm() / ctx.object_diameter;
+        let mut position = String::new();
+        if self.translation_consensus
+            && !self.consensus
+            && target == ctx.current
+            && rot <= self.max_rotation_deg
+            && trans > self.max_translation_relative
+        {
+            let (p, what) = self.translation_reference(
+                g,
+                target,
+                (ctx.u, ctx.v, &res.cam_from_obj),
+                &against,
+                ctx.object_diameter,
+            )?;
+            let from_tracked = trans;
+            trans = (res.cam_from_obj.translation() - p).norm() / ctx.object_diameter;
+            position = format!(" from {what}; {from_tracked:.3} from the tracked one)");
+        }
         let keep = rot <= self.max_rotation_deg && trans <= self.max_translation_relative;
         Ok(Verdict {
             pruner: self.name().into(),
@@ -756,8 +844,14 @@ impl Pruner for PoseConsistencyPruner {
             score: rot,
             threshold: self.max_rotation_deg,
             reason: format!(
-                "PnP ({} of {} inliers) vs {what} relative pose {reference} -> {target}: {rot:.2} deg (max {}), translation {trans:.3} x diameter (max {})",
-                res.inliers, res.matches, self.max_rotation_deg, self.max_translation_relative
+                "PnP ({} of {} inliers) vs {what} relative pose {reference} -> {target}: {rot:.2} deg (max {}), translation {trans:.3} x diameter{position} (max {}); object at ({:.4}, {:.4}, {:.4}) m",
+                res.inliers,
+                res.matches,
+                self.max_rotation_deg,
+                self.max_translation_relative,
+                res.cam_from_obj.translation().x,
+                res.cam_from_obj.translation().y,
+                res.cam_from_obj.translation().z
             ),
         })
     }

@@ -319,15 +319,27 @@ fn chain_from_toml_prunes_and_records() {
 /// if `flip`, a confident symmetry flip from a reference at 5 degrees
 /// (frame 3).
 fn lost_rotation_graph(good: &[usize], flip: bool) -> StructureGraph {
+    off_tracked_graph(good, flip, |truth| {
+        truth
+            * SE3::from_parts(
+                SO3::exp(&Vector3::new(0.0, 25f64.to_radians(), 0.0)),
+                Vector3::zeros(),
+            )
+    })
+}
+
+/// The graph of [`lost_rotation_graph`] with the current frame tracked at
+/// `tracked(truth)`.
+fn off_tracked_graph(
+    good: &[usize],
+    flip: bool,
+    tracked: impl Fn(SE3<f64>) -> SE3<f64>,
+) -> StructureGraph {
     let e = ellipsoid();
     let k = Pinhole::new(280.0, 280.0, 64.0, 48.0);
     let mut c = make_node(1, view(20.0), k, W, H, &e);
     let truth = c.cam_from_obj;
-    c.cam_from_obj = truth
-        * SE3::from_parts(
-            SO3::exp(&Vector3::new(0.0, 25f64.to_radians(), 0.0)),
-            Vector3::zeros(),
-        );
+    c.cam_from_obj = tracked(truth);
     let noise = PredictionNoise {
         sigma: 0.0005,
         outlier_fraction: 0.05,
@@ -419,6 +431,89 @@ fn pose_consistency_by_consensus_keeps_agreeing_edges_when_tracking_lost_the_rot
     // With the tracked pose right, consensus changes nothing.
     assert_eq!(
         judge(&consensus, good_edge()).keep,
+        judge(&plain, good_edge()).keep
+    );
+}
+
+/// The number that follows `key` in `text`.
+fn number_after(text: &str, key: &str) -> f64 {
+    let rest = &text[text
+        .find(key)
+        .unwrap_or_else(|| panic!("no {key:?} in {text}"))
+        + key.len()..];
+    let end = rest
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(rest.len());
+    rest[..end]
+        .parse()
+        .unwrap_or_else(|_| panic!("no number after {key:?} in {text}"))
+}
+
+#[test]
+fn pose_consistency_by_translation_consensus_keeps_edges_when_the_tracked_distance_drifted() {
+    let plain = PoseConsistencyPruner::default();
+    let by_position = PoseConsistencyPruner {
+        translation_consensus: true,
+        ..PoseConsistencyPruner::default()
+    };
+    // Tracked 0.4 diameters too far along the viewing axis (a model whose
+    // scale drifted), the rotation right.
+    let drift = 0.4 * ellipsoid().diameter();
+    let farther =
+        |truth: SE3<f64>| SE3::from_parts(SO3::identity(), Vector3::new(0.0, 0.0, drift)) * truth;
+    let g = off_tracked_graph(&[0, 2], true, farther);
+    // Against the tracked position both good edges are dropped for their
+    // translation, although their rotation agrees.
+    for (u, v) in verdicts(&plain, &g) {
+        assert!(!v.keep, "edge {u}: {}", v.reason);
+        if u != 3 {
+            assert!(v.score < 3.0, "edge {u}: {}", v.reason);
+            let t = number_after(&v.reason, "translation ");
+            assert!((0.35..0.45).contains(&t), "{}", v.reason);
+        }
+    }
+    // They agree with each other on the position and outvote the tracked
+    // one; the flip fails the rotation test and does not vote.
+    for (u, v) in verdicts(&by_position, &g) {
+        if u == 3 {
+            assert!(!v.keep && v.score > 150.0, "flip: {}", v.reason);
+            assert!(!v.reason.contains("consensus"), "{}", v.reason);
+        } else {
+            assert!(v.keep, "edge {u}: {}", v.reason);
+            assert!(
+                v.reason.contains("consensus position (edge") && v.reason.contains("2 of 3 agree;"),
+                "{}",
+                v.reason
+            );
+            // Near the consensus, 0.4 diameters from the tracked position.
+            assert!(
+                number_after(&v.reason, "translation ") < 0.1,
+                "{}",
+                v.reason
+            );
+            let t = number_after(&v.reason, "agree; ");
+            assert!((0.35..0.45).contains(&t), "{}", v.reason);
+        }
+    }
+    // One edge against the tracked position is a tie, which tracking wins.
+    let single = off_tracked_graph(&[0], false, farther);
+    let v = verdicts(&by_position, &single);
+    assert!(!v[0].1.keep, "{}", v[0].1.reason);
+    assert!(
+        v[0].1
+            .reason
+            .contains("consensus position (tracked; 1 of 2 agree; 0.3"),
+        "{}",
+        v[0].1.reason
+    );
+    // A rotation that tracking lost is still judged against the tracked
+    // rotation: translation consensus does not let the edges outvote it.
+    for (u, v) in verdicts(&by_position, &lost_rotation_graph(&[0, 2], false)) {
+        assert!(!v.keep && v.score > 20.0, "edge {u}: {}", v.reason);
+    }
+    // With the tracked pose right, it changes nothing.
+    assert_eq!(
+        judge(&by_position, good_edge()).keep,
         judge(&plain, good_edge()).keep
     );
 }

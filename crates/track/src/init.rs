@@ -75,7 +75,16 @@ pub fn initialise<R: Renderer>(
     }
     let scale = metric_scale(frame, view, pred, &usable, &cfg.scale)?;
     let points: Vec<Option<Vector3<f64>>> = (0..w * h)
-        .map(|i| usable_at(i).then(|| point_f64(&pred.points_u[i]) * scale))
+        .map(|i| {
+            usable_at(i).then(|| {
+                if cfg.init.along_rays {
+                    view.intrinsics
+                        .unproject_pixel(i, w, f64::from(pred.points_u[i][2]) * scale)
+                } else {
+                    point_f64(&pred.points_u[i]) * scale
+                }
+            })
+        })
         .collect();
     let cam_pts: Vec<Vector3<f64>> = points.iter().flatten().copied().collect();
     let centroid = cam_pts.iter().fold(Vector3::zeros(), |a, p| a + p) / cam_pts.len() as f64;
@@ -241,6 +250,14 @@ pub struct InitConfig {
     /// [`crate::insert::confident_pixels`] and
     /// `graph.seed_whole_neighbourhood`).
     pub whole_neighbourhood: bool,
+    /// Place the first frame's points along the camera's rays at the
+    /// pointmap's depths (its `z`), instead of at the pointmap's own 3D
+    /// points (ours). A network's pointmap implies its own focal length
+    /// and bends laterally as well as in depth (the `dust3r` profile's
+    /// focal error and warp); the camera's intrinsics are given, so only
+    /// the depths need to come from the prior, as they do for every later
+    /// keyframe (whose depths live on its rays).
+    pub along_rays: bool,
 }
 
 impl Default for InitConfig {
@@ -254,6 +271,7 @@ impl Default for InitConfig {
             depth_weight: 0.5,
             min_confidence: 2.0,
             whole_neighbourhood: false,
+            along_rays: false,
         }
     }
 }

@@ -109,6 +109,19 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
         gsgtrack_prune::PrunerConfig::Pointwise(gsgtrack_prune::PointwisePruner::default()),
     );
     assert_eq!(p, want);
+    // The translation-consensus option: the default chain with that one
+    // switch on pose consistency.
+    let t = TrackerConfig::load(&dir.join("with_translation_consensus.toml")).unwrap();
+    let mut want = TrackerConfig::default();
+    let mut switched = 0;
+    for p in &mut want.graph.pruners.pruners {
+        if let gsgtrack_prune::PrunerConfig::PoseConsistency(pc) = p {
+            pc.translation_consensus = true;
+            switched += 1;
+        }
+    }
+    assert_eq!(switched, 1);
+    assert_eq!(t, want);
 }
 
 #[test]

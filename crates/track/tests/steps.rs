@@ -442,3 +442,78 @@ fn a_half_view_projects_the_object_onto_the_same_place() {
     assert_eq!(q.width(), 4);
     assert!(q.half().is_none());
 }
+
+/// The mean over the model's Gaussians of `|x| / z` and `|y| / z` in the
+/// camera (the object frame is the camera's here), against the mean of the
+/// same over the view's masked pixel centres.
+fn lateral_ratio(map: &GaussianMap, v: &View) -> f64 {
+    let means = &map.model().means;
+    let of = |p: Vector3<f64>| (p.x.abs() + p.y.abs()) / p.z;
+    let model = means
+        .iter()
+        .map(|m| of(Vector3::new(m[0].into(), m[1].into(), m[2].into())))
+        .sum::<f64>()
+        / means.len() as f64;
+    let pixels: Vec<usize> = (0..v.pixels()).filter(|&i| v.mask[i]).collect();
+    let image = pixels
+        .iter()
+        .map(|&i| of(v.intrinsics.unproject_pixel(i, v.width(), 1.0)))
+        .sum::<f64>()
+        / pixels.len() as f64;
+    model / image
+}
+
+#[test]
+fn the_first_frame_along_the_rays_drops_the_pointmaps_own_focal_length() {
+    use gsgtrack_track::init::{ScaleConfig, initialise};
+    let frame = square_frame(0, 64, 64);
+    let v = View::of(&frame, [32, 32], 0.1).unwrap();
+    let n = v.pixels();
+    // A plane 0.5 m ahead, predicted as a network with a focal length 10%
+    // longer than the camera's would: lateral offsets 1 / 1.1 of the true.
+    let points: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            let p = v.intrinsics.unproject_pixel(i, v.width(), 0.5);
+            [(p.x / 1.1) as f32, (p.y / 1.1) as f32, p.z as f32]
+        })
+        .collect();
+    let pred = gsgtrack_track::prior::PairPrediction {
+        points_u: points.clone(),
+        points_v: points,
+        confidence_u: vec![5.0; n],
+        confidence_v: vec![5.0; n],
+    };
+    let mut cfg = TrackerConfig {
+        scale: ScaleConfig::None,
+        ..TrackerConfig::default()
+    };
+    cfg.init.iterations = 0;
+    let mut ratio = |along_rays: bool| {
+        cfg.init.along_rays = along_rays;
+        let mut map = GaussianMap::new(LearningRates::default()).unwrap();
+        let init = initialise(
+            &mut CpuRenderer::new(),
+            &mut map,
+            &frame,
+            &v,
+            &pred,
+            &cfg,
+            Some(SE3::identity()),
+            &mut Rng::new(3),
+        )
+        .unwrap();
+        assert!(map.len() > 100, "{} Gaussians", map.len());
+        // The depths are the pointmap's either way.
+        assert!(
+            init.depth
+                .iter()
+                .all(|&d| d == 0.0 || (d - 0.5).abs() < 1e-6)
+        );
+        lateral_ratio(&map, &v)
+    };
+    // At the pointmap's points the model is 1 / 1.1 as wide as the image
+    // says; along the camera's rays it is as wide.
+    let (raw, along) = (ratio(false), ratio(true));
+    assert!((raw - 1.0 / 1.1).abs() < 0.02, "pointmap: {raw}");
+    assert!((along - 1.0).abs() < 0.02, "along the rays: {along}");
+}
