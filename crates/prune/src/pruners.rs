@@ -552,7 +552,8 @@ pub struct PoseConsistencyPruner {
     pub consensus: bool,
     /// Judge the translation against the consensus of the tracked position
     /// and the edges' implied positions, the rotation against the tracked
-    /// rotation (ours; see the type's documentation).
+    /// rotation (ours; see the type's documentation). Ignored with
+    /// `consensus`, which already takes the whole pose by consensus.
     pub translation_consensus: bool,
     /// The RANSAC.
     pub pnp: PnpParams,
@@ -686,6 +687,30 @@ impl PoseConsistencyPruner {
         )
     }
 
+    /// The implied poses of `target` of its edges that have one (`this`:
+    /// the judged edge's, already computed), each named after the edge's
+    /// other node.
+    fn edge_poses(
+        &self,
+        g: &StructureGraph,
+        target: usize,
+        this: (usize, usize, &SE3<f64>),
+    ) -> Result<Vec<(SE3<f64>, String)>, PruneError> {
+        let mut poses = Vec::new();
+        for (a, b) in g.edges_of(target) {
+            let pose = if (a, b) == (this.0, this.1) {
+                Some(*this.2)
+            } else {
+                self.implied(g, a, b, target)?.ok().map(|x| x.cam_from_obj)
+            };
+            if let Some(p) = pose {
+                let other = if a == target { b } else { a };
+                poses.push((p, format!("edge {other}'s")));
+            }
+        }
+        Ok(poses)
+    }
+
     /// The pose edges of `target` are compared with, and what it is: the
     /// tracked pose, or (with `consensus`) the candidate that most others
     /// agree with.
@@ -701,17 +726,7 @@ impl PoseConsistencyPruner {
             return Ok((tracked, "tracked".into()));
         }
         let mut cands = vec![(tracked, "tracked".to_string())];
-        for (a, b) in g.edges_of(target) {
-            let pose = if (a, b) == (this.0, this.1) {
-                Some(*this.2)
-            } else {
-                self.implied(g, a, b, target)?.ok().map(|x| x.cam_from_obj)
-            };
-            if let Some(p) = pose {
-                let other = if a == target { b } else { a };
-                cands.push((p, format!("edge {other}'s")));
-            }
-        }
+        cands.extend(self.edge_poses(g, target, this)?);
         let support = |i: usize| {
             cands
                 .iter()
@@ -741,8 +756,7 @@ impl PoseConsistencyPruner {
     /// and the implied positions of `target`'s edges whose rotation passes
     /// the test against the tracked rotation (`this` is the judged edge's
     /// implied pose), the one with the most candidates within `tau_t` (the
-    /// tracked one on a tie). The description is left open for the caller
-    /// to close.
+    /// tracked one on a tie), with which it is and how many agree.
     fn translation_reference(
         &self,
         g: &StructureGraph,
@@ -752,18 +766,12 @@ impl PoseConsistencyPruner {
         diameter: f64,
     ) -> Result<(Vector3<f64>, String), PruneError> {
         let mut cands = vec![(*tracked.translation(), "tracked".to_string())];
-        for (a, b) in g.edges_of(target) {
-            let pose = if (a, b) == (this.0, this.1) {
-                Some(*this.2)
-            } else {
-                self.implied(g, a, b, target)?.ok().map(|x| x.cam_from_obj)
-            };
-            let Some(p) = pose else { continue };
-            if p.rotation_distance(tracked).to_degrees() <= self.max_rotation_deg {
-                let other = if a == target { b } else { a };
-                cands.push((*p.translation(), format!("edge {other}'s")));
-            }
-        }
+        cands.extend(
+            self.edge_poses(g, target, this)?
+                .into_iter()
+                .filter(|(p, _)| p.rotation_distance(tracked).to_degrees() <= self.max_rotation_deg)
+                .map(|(p, name)| (*p.translation(), name)),
+        );
         let tol = self.max_translation_relative * diameter;
         let support = |i: usize| {
             cands
@@ -774,10 +782,7 @@ impl PoseConsistencyPruner {
         let best = most_supported(cands.len(), support);
         let n = cands.len();
         let (position, name) = cands.swap_remove(best.0);
-        Ok((
-            position,
-            format!("the consensus position ({name}; {} of {n} agree", best.1),
-        ))
+        Ok((position, format!("{name}; {} of {n} agree", best.1)))
     }
 }
 
@@ -835,7 +840,9 @@ impl Pruner for PoseConsistencyPruner {
             )?;
             let from_tracked = trans;
             trans = (res.cam_from_obj.translation() - p).norm() / ctx.object_diameter;
-            position = format!(" from {what}; {from_tracked:.3} from the tracked one)");
+            position = format!(
+                " from the consensus position ({what}; {from_tracked:.3} from the tracked one)"
+            );
         }
         let keep = rot <= self.max_rotation_deg && trans <= self.max_translation_relative;
         Ok(Verdict {
