@@ -258,6 +258,14 @@ pub struct InitConfig {
     /// the depths need to come from the prior, as they do for every later
     /// keyframe (whose depths live on its rays).
     pub along_rays: bool,
+    /// Fuse the first keyframe's geometry over its pairs (ours; see
+    /// [`crate::fuse::fuse_first_view`]): each later kept edge to the first
+    /// keyframe adds its pointmap of the first view to a running average,
+    /// and the model is warped along the first camera's rays to follow it.
+    pub fuse_first_view: bool,
+    /// Radius, in crop pixels, of the box filter that smooths each edge's
+    /// depth ratio before it is averaged in.
+    pub fuse_radius_px: usize,
 }
 
 impl Default for InitConfig {
@@ -272,6 +280,8 @@ impl Default for InitConfig {
             min_confidence: 2.0,
             whole_neighbourhood: false,
             along_rays: false,
+            fuse_first_view: false,
+            fuse_radius_px: 6,
         }
     }
 }

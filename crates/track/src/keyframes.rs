@@ -76,6 +76,11 @@ impl KeyframeStore {
         }
     }
 
+    /// The stored keyframe of frame `frame`, mutably.
+    pub fn find_mut(&mut self, frame: usize) -> Option<&mut Keyframe> {
+        self.frames.iter_mut().find(|k| k.view.frame == frame)
+    }
+
     /// Step 6's test for frame `frame` at `cam_from_obj`: a keyframe when
     /// its rotation geodesic distance to every stored keyframe exceeds
     /// `rotation_threshold_deg`, or when `max_interval` (if positive)

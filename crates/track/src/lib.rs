@@ -28,6 +28,7 @@ pub mod config;
 pub mod crop;
 mod error;
 pub mod frame;
+pub mod fuse;
 pub mod init;
 pub mod insert;
 pub mod keyframes;

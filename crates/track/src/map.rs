@@ -63,6 +63,14 @@ impl GaussianMap {
         &self.model
     }
 
+    /// Moves every Gaussian centre by `f` (object frame); the optimiser
+    /// state stays (a small warp of the geometry, not a new model).
+    pub fn warp_means(&mut self, mut f: impl FnMut([f32; 3]) -> [f32; 3]) {
+        for m in &mut self.model.means {
+            *m = f(*m);
+        }
+    }
+
     /// The optimiser state.
     pub fn adam(&self) -> &Adam {
         &self.adam

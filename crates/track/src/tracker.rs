@@ -419,6 +419,36 @@ impl<R: Renderer> Tracker<R> {
         if let Some(g) = self.given {
             target.cam_from_obj = g;
         }
+        if cfg.init.fuse_first_view
+            && let Some(first) = self.keyframes.as_slice().first().map(|k| k.view.frame)
+            && self.graph.edge(first, view.frame).is_some()
+        {
+            // The predictions averaged so far: the first keyframe's own and
+            // every earlier kept edge to it (from the results, which a
+            // checkpoint keeps).
+            let count = 1 + self
+                .results
+                .iter()
+                .flat_map(|r| &r.pruning)
+                .filter(|r| r.keep && r.u == first)
+                .count();
+            // The model's own depth of the first view, which the warp moves.
+            let k0 = &self.keyframes.as_slice()[0];
+            let empty = vec![0.0f32; k0.view.pixels()];
+            let model_depth =
+                self.map
+                    .depth_or_render(&mut self.renderer, &k0.view, &k0.cam_from_obj, &empty)?;
+            crate::fuse::fuse_first_view(
+                &mut self.map,
+                &mut self.keyframes,
+                &mut self.graph,
+                view.frame,
+                count,
+                min_c,
+                cfg.init.fuse_radius_px,
+                &model_depth,
+            );
+        }
         // Without a graph depth, the baselines take it from the pair prior.
         if !target.from_graph
             && (pnp || cfg.mapping.insert_from_prior)

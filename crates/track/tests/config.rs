@@ -122,6 +122,11 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
     }
     assert_eq!(switched, 1);
     assert_eq!(t, want);
+    // The fused first view: the defaults with that one switch.
+    let f = TrackerConfig::load(&dir.join("with_fused_first_view.toml")).unwrap();
+    let mut want = TrackerConfig::default();
+    want.init.fuse_first_view = true;
+    assert_eq!(f, want);
 }
 
 #[test]

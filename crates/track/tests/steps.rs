@@ -517,3 +517,141 @@ fn the_first_frame_along_the_rays_drops_the_pointmaps_own_focal_length() {
     assert!((raw - 1.0 / 1.1).abs() < 0.02, "pointmap: {raw}");
     assert!((along - 1.0).abs() < 0.02, "along the rays: {along}");
 }
+
+/// The first view bent by 10% across its width (the depth a pair prior's
+/// smooth error gives), and the true flat surface 0.5 m away.
+fn bent(v: &View, i: usize) -> f64 {
+    let x = ((i % v.width()) as f64 + 0.5) / v.width() as f64 * 2.0 - 1.0;
+    0.5 * (1.0 + 0.1 * x)
+}
+
+#[test]
+fn fusing_a_second_prediction_of_the_first_view_halves_its_bend() {
+    use gsgtrack_lie::Sim3;
+    use gsgtrack_structure::{Edge, Pointmaps, StructureGraph};
+    let pose = turned(0.0);
+    let mut kf = keyframe(0, pose);
+    let v = kf.view.clone();
+    let n = v.pixels();
+    let k = v.intrinsics;
+    let cam = |i: usize, z: f64| {
+        let (x, y) = ((i % v.width()) as f64 + 0.5, (i / v.width()) as f64 + 0.5);
+        k.unproject(x, y, z)
+    };
+    for (i, d) in kf.depth.iter_mut().enumerate() {
+        *d = if v.mask[i] { bent(&v, i) as f32 } else { 0.0 };
+    }
+    // The model: one Gaussian on each bent mask pixel.
+    let mut map = GaussianMap::new(LearningRates::default()).unwrap();
+    let cands: Vec<Candidate> = (0..n)
+        .filter(|&i| v.mask[i])
+        .map(|i| Candidate {
+            pixel: i,
+            point: pose.inverse().act(&cam(i, bent(&v, i))),
+            normal: Vector3::new(0.0, 0.0, -1.0),
+            color: [0.5; 3],
+            confidence: 5.0,
+            footprint: 0.005,
+        })
+        .collect();
+    let mut rng = Rng::new(3);
+    map.insert(&v, &cands, 8, cands.len(), 0, 0, &mut rng);
+    assert!(map.len() > 50, "{} Gaussians", map.len());
+    // A later pair predicts the first view flat (its frame: camera 0's).
+    let mut graph = StructureGraph::new();
+    graph
+        .add_node(gsgtrack_track::structure::node_of(
+            &v,
+            pose,
+            kf.depth.clone(),
+            kf.confidence.clone(),
+        ))
+        .unwrap();
+    let v3 = view(3);
+    graph
+        .add_node(gsgtrack_track::structure::node_of(
+            &v3,
+            pose,
+            vec![0.5; n],
+            vec![5.0; n],
+        ))
+        .unwrap();
+    let flat: Vec<[f32; 3]> = (0..n)
+        .map(|i| {
+            let p = cam(i, 0.5);
+            [p.x as f32, p.y as f32, p.z as f32]
+        })
+        .collect();
+    let edge = Edge {
+        maps: Pointmaps {
+            points_u: flat.clone(),
+            points_v: flat,
+            confidence_u: vec![5.0; n],
+            confidence_v: vec![5.0; n],
+        },
+        world_from_edge: Sim3::from_se3(&pose.inverse(), 1.0).unwrap(),
+    };
+    graph.add_edge(0, 3, edge).unwrap();
+    let mut store = KeyframeStore::new();
+    store.push(kf, 0);
+    let error = |depth: &[f32], i: usize| (f64::from(depth[i]) / 0.5 - 1.0).abs();
+    let before: Vec<f64> = (0..n)
+        .map(|i| error(&store.as_slice()[0].depth, i))
+        .collect();
+    let means_before = map.model().means.clone();
+    // The model's depth of the first view: the bent one it was built from.
+    let model_depth = store.as_slice()[0].depth.clone();
+    let step = gsgtrack_track::fuse::fuse_first_view(
+        &mut map,
+        &mut store,
+        &mut graph,
+        3,
+        1,
+        2.0,
+        2,
+        &model_depth,
+    )
+    .expect("the edge predicts the first view");
+    assert_eq!(step.count, 2);
+    let after = &store.as_slice()[0].depth;
+    // Away from the mask's left and right borders (where the box filter
+    // averages a one-sided window), the bend is halved.
+    let (mut worst, mut judged) = (0.0f64, 0);
+    for (i, b) in before.iter().enumerate() {
+        let x = i % v.width();
+        if v.mask[i] && *b > 0.02 && (11..21).contains(&x) {
+            let r = error(after, i) / b;
+            worst = worst.max((r - 0.5).abs());
+            judged += 1;
+        }
+    }
+    assert!(
+        judged > 20 && worst < 0.1,
+        "ratio off 0.5 by {worst} over {judged}"
+    );
+    // The node follows the target, and the object's scale (the median
+    // depth) stays.
+    assert_eq!(graph.node(0).unwrap().depth, *after);
+    let mut d: Vec<f32> = after.iter().copied().filter(|d| *d > 0.0).collect();
+    d.sort_by(f32::total_cmp);
+    assert!(
+        (d[d.len() / 2] - 0.5).abs() < 0.005,
+        "median {}",
+        d[d.len() / 2]
+    );
+    // The Gaussians moved along the first camera's rays: same pixel,
+    // depth changed like the target's.
+    let mut moved = 0;
+    for (m0, m1) in means_before.iter().zip(&map.model().means) {
+        let (a, b) = (
+            pose.act(&Vector3::new(m0[0] as f64, m0[1] as f64, m0[2] as f64)),
+            pose.act(&Vector3::new(m1[0] as f64, m1[1] as f64, m1[2] as f64)),
+        );
+        assert!((a.x / a.z - b.x / b.z).abs() < 1e-5 && (a.y / a.z - b.y / b.z).abs() < 1e-5);
+        if (a.z - b.z).abs() > 1e-4 {
+            moved += 1;
+            assert!((b.z - 0.5).abs() < (a.z - 0.5).abs(), "{} -> {}", a.z, b.z);
+        }
+    }
+    assert!(moved > map.len() / 2, "{moved} of {} moved", map.len());
+}
