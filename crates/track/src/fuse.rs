@@ -20,7 +20,6 @@
 use gsgtrack_lie::{Action, LieGroup};
 use gsgtrack_structure::StructureGraph;
 use gsgtrack_structure::point_f64;
-use nalgebra::Vector3;
 
 use crate::keyframes::KeyframeStore;
 use crate::map::GaussianMap;
@@ -32,8 +31,6 @@ pub struct FuseStep {
     pub count: usize,
     /// Pixels of the first view the edge predicted with confidence.
     pub pixels: usize,
-    /// The mean absolute change of the first view's depth, relative.
-    pub mean_change: f64,
 }
 
 /// Adds edge `(first, current)`'s prediction of the first keyframe's view
@@ -130,35 +127,26 @@ pub fn fuse_first_view(
     };
     let (gain, pixels) = gain_towards(&kf.depth)?;
     let (model_gain, _) = gain_towards(model_depth)?;
-    let mut change = 0.0;
-    let mut changed = 0usize;
-    if let Some(k) = keyframes.find_mut(first) {
-        for (d, g) in k.depth.iter_mut().zip(&gain) {
+    let scale = |depth: &mut [f32]| {
+        for (d, g) in depth.iter_mut().zip(&gain) {
             if *d > 0.0 {
                 *d *= g;
-                change += f64::from((g - 1.0).abs());
-                changed += 1;
             }
         }
+    };
+    if let Some(k) = keyframes.find_mut(first) {
+        scale(&mut k.depth);
     }
     if let Some(n) = graph.node_mut(first) {
-        for (d, g) in n.depth.iter_mut().zip(&gain) {
-            if *d > 0.0 {
-                *d *= g;
-            }
-        }
+        scale(&mut n.depth);
     }
     let inv = pose.inverse();
     map.warp_means(|m| {
-        let q = pose.act(&Vector3::new(
-            f64::from(m[0]),
-            f64::from(m[1]),
-            f64::from(m[2]),
-        ));
-        if q.z <= 0.0 {
+        let q = pose.act(&point_f64(&m));
+        let Some(px) = k.project(&q) else {
             return m;
-        }
-        let (u, v) = (k.fx * q.x / q.z + k.cx, k.fy * q.y / q.z + k.cy);
+        };
+        let (u, v) = (px.x, px.y);
         if !(u >= 0.0 && v >= 0.0 && u < w as f64 && v < h as f64) {
             return m;
         }
@@ -170,16 +158,11 @@ pub fn fuse_first_view(
     Some(FuseStep {
         count: count + 1,
         pixels,
-        mean_change: if changed > 0 {
-            change / changed as f64
-        } else {
-            0.0
-        },
     })
 }
 
 /// Sums of `x` over the `(2 r + 1)^2` box around each pixel (clipped at
-/// the borders), by two separable running sums.
+/// the borders), in two separable passes.
 fn box_blur(x: &[f64], w: usize, h: usize, r: usize) -> Vec<f64> {
     let mut rows = vec![0.0; w * h];
     for y in 0..h {

@@ -420,9 +420,10 @@ impl<R: Renderer> Tracker<R> {
             target.cam_from_obj = g;
         }
         if cfg.init.fuse_first_view
-            && let Some(first) = self.keyframes.as_slice().first().map(|k| k.view.frame)
-            && self.graph.edge(first, view.frame).is_some()
+            && let Some(k0) = self.keyframes.as_slice().first()
+            && self.graph.edge(k0.view.frame, view.frame).is_some()
         {
+            let first = k0.view.frame;
             // The predictions averaged so far: the first keyframe's own and
             // every earlier kept edge to it (from the results, which a
             // checkpoint keeps).
@@ -433,7 +434,6 @@ impl<R: Renderer> Tracker<R> {
                 .filter(|r| r.keep && r.u == first)
                 .count();
             // The model's own depth of the first view, which the warp moves.
-            let k0 = &self.keyframes.as_slice()[0];
             let empty = vec![0.0f32; k0.view.pixels()];
             let model_depth =
                 self.map
