@@ -10,7 +10,9 @@ use gsgtrack_prune::{
     ChainConfig, ChamferPruner, ConfidencePruner, EdgeContext, PointwisePruner,
     PoseConsistencyPruner, Pruner, PrunerChain, median_pixel_distance,
 };
-use gsgtrack_structure::testing::{Ellipsoid, PredictionNoise, look_at, make_edge, make_node};
+use gsgtrack_structure::testing::{
+    Ellipsoid, PredictionNoise, make_edge, make_node, ring_view, test_ellipsoid,
+};
 use gsgtrack_structure::{Edge, Node, Pinhole, StructureGraph};
 use nalgebra::Vector3;
 
@@ -18,17 +20,12 @@ const W: usize = 128;
 const H: usize = 96;
 
 fn ellipsoid() -> Ellipsoid {
-    Ellipsoid {
-        axes: Vector3::new(0.06, 0.04, 0.03),
-    }
+    test_ellipsoid()
 }
 
+/// A camera 0.45 m from the object, `deg` degrees around it.
 fn view(deg: f64) -> SE3<f64> {
-    let a = deg.to_radians();
-    look_at(
-        Vector3::new(0.45 * a.sin(), -0.12, -0.45 * a.cos()),
-        Vector3::new(0.0, -1.0, 0.0),
-    )
+    ring_view(deg)
 }
 
 /// Reference frame 0, current frame 1 (tracked pose 1 degree off the truth).

@@ -20,11 +20,12 @@
 
 mod align;
 pub mod optimize;
+pub mod rotations;
 pub mod testing;
 
 use std::collections::BTreeMap;
 
-use gsgtrack_lie::{SE3, Sim3};
+use gsgtrack_lie::{SE3, SO3, Sim3};
 use petgraph::Direction;
 use petgraph::stable_graph::{EdgeIndex, NodeIndex, StableDiGraph};
 use petgraph::visit::{EdgeRef, IntoEdgeReferences};
@@ -36,6 +37,10 @@ pub use align::{align_edge, align_edge_to_source, source_frame_scale, weighted_m
 pub use gsgtrack_geom::{Pinhole, pixel_centre, point_f64};
 pub use optimize::{
     GeometricParams, GeometricReport, GeometricSolver, Pixel, PixelFactor, optimize_current,
+};
+pub use rotations::{
+    MovedNodes, RotationAveragingParams, RotationAveragingReport, average_rotations,
+    measure_edge_rotation,
 };
 
 /// Why a structure-graph operation was refused.
@@ -144,6 +149,22 @@ pub struct Edge {
     pub maps: Pointmaps,
     /// The edge frame in the world (object) frame.
     pub world_from_edge: Sim3<f64>,
+    /// The rotation `cam_v_from_cam_u` the pointmaps imply, once measured
+    /// ([`rotations::measure_edge_rotation`]; `None` before, or when it
+    /// failed). [`rotations::average_rotations`] reads it.
+    #[serde(default)]
+    pub measured_rotation: Option<SO3<f64>>,
+}
+
+impl Edge {
+    /// An edge holding `maps`, placed by `world_from_edge`, not measured.
+    pub fn new(maps: Pointmaps, world_from_edge: Sim3<f64>) -> Self {
+        Self {
+            maps,
+            world_from_edge,
+            measured_rotation: None,
+        }
+    }
 }
 
 /// Which earlier nodes a new keyframe connects to.

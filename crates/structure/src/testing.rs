@@ -180,12 +180,20 @@ pub fn make_edge(u: &Node, v: &Node, v_geometry_pose: &SE3<f64>, noise: &Predict
             confidence_v,
         },
         world_from_edge,
+        measured_rotation: None,
+    }
+}
+
+/// The ellipsoid of the crate's test scenes (semi-axes 6 x 4 x 3 cm).
+pub fn test_ellipsoid() -> Ellipsoid {
+    Ellipsoid {
+        axes: Vector3::new(0.06, 0.04, 0.03),
     }
 }
 
 /// The camera `deg` degrees around the vertical axis of a ring 0.45 m from
 /// the object, a little above it, looking at the origin.
-fn ring_view(deg: f64) -> SE3<f64> {
+pub fn ring_view(deg: f64) -> SE3<f64> {
     let a = deg.to_radians();
     look_at(
         Vector3::new(0.45 * a.sin(), -0.12, -0.45 * a.cos()),
@@ -203,9 +211,7 @@ pub fn bench_scene(
     width: usize,
     height: usize,
 ) -> Result<crate::StructureGraph, crate::StructureError> {
-    let e = Ellipsoid {
-        axes: Vector3::new(0.06, 0.04, 0.03),
-    };
+    let e = test_ellipsoid();
     let f = 280.0 * width as f64 / 128.0;
     let k = Pinhole::new(f, f, width as f64 / 2.0, height as f64 / 2.0);
     let cur = make_node(100, ring_view(0.0), k, width, height, &e);

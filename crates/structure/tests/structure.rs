@@ -9,7 +9,7 @@ use gsgtrack_graph::testing::check_factor_jacobians;
 use gsgtrack_graph::{Key, NoiseModel, Values};
 use gsgtrack_lie::{LieGroup, SE3, SO3, Sim3};
 use gsgtrack_structure::testing::{
-    Ellipsoid, PredictionNoise, displaced_node, look_at, make_edge, make_node,
+    Ellipsoid, PredictionNoise, displaced_node, make_edge, make_node, ring_view, test_ellipsoid,
 };
 use gsgtrack_structure::{
     ConnectionPolicy, GeometricParams, GeometricSolver, Pinhole, Pixel, StructureError,
@@ -25,18 +25,12 @@ fn k() -> Pinhole {
 }
 
 fn ellipsoid() -> Ellipsoid {
-    Ellipsoid {
-        axes: Vector3::new(0.06, 0.04, 0.03),
-    }
+    test_ellipsoid()
 }
 
 /// A camera 0.45 m from the object, `deg` degrees around it.
 fn view(deg: f64) -> SE3<f64> {
-    let a = deg.to_radians();
-    look_at(
-        Vector3::new(0.45 * a.sin(), -0.12, -0.45 * a.cos()),
-        Vector3::new(0.0, -1.0, 0.0),
-    )
+    ring_view(deg)
 }
 
 #[test]

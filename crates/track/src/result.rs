@@ -75,6 +75,9 @@ pub struct FrameResult {
     pub geometric: Option<GeometricSummary>,
     /// Pruner verdicts on this keyframe's edges.
     pub pruning: Vec<EdgeRecord>,
+    /// The rotation averaging over the keyframes (`graph.rotation_averaging`).
+    #[serde(default)]
+    pub rotations: Option<gsgtrack_structure::RotationAveragingReport>,
     /// Gaussians after the frame.
     pub gaussians: usize,
     /// Phase timings.
@@ -104,6 +107,7 @@ impl FrameResult {
             mapping_loss: None,
             geometric: None,
             pruning: Vec::new(),
+            rotations: None,
             gaussians,
             seconds: Timings::default(),
         }

@@ -19,7 +19,10 @@ use crate::init::median;
 use crate::keyframes::KeyframeStore;
 use crate::prior::{PairPrior, infer_timed};
 use gsgtrack_prune::ChainConfig;
-use gsgtrack_structure::{ConnectionPolicy, GeometricParams};
+use gsgtrack_structure::{
+    ConnectionPolicy, GeometricParams, RotationAveragingParams, RotationAveragingReport,
+    average_rotations, measure_edge_rotation,
+};
 
 /// The geometric optimisation's figures for a keyframe.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -115,6 +118,11 @@ pub struct GraphOutcome {
     pub pruning: Vec<EdgeRecord>,
     /// The geometric optimisation, when it ran.
     pub geometric: Option<GeometricSummary>,
+    /// The rotation averaging, when it ran.
+    pub rotations: Option<RotationAveragingReport>,
+    /// The earlier nodes the rotation averaging turned, with their new
+    /// poses (already written into the graph), in frame order.
+    pub moved: Vec<(usize, SE3<f64>)>,
 }
 
 /// The structure-graph node of a keyframe view.
@@ -159,6 +167,8 @@ pub fn add_keyframe(
         from_graph: false,
         pruning: Vec::new(),
         geometric: None,
+        rotations: None,
+        moved: Vec::new(),
     };
     if !cfg.enabled {
         return Ok(out);
@@ -174,10 +184,7 @@ pub fn add_keyframe(
             continue;
         };
         let pred = infer_timed(prior, &kf.view, view, prior_seconds)?;
-        let edge = Edge {
-            maps: pred,
-            world_from_edge: Sim3::identity(),
-        };
+        let edge = Edge::new(pred, Sim3::identity());
         graph.add_edge(f, view.frame, edge)?;
         match align_edge_to_source(graph, f, view.frame, cfg.geometric.min_confidence) {
             Ok(s) => {
@@ -194,6 +201,12 @@ pub fn add_keyframe(
         out.pruning = chain.prune(graph, view.frame, diameter.max(1e-6))?;
         for r in &mut out.pruning {
             r.injected = prior.injected(r.u, r.v);
+        }
+    }
+    let averaging = cfg.optimize && cfg.rotation_averaging.enabled;
+    if averaging {
+        for (u, v) in graph.edges_of(view.frame) {
+            measure_edge_rotation(graph, u, v, &cfg.rotation_averaging)?;
         }
     }
     if cfg.fit_depth_to_model != DepthFit::None {
@@ -276,6 +289,22 @@ pub fn add_keyframe(
                     SE3::from_parts(*out.cam_from_obj.rotation(), *tracked.translation());
             }
         }
+    }
+    let first = graph.frames().next();
+    if averaging
+        && let Some(first) = first
+        && first != view.frame
+    {
+        let (moved, report) = average_rotations(graph, first, &cfg.rotation_averaging)?;
+        for (f, pose) in moved {
+            if f == view.frame {
+                out.cam_from_obj =
+                    SE3::from_parts(*pose.rotation(), *out.cam_from_obj.translation());
+            } else {
+                out.moved.push((f, pose));
+            }
+        }
+        out.rotations = Some(report);
     }
     Ok(out)
 }
@@ -542,6 +571,12 @@ pub struct GraphConfig {
     /// worse; with none (0) the mean was 5.7 but good corrections were
     /// refused too (README "On several sequences").
     pub refuse_beyond_edges_deg: f64,
+    /// After the geometric optimisation, solve every node's rotation from
+    /// the relative rotations all kept edges measure by PnP (ours; see
+    /// [`gsgtrack_structure::rotations`]): earlier keyframes are corrected
+    /// too, instead of passing their errors on. Part of the optimisation:
+    /// it runs only with [`GraphConfig::optimize`].
+    pub rotation_averaging: RotationAveragingParams,
 }
 
 /// The tracker's pruner chain: the paper's three pruners, with thresholds
@@ -594,6 +629,7 @@ impl Default for GraphConfig {
             fit_depth_to_model: DepthFit::None,
             keep_tracked_translation: true,
             refuse_beyond_edges_deg: 3.0,
+            rotation_averaging: RotationAveragingParams::default(),
         }
     }
 }

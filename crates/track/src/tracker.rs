@@ -403,6 +403,17 @@ impl<R: Renderer> Tracker<R> {
         let rendered =
             self.map
                 .depth_or_render(&mut self.renderer, &view, &outcome.pose, &empty)?;
+        // Given poses are the answer: the rotation averaging may not turn
+        // the keyframes.
+        let given_graph;
+        let graph_cfg = if self.given.is_some() && cfg.graph.rotation_averaging.enabled {
+            let mut g = cfg.graph.clone();
+            g.rotation_averaging.enabled = false;
+            given_graph = g;
+            &given_graph
+        } else {
+            &cfg.graph
+        };
         let mut target = structure::add_keyframe(
             &mut self.graph,
             &mut self.chain,
@@ -411,13 +422,16 @@ impl<R: Renderer> Tracker<R> {
             &view,
             outcome.pose,
             rendered,
-            &cfg.graph,
+            graph_cfg,
             cfg.tracking.enabled,
             self.diameter,
             &mut timings.prior,
         )?;
         if let Some(g) = self.given {
             target.cam_from_obj = g;
+        }
+        for &(frame, p) in &target.moved {
+            self.keyframes.set_pose(frame, p);
         }
         if cfg.init.fuse_first_view
             && let Some(k0) = self.keyframes.as_slice().first()
@@ -496,6 +510,7 @@ impl<R: Renderer> Tracker<R> {
         result.mapping_loss = Some(loss);
         result.geometric = target.geometric;
         result.pruning = target.pruning;
+        result.rotations = target.rotations;
         result.gaussians = self.map.len();
         Ok(result)
     }

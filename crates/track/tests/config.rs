@@ -127,6 +127,12 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
     let mut want = TrackerConfig::default();
     want.init.fuse_first_view = true;
     assert_eq!(f, want);
+    // Without rotation averaging: the defaults with that one switch.
+    let r = TrackerConfig::load(&dir.join("no_rotation_averaging.toml")).unwrap();
+    let mut want = TrackerConfig::default();
+    assert!(want.graph.rotation_averaging.enabled);
+    want.graph.rotation_averaging.enabled = false;
+    assert_eq!(r, want);
 }
 
 #[test]

@@ -52,8 +52,10 @@ fn the_first_view_stays_within_1_db_after_30_keyframes() {
     assert_eq!(keyframes, 31);
     assert!(before > 15.0, "the first frame's model: {before:.2} dB");
     assert!(after > before - 1.0, "{before:.2} dB -> {after:.2} dB");
-    // Measured 24.97 -> 24.19 dB, and 17.76 dB with only the newest
-    // keyframes revisited: the test sees forgetting when there is some.
+    // Measured 24.97 -> 24.12 dB (24.19 without the rotation averaging,
+    // 22.93 with it at sigma 2 degrees, which trusted the edges more than
+    // their measured noise), and 18.11 dB with only the newest keyframes
+    // revisited: the test sees forgetting when there is some.
     assert!(
         forgot < before - 1.0,
         "without random past keyframes: {before:.2} dB -> {forgot:.2} dB"

@@ -130,15 +130,7 @@ fn plane_graph(v_depth: Vec<f32>) -> (StructureGraph, View) {
         confidence_v: vec![5.0; n],
     };
     let s = Sim3::new(*pose.rotation(), *pose.translation(), 2.0).unwrap();
-    g.add_edge(
-        0,
-        1,
-        Edge {
-            maps,
-            world_from_edge: s,
-        },
-    )
-    .unwrap();
+    g.add_edge(0, 1, Edge::new(maps, s)).unwrap();
     (g, v)
 }
 

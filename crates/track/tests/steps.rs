@@ -582,15 +582,15 @@ fn fusing_a_second_prediction_of_the_first_view_halves_its_bend() {
             [p.x as f32, p.y as f32, p.z as f32]
         })
         .collect();
-    let edge = Edge {
-        maps: Pointmaps {
+    let edge = Edge::new(
+        Pointmaps {
             points_u: flat.clone(),
             points_v: flat,
             confidence_u: vec![5.0; n],
             confidence_v: vec![5.0; n],
         },
-        world_from_edge: Sim3::from_se3(&pose.inverse(), 1.0).unwrap(),
-    };
+        Sim3::from_se3(&pose.inverse(), 1.0).unwrap(),
+    );
     graph.add_edge(0, 3, edge).unwrap();
     let mut store = KeyframeStore::new();
     store.push(kf, 0);
