@@ -555,6 +555,16 @@ pub struct PoseConsistencyPruner {
     /// rotation (ours; see the type's documentation). Ignored with
     /// `consensus`, which already takes the whole pose by consensus.
     pub translation_consensus: bool,
+    /// Widen `tau_t` by the position error the edge's own rotation
+    /// disagreement explains (ours; default off): an edge whose relative
+    /// rotation is off by `theta` from the tracked one places the object
+    /// `theta` times its distance from the reference camera off, laterally,
+    /// however right its surface is. So the tolerance becomes
+    /// `tau_t + theta * distance / diameter` (`theta` in radians). A failed
+    /// current-view surface with a right relative pose (the `reference`
+    /// profile's garbage) shifts the position without turning the pose,
+    /// and is still dropped.
+    pub translation_allows_rotation: bool,
     /// The RANSAC.
     pub pnp: PnpParams,
 }
@@ -568,6 +578,7 @@ impl Default for PoseConsistencyPruner {
             max_matches: 2000,
             consensus: false,
             translation_consensus: false,
+            translation_allows_rotation: false,
             pnp: PnpParams::default(),
         }
     }
@@ -844,18 +855,23 @@ impl Pruner for PoseConsistencyPruner {
                 " from the consensus position ({what}; {from_tracked:.3} from the tracked one)"
             );
         }
-        let keep = rot <= self.max_rotation_deg && trans <= self.max_translation_relative;
+        let max_trans = if self.translation_allows_rotation {
+            self.max_translation_relative
+                + rot.to_radians() * nr.translation().norm() / ctx.object_diameter
+        } else {
+            self.max_translation_relative
+        };
+        let keep = rot <= self.max_rotation_deg && trans <= max_trans;
         Ok(Verdict {
             pruner: self.name().into(),
             keep,
             score: rot,
             threshold: self.max_rotation_deg,
             reason: format!(
-                "PnP ({} of {} inliers) vs {what} relative pose {reference} -> {target}: {rot:.2} deg (max {}), translation {trans:.3} x diameter{position} (max {}); object at ({:.4}, {:.4}, {:.4}) m",
+                "PnP ({} of {} inliers) vs {what} relative pose {reference} -> {target}: {rot:.2} deg (max {}), translation {trans:.3} x diameter{position} (max {max_trans:.3}); object at ({:.4}, {:.4}, {:.4}) m",
                 res.inliers,
                 res.matches,
                 self.max_rotation_deg,
-                self.max_translation_relative,
                 res.cam_from_obj.translation().x,
                 res.cam_from_obj.translation().y,
                 res.cam_from_obj.translation().z

@@ -683,3 +683,56 @@ fn pointwise_keeps_the_edges_when_the_tracked_pose_is_off_and_drops_the_odd_one(
     assert!(v[0].keep && v[1].keep, "{v:?}");
     assert!(!v[2].keep && v[2].score > 3.0 * v[0].score, "{v:?}");
 }
+
+/// The current view's points turned `deg` degrees about the reference
+/// camera (the edge frame's origin): a pair whose relative rotation is off,
+/// which places the object laterally off in the current camera.
+fn turned_edge(deg: f64) -> Edge {
+    let mut e = good_edge();
+    let r = SO3::exp(&Vector3::new(0.0, deg.to_radians(), 0.0));
+    for p in &mut e.maps.points_v {
+        let q = r.act(&Vector3::new(
+            f64::from(p[0]),
+            f64::from(p[1]),
+            f64::from(p[2]),
+        ));
+        *p = [q.x as f32, q.y as f32, q.z as f32];
+    }
+    e
+}
+
+#[test]
+fn pose_consistency_can_let_the_rotation_explain_the_position() {
+    let plain = PoseConsistencyPruner::default();
+    let allowing = PoseConsistencyPruner {
+        translation_allows_rotation: true,
+        ..PoseConsistencyPruner::default()
+    };
+    // Turned 8 degrees about the reference camera, 0.45 m from the object:
+    // the object lands about 6 cm (half a diameter) off, beyond tau_t.
+    let v = judge(&plain, turned_edge(8.0));
+    assert!(!v.keep, "{}", v.reason);
+    assert!((6.0..10.0).contains(&v.score), "{}", v.reason);
+    let t = number_after(&v.reason, "translation ");
+    assert!(t > 0.3, "{}", v.reason);
+    // Its rotation disagreement explains that offset: kept, the tolerance
+    // widened by theta * distance / diameter.
+    let w = judge(&allowing, turned_edge(8.0));
+    assert!(w.keep, "{}", w.reason);
+    let max = number_after(&w.reason, "diameter (max ");
+    let want = 0.25 + v.score.to_radians() * 0.45 / ellipsoid().diameter();
+    assert!((max - want).abs() < 0.05, "{max} vs {want}: {}", w.reason);
+    // A good edge and a flip are judged as before.
+    assert!(judge(&allowing, good_edge()).keep);
+    assert!(!judge(&allowing, flipped_edge()).keep);
+    // A failed current-view surface with the right relative pose moves the
+    // position without turning the pose: no wider tolerance for it.
+    let m = judge(&allowing, median_surface_edge());
+    let mp = judge(&plain, median_surface_edge());
+    assert_eq!(m.keep, mp.keep, "{} / {}", m.reason, mp.reason);
+    assert!(
+        number_after(&m.reason, "diameter (max ") < 0.25 + 0.1,
+        "{}",
+        m.reason
+    );
+}

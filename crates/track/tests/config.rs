@@ -109,19 +109,27 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
         gsgtrack_prune::PrunerConfig::Pointwise(gsgtrack_prune::PointwisePruner::default()),
     );
     assert_eq!(p, want);
-    // The translation-consensus option: the default chain with that one
-    // switch on pose consistency.
-    let t = TrackerConfig::load(&dir.join("with_translation_consensus.toml")).unwrap();
-    let mut want = TrackerConfig::default();
-    let mut switched = 0;
-    for p in &mut want.graph.pruners.pruners {
-        if let gsgtrack_prune::PrunerConfig::PoseConsistency(pc) = p {
-            pc.translation_consensus = true;
-            switched += 1;
+    // The pose-consistency options: each file is the default chain with
+    // one switch on pose consistency.
+    let one_switch = |file: &str, switch: fn(&mut gsgtrack_prune::PoseConsistencyPruner)| {
+        let t = TrackerConfig::load(&dir.join(file)).unwrap();
+        let mut want = TrackerConfig::default();
+        let mut switched = 0;
+        for p in &mut want.graph.pruners.pruners {
+            if let gsgtrack_prune::PrunerConfig::PoseConsistency(pc) = p {
+                switch(pc);
+                switched += 1;
+            }
         }
-    }
-    assert_eq!(switched, 1);
-    assert_eq!(t, want);
+        assert_eq!(switched, 1, "{file}");
+        assert_eq!(t, want, "{file}");
+    };
+    one_switch("with_translation_consensus.toml", |pc| {
+        pc.translation_consensus = true
+    });
+    one_switch("with_rotation_explained_translation.toml", |pc| {
+        pc.translation_allows_rotation = true
+    });
     // The fused first view: the defaults with that one switch.
     let f = TrackerConfig::load(&dir.join("with_fused_first_view.toml")).unwrap();
     let mut want = TrackerConfig::default();
