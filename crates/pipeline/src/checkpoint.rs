@@ -31,8 +31,10 @@ pub const CHECKPOINT_MAGIC: &[u8; 8] = b"GSGTCKPT";
 /// misread. Format 1 was JSON (`checkpoint.json`); format 5 added the mask
 /// source and the propagation's background colours; format 6 the injected
 /// failure of each judged edge; format 7 its fitted depth factor
-/// (`EdgeRecord::depth_fit`).
-pub const CHECKPOINT_FORMAT: u32 = 7;
+/// (`EdgeRecord::depth_fit`); format 8 each edge's measured rotation, the
+/// frame results' rotation averaging and the graph's rotation-only
+/// measurements (`graph.rotation_averaging`).
+pub const CHECKPOINT_FORMAT: u32 = 8;
 
 /// The checkpoint: the whole tracker state (3DGS model, optimiser moments,
 /// structure graph, keyframes, random generator, per-frame results) plus

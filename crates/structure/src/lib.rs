@@ -246,6 +246,7 @@ impl ConnectionPolicy {
 pub struct StructureGraph {
     graph: StableDiGraph<Node, Edge>,
     by_frame: BTreeMap<usize, NodeIndex>,
+    rotation_only: Vec<(usize, usize, SO3<f64>)>,
 }
 
 /// A serialisable copy of the graph (checkpoints): nodes in frame order,
@@ -256,6 +257,9 @@ pub struct StructureSnapshot {
     pub nodes: Vec<Node>,
     /// The edges.
     pub edges: Vec<(usize, usize, Edge)>,
+    /// The rotation-only measurements ([`StructureGraph::rotation_only`]).
+    #[serde(default)]
+    pub rotation_only: Vec<(usize, usize, SO3<f64>)>,
 }
 
 impl StructureGraph {
@@ -287,6 +291,8 @@ impl StructureGraph {
     pub fn remove_node(&mut self, frame: usize) -> Result<Node, StructureError> {
         let idx = self.index(frame)?;
         self.by_frame.remove(&frame);
+        self.rotation_only
+            .retain(|(u, v, _)| *u != frame && *v != frame);
         self.graph
             .remove_node(idx)
             .ok_or(StructureError::UnknownFrame(frame))
@@ -430,6 +436,29 @@ impl StructureGraph {
         out
     }
 
+    /// Keeps the relative rotation `cam_v_from_cam_u` measured on a pair
+    /// that was dropped from the graph, for the rotation averaging alone
+    /// ([`rotations::average_rotations`] reads it beside the edges'
+    /// measurements; it goes with either node). Errors if a node is
+    /// missing.
+    pub fn add_rotation_only(
+        &mut self,
+        u: usize,
+        v: usize,
+        cam_v_from_cam_u: SO3<f64>,
+    ) -> Result<(), StructureError> {
+        self.index(u)?;
+        self.index(v)?;
+        self.rotation_only.push((u, v, cam_v_from_cam_u));
+        Ok(())
+    }
+
+    /// The rotation-only measurements, as `(u, v, cam_v_from_cam_u)`, in
+    /// the order they were added.
+    pub fn rotation_only(&self) -> &[(usize, usize, SO3<f64>)] {
+        &self.rotation_only
+    }
+
     /// A serialisable copy.
     pub fn snapshot(&self) -> StructureSnapshot {
         let nodes = self.nodes().cloned().collect();
@@ -438,7 +467,11 @@ impl StructureGraph {
             .into_iter()
             .filter_map(|(u, v)| self.edge(u, v).map(|e| (u, v, e.clone())))
             .collect();
-        StructureSnapshot { nodes, edges }
+        StructureSnapshot {
+            nodes,
+            edges,
+            rotation_only: self.rotation_only.clone(),
+        }
     }
 
     /// Rebuilds a graph from a snapshot (validating everything again).
@@ -449,6 +482,9 @@ impl StructureGraph {
         }
         for (u, v, e) in s.edges {
             g.add_edge(u, v, e)?;
+        }
+        for (u, v, r) in s.rotation_only {
+            g.add_rotation_only(u, v, r)?;
         }
         Ok(g)
     }

@@ -61,6 +61,12 @@ pub struct RotationAveragingParams {
     pub max_matches: usize,
     /// The PnP-RANSAC of each view.
     pub pnp: PnpParams,
+    /// Also average the rotations of pairs that the pruners dropped on
+    /// their implied position alone (ours; default off): the tracker keeps
+    /// their measurement as a rotation-only factor
+    /// ([`crate::StructureGraph::add_rotation_only`]) while their
+    /// pointmaps stay out of the geometry.
+    pub dropped_on_translation: bool,
 }
 
 impl Default for RotationAveragingParams {
@@ -77,6 +83,7 @@ impl Default for RotationAveragingParams {
                 reprojection_threshold_px: 2.0,
                 ..PnpParams::default()
             },
+            dropped_on_translation: false,
         }
     }
 }
@@ -167,7 +174,8 @@ fn key(frame: usize) -> Key {
 }
 
 /// Solves every node's rotation from the measured relative rotations of
-/// all edges (see the module documentation), with node `fixed` held, and
+/// all edges and the graph's rotation-only measurements (see the module
+/// documentation), with node `fixed` held, and
 /// writes the rotations back (each node keeps its translation, so the
 /// object turns about its origin). Only nodes joined to `fixed` by a path
 /// of measured edges move, unless `node_prior_deg > 0`. Returns the new
@@ -198,6 +206,7 @@ pub fn average_rotations(
                 .and_then(|e| e.measured_rotation)
                 .map(|r| (u, v, r))
         })
+        .chain(graph.rotation_only().iter().copied())
         .collect();
     // The nodes that take part: with node priors every node touching a
     // measured edge, else those joined to the fixed node by measured edges.

@@ -202,3 +202,34 @@ fn nodes_without_a_measured_path_stay_and_bad_input_is_refused() {
         Err(StructureError::Invalid(_))
     ));
 }
+
+#[test]
+fn rotation_only_measurements_join_the_average_and_survive_a_snapshot() {
+    let (mut g, truth_poses) = scene(|_| 0.0);
+    // Node 5's two edges measure nothing, but a dropped pair 4 -> 5 left
+    // its (true) rotation.
+    for u in [3, 4] {
+        g.edge_mut(u, 5).unwrap().measured_rotation = None;
+    }
+    g.add_rotation_only(4, 5, truth(&truth_poses[4], &truth_poses[5]))
+        .unwrap();
+    assert!(matches!(
+        g.add_rotation_only(4, 17, SO3::identity()),
+        Err(StructureError::UnknownFrame(17))
+    ));
+    // A checkpoint keeps it.
+    let mut restored = StructureGraph::from_snapshot(g.snapshot()).unwrap();
+    assert_eq!(restored.rotation_only(), g.rotation_only());
+    let (moved, report) =
+        average_rotations(&mut restored, 0, &RotationAveragingParams::default()).unwrap();
+    assert_eq!((report.nodes, report.edges), (5, 8));
+    assert!(moved.iter().any(|m| m.0 == 5));
+    let err = degrees(
+        restored.node(5).unwrap().cam_from_obj.rotation(),
+        truth_poses[5].rotation(),
+    );
+    assert!(err < 1.0, "node 5: {err} degrees");
+    // It goes with either node.
+    restored.remove_node(5).unwrap();
+    assert!(restored.rotation_only().is_empty());
+}

@@ -197,14 +197,38 @@ pub fn add_keyframe(
             }
         }
     }
+    let averaging = cfg.optimize && cfg.rotation_averaging.enabled;
+    // With `dropped_on_translation`, every edge is measured before the
+    // pruners run, so that a pair dropped on its position alone still
+    // gives its rotation.
+    let mut measured = Vec::new();
+    if averaging && cfg.rotation_averaging.dropped_on_translation {
+        for (u, v) in graph.edges_of(view.frame) {
+            if let Some(r) = measure_edge_rotation(graph, u, v, &cfg.rotation_averaging)? {
+                measured.push((u, v, r));
+            }
+        }
+    }
     if cfg.prune && !graph.edges_of(view.frame).is_empty() {
         out.pruning = chain.prune(graph, view.frame, diameter.max(1e-6))?;
+        for r in out.pruning.iter().filter(|r| !r.keep) {
+            // Dropped by pose consistency with its rotation within tau_r:
+            // the position failed, the rotation did not.
+            let on_translation = r.verdicts.last().is_some_and(|v| {
+                v.pruner == "pose_consistency" && !v.keep && v.score <= v.threshold
+            });
+            if let Some(&(u, v, rot)) = measured
+                .iter()
+                .find(|m| on_translation && (m.0, m.1) == (r.u, r.v))
+            {
+                graph.add_rotation_only(u, v, rot)?;
+            }
+        }
         for r in &mut out.pruning {
             r.injected = prior.injected(r.u, r.v);
         }
     }
-    let averaging = cfg.optimize && cfg.rotation_averaging.enabled;
-    if averaging {
+    if averaging && !cfg.rotation_averaging.dropped_on_translation {
         for (u, v) in graph.edges_of(view.frame) {
             measure_edge_rotation(graph, u, v, &cfg.rotation_averaging)?;
         }
