@@ -1,14 +1,12 @@
 //! The three pruners of the paper, and the pointwise one (ours).
 
 use gsgtrack_lie::{Action, LieGroup, SE3, Sim3};
-use gsgtrack_structure::{
-    Node, StructureGraph, align_edge, align_edge_to_source, pixel_centre, point_f64,
-};
+use gsgtrack_structure::{Node, StructureGraph, align_edge, align_edge_to_source, point_f64};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::{Deserialize, Serialize};
 
 use crate::{EdgeContext, PruneError, Pruner, Verdict};
-use gsgtrack_geom::pnp::{PnpParams, PnpResult, pnp_ransac};
+use gsgtrack_geom::pnp::{PnpParams, PnpResult};
 use nalgebra::Vector3;
 
 fn node(g: &StructureGraph, f: usize) -> Result<&Node, PruneError> {
@@ -664,29 +662,15 @@ impl PoseConsistencyPruner {
         n: &Node,
         place: impl Fn(Vector3<f64>) -> Vector3<f64>,
     ) -> Result<Result<(PnpResult, usize), String>, PruneError> {
-        let candidates: Vec<usize> = (0..n.mask.len().min(points.len()).min(conf.len()))
-            .filter(|&i| n.mask[i] && conf[i] >= self.min_confidence)
-            .collect();
-        let step = candidates.len().div_ceil(self.max_matches.max(1)).max(1);
-        let (mut obj, mut pix) = (Vec::new(), Vec::new());
-        for &i in candidates.iter().step_by(step) {
-            obj.push(place(point_f64(&points[i])));
-            pix.push(pixel_centre(i, n.width));
-        }
-        if obj.len() < 6 {
-            return Ok(Err(format!(
-                "only {} confident pixels on frame {}",
-                obj.len(),
-                n.frame
-            )));
-        }
-        match pnp_ransac(&obj, &pix, &n.intrinsics, &self.pnp) {
-            Ok(r) => Ok(Ok((r, obj.len()))),
-            Err(gsgtrack_geom::GeomError::NoSolution(m)) => {
-                Ok(Err(format!("PnP-RANSAC on {} matches: {m}", obj.len())))
-            }
-            Err(err) => Err(err.into()),
-        }
+        Ok(gsgtrack_structure::pnp_pointmap(
+            points,
+            conf,
+            n,
+            self.min_confidence,
+            self.max_matches,
+            &self.pnp,
+            |p| Some(place(p)),
+        )?)
     }
 
     /// Rotation (degrees) and object-position (fraction of the diameter)

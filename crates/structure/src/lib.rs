@@ -20,6 +20,7 @@
 
 mod align;
 pub mod optimize;
+pub mod pnp;
 pub mod rotations;
 pub mod testing;
 
@@ -38,6 +39,7 @@ pub use gsgtrack_geom::{Pinhole, pixel_centre, point_f64};
 pub use optimize::{
     GeometricParams, GeometricReport, GeometricSolver, Pixel, PixelFactor, optimize_current,
 };
+pub use pnp::pnp_pointmap;
 pub use rotations::{
     MovedNodes, RotationAveragingParams, RotationAveragingReport, average_rotations,
     measure_edge_rotation,

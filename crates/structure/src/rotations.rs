@@ -27,16 +27,15 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use gsgtrack_geom::pnp::{PnpParams, pnp_ransac};
+use gsgtrack_geom::pnp::PnpParams;
 use gsgtrack_graph::factor::{BetweenFactor, Noise, PriorFactor};
 use gsgtrack_graph::optimizer::{LevenbergMarquardt, Optimizer};
 use gsgtrack_graph::robust::Cauchy;
 use gsgtrack_graph::{FactorGraph, Key, NoiseModel, Values};
 use gsgtrack_lie::{LieGroup, SE3, SO3};
-use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::{Node, StructureError, StructureGraph, pixel_centre, point_f64};
+use crate::{Node, StructureError, StructureGraph};
 
 /// Parameters of [`measure_edge_rotation`] and [`average_rotations`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -109,35 +108,28 @@ pub struct RotationAveragingReport {
     pub final_error: f64,
 }
 
-/// `cam_from_edge` of node `n` by PnP-RANSAC of its pointmap `points`
-/// (confidences `conf`, the pixels inside its mask with confidence >=
-/// `min_confidence`, an even subsample of at most `max_matches`) against
-/// its pixel centres, or `None` when there are fewer than 6 matches or no
-/// solution.
+/// `cam_from_edge` of node `n` by [`crate::pnp_pointmap`] of its pointmap
+/// (the points in front of the edge frame's camera only), or `None` when
+/// there is no solution.
 fn cam_from_edge(
     points: &[[f32; 3]],
     conf: &[f32],
     n: &Node,
     params: &RotationAveragingParams,
 ) -> Option<SE3<f64>> {
-    let candidates: Vec<usize> = (0..n.mask.len().min(points.len()).min(conf.len()))
-        .filter(|&i| n.mask[i] && conf[i] >= params.min_confidence)
-        .collect();
-    let step = candidates.len().div_ceil(params.max_matches.max(1)).max(1);
-    let (mut obj, mut pix): (Vec<Vector3<f64>>, Vec<Vector2<f64>>) = (Vec::new(), Vec::new());
-    for &i in candidates.iter().step_by(step) {
-        let p = point_f64(&points[i]);
-        if p.z > 0.0 {
-            obj.push(p);
-            pix.push(pixel_centre(i, n.width));
-        }
+    let found = crate::pnp_pointmap(
+        points,
+        conf,
+        n,
+        params.min_confidence,
+        params.max_matches,
+        &params.pnp,
+        |p| (p.z > 0.0).then_some(p),
+    );
+    match found {
+        Ok(Ok((r, _))) => Some(r.cam_from_obj),
+        _ => None,
     }
-    if obj.len() < 6 {
-        return None;
-    }
-    pnp_ransac(&obj, &pix, &n.intrinsics, &params.pnp)
-        .ok()
-        .map(|r| r.cam_from_obj)
 }
 
 /// Measures edge `u -> v`'s relative rotation `cam_v_from_cam_u` by PnP of

@@ -145,7 +145,9 @@ pub fn node_of(view: &View, cam_from_obj: SE3<f64>, depth: Vec<f32>, confidence:
 /// keyframe), pruning by `chain`, then the geometric optimisation. With
 /// the graph off (`cfg.enabled` false) the tracked pose and the render come
 /// back unchanged. `diameter` scales the pruners' thresholds; the prior's
-/// time is added to `prior_seconds`.
+/// time is added to `prior_seconds`. With `poses_given` (the keyframes'
+/// poses are the answer, `tracking.method = "given"`) the rotation
+/// averaging does not run.
 #[allow(clippy::too_many_arguments)]
 pub fn add_keyframe(
     graph: &mut StructureGraph,
@@ -157,6 +159,7 @@ pub fn add_keyframe(
     rendered: Vec<f32>,
     cfg: &GraphConfig,
     tracking_enabled: bool,
+    poses_given: bool,
     diameter: f64,
     prior_seconds: &mut f64,
 ) -> Result<GraphOutcome, TrackError> {
@@ -197,12 +200,12 @@ pub fn add_keyframe(
             }
         }
     }
-    let averaging = cfg.optimize && cfg.rotation_averaging.enabled;
-    // With `dropped_on_translation`, every edge is measured before the
-    // pruners run, so that a pair dropped on its position alone still
-    // gives its rotation.
+    let averaging = cfg.optimize && cfg.rotation_averaging.enabled && !poses_given;
+    // Every edge is measured before the pruners run (they do not read the
+    // measurement), so that with `dropped_on_translation` a pair dropped on
+    // its position alone still gives its rotation.
     let mut measured = Vec::new();
-    if averaging && cfg.rotation_averaging.dropped_on_translation {
+    if averaging {
         for (u, v) in graph.edges_of(view.frame) {
             if let Some(r) = measure_edge_rotation(graph, u, v, &cfg.rotation_averaging)? {
                 measured.push((u, v, r));
@@ -217,20 +220,16 @@ pub fn add_keyframe(
             let on_translation = r.verdicts.last().is_some_and(|v| {
                 v.pruner == "pose_consistency" && !v.keep && v.score <= v.threshold
             });
-            if let Some(&(u, v, rot)) = measured
-                .iter()
-                .find(|m| on_translation && (m.0, m.1) == (r.u, r.v))
-            {
+            if let Some(&(u, v, rot)) = measured.iter().find(|m| {
+                on_translation
+                    && cfg.rotation_averaging.dropped_on_translation
+                    && (m.0, m.1) == (r.u, r.v)
+            }) {
                 graph.add_rotation_only(u, v, rot)?;
             }
         }
         for r in &mut out.pruning {
             r.injected = prior.injected(r.u, r.v);
-        }
-    }
-    if averaging && !cfg.rotation_averaging.dropped_on_translation {
-        for (u, v) in graph.edges_of(view.frame) {
-            measure_edge_rotation(graph, u, v, &cfg.rotation_averaging)?;
         }
     }
     if cfg.fit_depth_to_model != DepthFit::None {

@@ -403,17 +403,6 @@ impl<R: Renderer> Tracker<R> {
         let rendered =
             self.map
                 .depth_or_render(&mut self.renderer, &view, &outcome.pose, &empty)?;
-        // Given poses are the answer: the rotation averaging may not turn
-        // the keyframes.
-        let given_graph;
-        let graph_cfg = if self.given.is_some() && cfg.graph.rotation_averaging.enabled {
-            let mut g = cfg.graph.clone();
-            g.rotation_averaging.enabled = false;
-            given_graph = g;
-            &given_graph
-        } else {
-            &cfg.graph
-        };
         let mut target = structure::add_keyframe(
             &mut self.graph,
             &mut self.chain,
@@ -422,8 +411,11 @@ impl<R: Renderer> Tracker<R> {
             &view,
             outcome.pose,
             rendered,
-            graph_cfg,
+            &cfg.graph,
             cfg.tracking.enabled,
+            // Given poses are the answer: the rotation averaging may not
+            // turn the keyframes.
+            self.given.is_some(),
             self.diameter,
             &mut timings.prior,
         )?;
