@@ -61,7 +61,7 @@ pub struct RotationAveragingParams {
     /// The PnP-RANSAC of each view.
     pub pnp: PnpParams,
     /// Also average the rotations of pairs that the pruners dropped on
-    /// their implied position alone (ours; default off): the tracker keeps
+    /// their implied position alone (ours; default on): the tracker keeps
     /// their measurement as a rotation-only factor
     /// ([`crate::StructureGraph::add_rotation_only`]) while their
     /// pointmaps stay out of the geometry.
@@ -82,7 +82,7 @@ impl Default for RotationAveragingParams {
                 reprojection_threshold_px: 2.0,
                 ..PnpParams::default()
             },
-            dropped_on_translation: false,
+            dropped_on_translation: true,
         }
     }
 }

@@ -141,10 +141,11 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
     assert!(want.graph.rotation_averaging.enabled);
     want.graph.rotation_averaging.enabled = false;
     assert_eq!(r, want);
-    // Rotation-only pairs: the defaults with that one switch.
-    let o = TrackerConfig::load(&dir.join("with_rotation_only_pairs.toml")).unwrap();
+    // Without rotation-only pairs: the defaults with that one switch.
+    let o = TrackerConfig::load(&dir.join("no_rotation_only_pairs.toml")).unwrap();
     let mut want = TrackerConfig::default();
-    want.graph.rotation_averaging.dropped_on_translation = true;
+    assert!(want.graph.rotation_averaging.dropped_on_translation);
+    want.graph.rotation_averaging.dropped_on_translation = false;
     assert_eq!(o, want);
 }
 
