@@ -563,6 +563,14 @@ pub struct PoseConsistencyPruner {
     /// profile's garbage) shifts the position without turning the pose,
     /// and is still dropped.
     pub translation_allows_rotation: bool,
+    /// Judge only the object's position across the viewing ray, not along
+    /// it (ours; default off): `tau_t` bounds the part of the offset
+    /// perpendicular to the ray through the compared (tracked) object
+    /// centre. Photometric tracking measures the object's distance worst,
+    /// and a tracked distance that drifted drops good edges for a depth
+    /// offset alone, while a failed pair's wrong relative pose moves the
+    /// object across the image too.
+    pub translation_lateral_only: bool,
     /// The RANSAC.
     pub pnp: PnpParams,
 }
@@ -577,6 +585,7 @@ impl Default for PoseConsistencyPruner {
             consensus: false,
             translation_consensus: false,
             translation_allows_rotation: false,
+            translation_lateral_only: false,
             pnp: PnpParams::default(),
         }
     }
@@ -817,9 +826,19 @@ impl Pruner for PoseConsistencyPruner {
         let rel_pnp = res.cam_from_obj * nr.inverse();
         let rel_against = against * nr.inverse();
         let rot = rel_pnp.rotation_distance(&rel_against).to_degrees();
-        let mut trans =
-            (res.cam_from_obj.translation() - against.translation()).norm() / ctx.object_diameter;
+        let offset = res.cam_from_obj.translation() - against.translation();
         let mut position = String::new();
+        let mut trans = match against.translation().try_normalize(1e-12) {
+            Some(ray) if self.translation_lateral_only => {
+                let along = offset.dot(&ray);
+                position = format!(
+                    " across the viewing ray ({:.3} along it)",
+                    along / ctx.object_diameter
+                );
+                (offset - ray * along).norm() / ctx.object_diameter
+            }
+            _ => offset.norm() / ctx.object_diameter,
+        };
         if self.translation_consensus
             && !self.consensus
             && target == ctx.current

@@ -736,3 +736,52 @@ fn pose_consistency_can_let_the_rotation_explain_the_position() {
         m.reason
     );
 }
+
+#[test]
+fn pose_consistency_can_judge_the_position_across_the_viewing_ray_only() {
+    let plain = PoseConsistencyPruner::default();
+    let lateral = PoseConsistencyPruner {
+        translation_lateral_only: true,
+        ..PoseConsistencyPruner::default()
+    };
+    let d = ellipsoid().diameter();
+    // Tracked 0.4 diameters too far along the viewing axis: both good edges
+    // are dropped against the whole offset, kept across the ray.
+    let farther = |truth: SE3<f64>| {
+        let ray = truth.translation().normalize();
+        SE3::from_parts(*truth.rotation(), truth.translation() + ray * (0.4 * d))
+    };
+    let g = off_tracked_graph(&[0, 2], true, farther);
+    for ((u, p), (_, l)) in verdicts(&plain, &g).into_iter().zip(verdicts(&lateral, &g)) {
+        if u == 3 {
+            // The flip fails the rotation test either way.
+            assert!(!p.keep && !l.keep && l.score > 150.0, "flip: {}", l.reason);
+            continue;
+        }
+        assert!(!p.keep, "edge {u}: {}", p.reason);
+        assert!(l.keep, "edge {u}: {}", l.reason);
+        assert!(
+            number_after(&l.reason, "translation ") < 0.1,
+            "{}",
+            l.reason
+        );
+        let along = number_after(&l.reason, "ray (-");
+        assert!((0.35..0.45).contains(&along), "{}", l.reason);
+    }
+    // Tracked 0.4 diameters off across the ray: dropped either way.
+    let aside = |truth: SE3<f64>| {
+        let ray = truth.translation().normalize();
+        let across = ray.cross(&Vector3::new(0.0, 1.0, 0.0)).normalize();
+        SE3::from_parts(*truth.rotation(), truth.translation() + across * (0.4 * d))
+    };
+    for (u, l) in verdicts(&lateral, &off_tracked_graph(&[0, 2], false, aside)) {
+        assert!(!l.keep, "edge {u}: {}", l.reason);
+        let t = number_after(&l.reason, "translation ");
+        assert!((0.35..0.45).contains(&t), "{}", l.reason);
+    }
+    // With the tracked pose right, it changes nothing.
+    assert_eq!(
+        judge(&lateral, good_edge()).keep,
+        judge(&plain, good_edge()).keep
+    );
+}

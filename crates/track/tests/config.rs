@@ -130,6 +130,9 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
     one_switch("with_rotation_explained_translation.toml", |pc| {
         pc.translation_allows_rotation = true
     });
+    one_switch("with_lateral_translation.toml", |pc| {
+        pc.translation_lateral_only = true
+    });
     // The fused first view: the defaults with that one switch.
     let f = TrackerConfig::load(&dir.join("with_fused_first_view.toml")).unwrap();
     let mut want = TrackerConfig::default();
