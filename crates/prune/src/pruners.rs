@@ -569,7 +569,9 @@ pub struct PoseConsistencyPruner {
     /// centre. Photometric tracking measures the object's distance worst,
     /// and a tracked distance that drifted drops good edges for a depth
     /// offset alone, while a failed pair's wrong relative pose moves the
-    /// object across the image too.
+    /// object across the image too. With `translation_consensus` as well,
+    /// an edge beyond the lateral tolerance is then judged by its whole
+    /// offset from the consensus position.
     pub translation_lateral_only: bool,
     /// The RANSAC.
     pub pnp: PnpParams,
