@@ -13,14 +13,13 @@
 //!     SEQ CONFIG.toml [FRAMES] [--set KEY=VALUE ...]
 //! ```
 
-use std::path::Path;
+mod probe_args;
 
-use gsgtrack_eval::io::Sequence;
 use gsgtrack_pipeline::prior::PriorChoice;
 use gsgtrack_pipeline::sequence::load_frame;
 use gsgtrack_splat::{CpuRenderer, RenderSettings, Renderer};
 use gsgtrack_track::tracking::TrackingMethod;
-use gsgtrack_track::{Tracker, TrackerConfig, View};
+use gsgtrack_track::{Tracker, View};
 
 fn quantile(v: &mut [f64], q: f64) -> f64 {
     if v.is_empty() {
@@ -31,19 +30,11 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let seq = Sequence::open(Path::new(&args[0]))?;
-    let mut cfg = TrackerConfig::load(Path::new(&args[1]))?;
-    let n = args
-        .get(2)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(seq.len());
+    let (seq, mut cfg, n) = probe_args::parse("depth_probe")?;
     let step: usize = std::env::var("STEP")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(6);
-    let sets: Vec<&String> = args.iter().skip_while(|a| *a != "--set").skip(1).collect();
-    cfg = cfg.with_overrides(&sets)?;
     cfg.tracking.method = TrackingMethod::Given;
     let prior = PriorChoice::Simulated.build(&seq, &cfg)?;
     let mut tracker = Tracker::new(cfg.clone(), prior, CpuRenderer::new())?;
@@ -83,7 +74,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!(
                 "frame {i:3}: {covered} covered pixels, ratio median {:.4}, |ratio - 1| median {:.4} p90 {:.4}; opaque {} median {:.4}",
                 quantile(&mut ratio, 0.5),
-                quantile(&mut dev.clone(), 0.5),
+                quantile(&mut dev, 0.5),
                 quantile(&mut dev, 0.9),
                 opaque.len(),
                 quantile(&mut opaque, 0.5),

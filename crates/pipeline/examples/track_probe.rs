@@ -15,27 +15,18 @@
 //! The sequence needs `annotated_poses/` and the simulated prior's ground
 //! truth (`depth/`); README "Where it departs" quotes its figures.
 
-use std::path::Path;
+mod probe_args;
 
-use gsgtrack_eval::io::Sequence;
 use gsgtrack_lie::{SE3, SO3};
 use gsgtrack_pipeline::prior::PriorChoice;
 use gsgtrack_pipeline::sequence::load_frame;
 use gsgtrack_splat::CpuRenderer;
 use gsgtrack_track::tracking::{TrackingMethod, track_pose};
-use gsgtrack_track::{Tracker, TrackerConfig, View};
+use gsgtrack_track::{Tracker, View};
 use nalgebra::Vector3;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let seq = Sequence::open(Path::new(&args[0]))?;
-    let mut cfg = TrackerConfig::load(Path::new(&args[1]))?;
-    let n = args
-        .get(2)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(seq.len());
-    let sets: Vec<&String> = args.iter().skip_while(|a| *a != "--set").skip(1).collect();
-    cfg = cfg.with_overrides(&sets)?;
+    let (seq, mut cfg, n) = probe_args::parse("track_probe")?;
     let mut track_cfg = cfg.tracking.clone();
     track_cfg.constant_velocity = false;
     cfg.tracking.method = TrackingMethod::Given;
