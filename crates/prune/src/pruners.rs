@@ -830,17 +830,17 @@ impl Pruner for PoseConsistencyPruner {
         let rot = rel_pnp.rotation_distance(&rel_against).to_degrees();
         let offset = res.cam_from_obj.translation() - against.translation();
         let mut position = String::new();
-        let mut trans = match against.translation().try_normalize(1e-12) {
-            Some(ray) if self.translation_lateral_only => {
-                let along = offset.dot(&ray);
-                position = format!(
-                    " across the viewing ray ({:.3} along it)",
-                    along / ctx.object_diameter
-                );
-                (offset - ray * along).norm() / ctx.object_diameter
-            }
-            _ => offset.norm() / ctx.object_diameter,
-        };
+        let mut trans = offset.norm() / ctx.object_diameter;
+        if self.translation_lateral_only
+            && let Some(ray) = against.translation().try_normalize(1e-12)
+        {
+            let along = offset.dot(&ray);
+            position = format!(
+                " across the viewing ray ({:.3} along it)",
+                along / ctx.object_diameter
+            );
+            trans = (offset - ray * along).norm() / ctx.object_diameter;
+        }
         if self.translation_consensus
             && !self.consensus
             && target == ctx.current

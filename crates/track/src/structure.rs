@@ -214,18 +214,19 @@ pub fn add_keyframe(
     }
     if cfg.prune && !graph.edges_of(view.frame).is_empty() {
         out.pruning = chain.prune(graph, view.frame, diameter.max(1e-6))?;
-        for r in out.pruning.iter().filter(|r| !r.keep) {
-            // Dropped by pose consistency with its rotation within tau_r:
-            // the position failed, the rotation did not.
-            let on_translation = r.verdicts.last().is_some_and(|v| {
-                v.pruner == "pose_consistency" && !v.keep && v.score <= v.threshold
-            });
-            if let Some(&(u, v, rot)) = measured.iter().find(|m| {
-                on_translation
-                    && cfg.rotation_averaging.dropped_on_translation
-                    && (m.0, m.1) == (r.u, r.v)
-            }) {
-                graph.add_rotation_only(u, v, rot)?;
+        // Dropped by pose consistency with its rotation within tau_r: the
+        // position failed, the rotation did not.
+        let on_translation = |r: &EdgeRecord| {
+            !r.keep
+                && r.verdicts.last().is_some_and(|v| {
+                    v.pruner == "pose_consistency" && !v.keep && v.score <= v.threshold
+                })
+        };
+        if cfg.rotation_averaging.dropped_on_translation {
+            for r in out.pruning.iter().filter(|r| on_translation(r)) {
+                if let Some(&(u, v, rot)) = measured.iter().find(|m| (m.0, m.1) == (r.u, r.v)) {
+                    graph.add_rotation_only(u, v, rot)?;
+                }
             }
         }
         for r in &mut out.pruning {
