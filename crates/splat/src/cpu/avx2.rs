@@ -12,7 +12,7 @@
 use std::arch::x86_64::*;
 
 use super::project::Splat;
-use super::raster::{ACC, ALPHA_MAX, ALPHA_MIN, Acc, LANE, RowTerms, T_MIN, TILE};
+use super::raster::{ACC, ALPHA_MAX, ALPHA_MIN, Acc, LANE, RowTerms, Spans, T_MIN, TILE};
 
 /// Lanes per vector.
 const W: usize = 8;
@@ -130,6 +130,7 @@ fn meets(c: usize, lo: i32, hi: i32) -> bool {
 }
 
 /// `raster::composite_lanes` with AVX2: the same arguments and results.
+#[inline]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
 pub(super) fn composite_lanes(
@@ -165,10 +166,18 @@ pub(super) fn composite_lanes(
             let v = _mm256_add_ps(half(row, c), _mm256_mul_ps(w, splat(k)));
             set_half(row, c, v);
         }
-        set_half(t, c, _mm256_blendv_ps(tp, next_t, used));
-        let lk = _mm256_castsi256_ps(half_i(lastk, c));
-        let lk = _mm256_blendv_ps(lk, _mm256_castsi256_ps(_mm256_set1_epi32(k1 as i32)), used);
-        set_half_i(lastk, c, _mm256_castps_si256(lk));
+        // `used ? next_t : tp` as `tp (1 - (used ? a : 0))`, the same
+        // bits (`tp 1 = tp`), and `used ? k1 : lastk` as a bitwise merge:
+        // as selects, the compiler makes masked stores of them, which
+        // AMD's CPUs run slowly.
+        let a_used = _mm256_and_ps(used, a);
+        set_half(t, c, _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a_used)));
+        let lk = half_i(lastk, c);
+        let flip = _mm256_and_si256(
+            _mm256_castps_si256(used),
+            _mm256_xor_si256(lk, _mm256_set1_epi32(k1 as i32)),
+        );
+        set_half_i(lastk, c, _mm256_xor_si256(lk, flip));
         let stop_i = _mm256_srli_epi32::<31>(_mm256_castps_si256(stop));
         set_half_i(done, c, _mm256_or_si256(d, stop_i));
         stops += _mm256_movemask_ps(stop).count_ones();
@@ -193,6 +202,7 @@ fn acc_sub(acc: &mut [[f32; TILE]; ACC], which: Acc, c: usize, x: __m256) {
 }
 
 /// `raster::backward_lanes` with AVX2: the same arguments and results.
+#[inline]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
 pub(super) fn backward_lanes(
@@ -268,4 +278,73 @@ pub(super) fn backward_lanes(
         acc_sub(acc, Acc::MeanY, c, _mm256_mul_ps(v_sigma, my));
     }
     any != 0
+}
+
+/// `raster::row_span` of the 16 rows of the tile whose first row is
+/// `y_base`, as two 8-lane vectors: the same operations on each row
+/// (`_mm256_floor_ps` is the scalar `floor`, and `max`/`min` keep the
+/// bound on a NaN as `f32::max`/`min` do), so the same spans.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) fn row_spans(s: &Splat, x_base: usize, y_base: usize, lo: usize, hi: usize) -> Spans {
+    let mut out = Spans {
+        first: [0; TILE],
+        end: [0; TILE],
+    };
+    let [a, b, c] = s.conic;
+    if a <= 0.0 {
+        out.first = [lo as i32; TILE];
+        out.end = [lo as i32; TILE];
+        return out;
+    }
+    let lanes: &[[f32; W]; 2] = bytemuck::cast_ref(&LANE);
+    let (lo_f, hi_f) = (splat(lo as f32), splat(hi as f32 - 1.0));
+    let xb = splat(x_base as f32);
+    let cut2 = splat(2.0 * s.sigma_cut);
+    for h in 0..2 {
+        // `y as f32 + 0.5 - mean_y`, `y = y_base + lane`: both exact sums.
+        let y = _mm256_add_ps(splat(y_base as f32), bytemuck::cast(lanes[h]));
+        let dy = _mm256_sub_ps(_mm256_add_ps(y, splat(0.5)), splat(s.mean2d[1]));
+        let bb = _mm256_mul_ps(_mm256_mul_ps(splat(b * b), dy), dy);
+        let cc = _mm256_mul_ps(_mm256_mul_ps(splat(c), dy), dy);
+        let disc = _mm256_sub_ps(bb, _mm256_mul_ps(splat(a), _mm256_sub_ps(cc, cut2)));
+        let sq = _mm256_sqrt_ps(disc);
+        let mb = _mm256_mul_ps(splat(-b), dy);
+        let x0 = _mm256_sub_ps(
+            _mm256_add_ps(
+                splat(s.mean2d[0]),
+                _mm256_div_ps(_mm256_sub_ps(mb, sq), splat(a)),
+            ),
+            splat(1.0),
+        );
+        let x1 = _mm256_add_ps(
+            _mm256_add_ps(
+                splat(s.mean2d[0]),
+                _mm256_div_ps(_mm256_add_ps(mb, sq), splat(a)),
+            ),
+            splat(1.0),
+        );
+        let e0 = _mm256_sub_ps(_mm256_sub_ps(x0, splat(0.5)), xb);
+        let first = _mm256_max_ps(
+            _mm256_xor_ps(_mm256_floor_ps(_mm256_xor_ps(e0, splat(-0.0))), splat(-0.0)),
+            lo_f,
+        );
+        let e1 = _mm256_sub_ps(_mm256_sub_ps(x1, splat(0.5)), xb);
+        let last = _mm256_min_ps(_mm256_floor_ps(e1), hi_f);
+        let empty = _mm256_or_ps(
+            _mm256_cmp_ps::<_CMP_LT_OQ>(disc, splat(0.0)),
+            _mm256_cmp_ps::<_CMP_LT_OQ>(last, first),
+        );
+        let first_i = _mm256_cvttps_epi32(first);
+        let end_i = _mm256_add_epi32(_mm256_cvttps_epi32(last), _mm256_set1_epi32(1));
+        let lo_i = _mm256_set1_epi32(lo as i32);
+        let empty_i = _mm256_castps_si256(empty);
+        let first_i = _mm256_blendv_epi8(first_i, lo_i, empty_i);
+        let end_i = _mm256_blendv_epi8(end_i, lo_i, empty_i);
+        let fh: &mut [[i32; W]; 2] = bytemuck::cast_mut(&mut out.first);
+        fh[h] = bytemuck::cast(first_i);
+        let eh: &mut [[i32; W]; 2] = bytemuck::cast_mut(&mut out.end);
+        eh[h] = bytemuck::cast(end_i);
+    }
+    out
 }

@@ -17,9 +17,15 @@
 //! two 8-lane halves of a row, skipping a half that the span misses (most
 //! spans of an object model's small Gaussians lie in one), with the same
 //! IEEE operations in the same order (no FMA), so every CPU gives the same
-//! bits (a unit test compares them on random rows, and the 60-frame demo
-//! sequence tracks to byte-identical poses and model). Calling them is the
-//! workspace's one `unsafe` (a `#[target_feature]` function;
+//! bits (unit tests compare them on random rows and on whole tiles, and
+//! the 60-frame demo sequence tracks to byte-identical poses and model).
+//! The tile loops are compiled twice (`forward_tile::<AVX2>`,
+//! `backward_tile::<AVX2>`), once inside an AVX2 function, so that the
+//! kernels inline into them; there a Gaussian's chords in the tile's 16
+//! rows (one square root and two divisions a row) are two 8-lane vectors
+//! (`avx2::row_spans`) instead of 16 scalar computations whose results
+//! the row loop's branches wait on. Calling AVX2 functions is the
+//! workspace's one `unsafe` (`#[target_feature]` functions;
 //! `unsafe_code` is denied everywhere else). The backward pass accumulates per (tile,
 //! Gaussian) partial gradients in a buffer parallel to the tile lists and
 //! reduces them in list order, so the result does not depend on the number
@@ -194,7 +200,7 @@ pub(super) struct RowTerms {
 
 impl RowTerms {
     #[inline(always)]
-    fn new(s: &Splat, x_base: usize, dy: f32) -> Self {
+    pub(super) fn new(s: &Splat, x_base: usize, dy: f32) -> Self {
         let [a, b, c] = s.conic;
         Self {
             dx0: x_base as i32 as f32 + 0.5 - s.mean2d[0],
@@ -227,6 +233,45 @@ fn row_span(s: &Splat, x_base: usize, dy: f32, lo: usize, hi: usize) -> (usize, 
     } else {
         (first as usize, last as usize + 1)
     }
+}
+
+/// [`row_span`] of every row `ya..yb` of the tile whose first row is
+/// `y_base` (the other rows are left empty): `[first, last)` columns, the
+/// row's index `y - y_base`. With `AVX2` the 16 rows are computed as two
+/// 8-lane vectors, the same operations as [`row_span`]'s, so the spans
+/// are the same.
+#[inline(always)]
+fn row_spans<const AVX2: bool>(
+    s: &Splat,
+    x_base: usize,
+    y_base: usize,
+    (ya, yb): (usize, usize),
+    (lo, hi): (usize, usize),
+) -> Spans {
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // SAFETY: `AVX2` is true only in the `*_tile_avx2` functions,
+        // called after checking that the CPU has the feature.
+        #[allow(unsafe_code)]
+        return unsafe { super::avx2::row_spans(s, x_base, y_base, lo, hi) };
+    }
+    let mut out = Spans {
+        first: [0; TILE],
+        end: [0; TILE],
+    };
+    for y in ya..yb {
+        let dy = y as f32 + 0.5 - s.mean2d[1];
+        let (a, b) = row_span(s, x_base, dy, lo, hi);
+        out.first[y - y_base] = a as i32;
+        out.end[y - y_base] = b as i32;
+    }
+    out
+}
+
+/// The column spans `[first, end)` of a tile's 16 rows.
+pub(super) struct Spans {
+    pub(super) first: [i32; TILE],
+    pub(super) end: [i32; TILE],
 }
 
 /// `x.floor()` without the library call that baseline x86-64 (no SSE4.1
@@ -286,7 +331,7 @@ impl TileState {
 /// Masked lanes add exact zeros, so the sums are those of a loop over the
 /// span alone, bit for bit.
 #[inline(always)]
-fn composite_row(
+fn composite_row<const AVX2: bool>(
     s: &Splat,
     terms: &RowTerms,
     (lo, hi): (i32, i32),
@@ -305,9 +350,9 @@ fn composite_row(
     } = st;
     let acc = [&mut cr[ly], &mut cg[ly], &mut cb[ly], &mut cd[ly]];
     #[cfg(target_arch = "x86_64")]
-    if simd::avx2() {
-        // SAFETY: the function's only requirement is the AVX2 feature,
-        // which the CPU has (checked at run time).
+    if AVX2 {
+        // SAFETY: `AVX2` is true only in the `*_tile_avx2` functions,
+        // called after checking that the CPU has the feature.
         #[allow(unsafe_code)]
         return unsafe {
             super::avx2::composite_lanes(
@@ -370,6 +415,81 @@ fn composite_lanes(
     stops
 }
 
+/// A tile's pixel rectangle: columns `x_base..x_end`, rows `y_base..y_end`.
+struct TileRect {
+    x_base: usize,
+    x_end: usize,
+    y_base: usize,
+    y_end: usize,
+}
+
+/// Composites one tile's depth-ordered `list` into `st`, stopping once
+/// every pixel is opaque; returns the pixel-Gaussian pairs examined.
+/// `AVX2` selects the row kernel at compile time, so that in
+/// [`forward_tile_avx2`] the kernels inline into the tile loop.
+#[inline(always)]
+fn forward_tile<const AVX2: bool>(
+    splats: &[Splat],
+    list: &[u32],
+    r: &TileRect,
+    st: &mut TileState,
+) -> u64 {
+    let TileRect {
+        x_base,
+        x_end,
+        y_base,
+        y_end,
+    } = *r;
+    let mut evaluations = 0u64;
+    let mut remaining = (x_end - x_base) * (y_end - y_base);
+    let mut row_left = [x_end - x_base; TILE];
+    for (k, &gi) in list.iter().enumerate() {
+        let s = &splats[gi as usize];
+        let (lo, hi) = lane_range(s, x_base, x_end);
+        let ya = (s.bbox[1] as usize).max(y_base);
+        let yb = (s.bbox[3] as usize).min(y_end);
+        let mut stopped = 0;
+        let spans = row_spans::<AVX2>(s, x_base, y_base, (ya, yb), (lo, hi));
+        for y in ya..yb {
+            let (rlo, rhi) = (spans.first[y - y_base], spans.end[y - y_base]);
+            evaluations += (rhi - rlo) as u64;
+            if row_left[y - y_base] == 0 || rlo >= rhi {
+                continue;
+            }
+            let dy = y as f32 + 0.5 - s.mean2d[1];
+            let terms = RowTerms::new(s, x_base, dy);
+            let stops =
+                composite_row::<AVX2>(s, &terms, (rlo, rhi), (k + 1) as u32, st, y - y_base);
+            row_left[y - y_base] -= stops as usize;
+            stopped += stops as usize;
+        }
+        remaining -= stopped;
+        if remaining == 0 {
+            break;
+        }
+    }
+    evaluations
+}
+
+/// [`forward_tile`] compiled for AVX2, its kernels inlined.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn forward_tile_avx2(splats: &[Splat], list: &[u32], r: &TileRect, st: &mut TileState) -> u64 {
+    forward_tile::<true>(splats, list, r, st)
+}
+
+/// [`forward_tile`] with the AVX2 kernels where the CPU has them.
+fn forward_tile_any(splats: &[Splat], list: &[u32], r: &TileRect, st: &mut TileState) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if simd::avx2() {
+        // SAFETY: the function's only requirement is the AVX2 feature,
+        // which the CPU has (checked at run time).
+        #[allow(unsafe_code)]
+        return unsafe { forward_tile_avx2(splats, list, r, st) };
+    }
+    forward_tile::<false>(splats, list, r, st)
+}
+
 /// Composites every tile.
 pub(crate) fn forward(
     splats: &[Splat],
@@ -404,40 +524,15 @@ pub(crate) fn forward(
                 let tile = ty * bins.tiles_x + tx;
                 let x_base = tx * TILE;
                 let x_end = (x_base + TILE).min(width);
-                let mut st = TileState::new();
-                let mut remaining = (x_end - x_base) * rows;
-                let mut row_left = [x_end - x_base; TILE];
                 let list = &bins.list[bins.offsets[tile]..bins.offsets[tile + 1]];
-                for (k, &gi) in list.iter().enumerate() {
-                    let s = &splats[gi as usize];
-                    let (lo, hi) = lane_range(s, x_base, x_end);
-                    let ya = (s.bbox[1] as usize).max(y_base);
-                    let yb = (s.bbox[3] as usize).min(y_base + rows);
-                    let mut stopped = 0;
-                    for y in ya..yb {
-                        let dy = y as f32 + 0.5 - s.mean2d[1];
-                        let (rlo, rhi) = row_span(s, x_base, dy, lo, hi);
-                        evaluations += (rhi - rlo) as u64;
-                        if row_left[y - y_base] == 0 || rlo >= rhi {
-                            continue;
-                        }
-                        let terms = RowTerms::new(s, x_base, dy);
-                        let stops = composite_row(
-                            s,
-                            &terms,
-                            (rlo as i32, rhi as i32),
-                            (k + 1) as u32,
-                            &mut st,
-                            y - y_base,
-                        );
-                        row_left[y - y_base] -= stops as usize;
-                        stopped += stops as usize;
-                    }
-                    remaining -= stopped;
-                    if remaining == 0 {
-                        break;
-                    }
-                }
+                let rect = TileRect {
+                    x_base,
+                    x_end,
+                    y_base,
+                    y_end: y_base + rows,
+                };
+                let mut st = TileState::new();
+                evaluations += forward_tile_any(splats, list, &rect, &mut st);
                 for ly in 0..rows {
                     for lx in 0..x_end - x_base {
                         let p = ly * width + x_base + lx;
@@ -482,31 +577,8 @@ pub(super) const ACC: usize = 10;
 /// transmittance and suffix sums `(t_run, s_acc)` where the splat was
 /// composited (`k < last`), adds its gradients to `acc` from the image
 /// gradients `v` (red, green, blue, depth); whether any lane was used. All
-/// 16 lanes computed, the rest masked, as in [`composite_row`] (masked
-/// lanes add exact zeros); compiled for AVX2 where the CPU has it.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn backward_row(
-    s: &Splat,
-    terms: &RowTerms,
-    dy: f32,
-    span: (i32, i32),
-    k: u32,
-    row: (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
-    v: [&[f32; TILE]; 4],
-    acc: &mut [[f32; TILE]; ACC],
-) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if simd::avx2() {
-        // SAFETY: the function's only requirement is the AVX2 feature,
-        // which the CPU has (checked at run time).
-        #[allow(unsafe_code)]
-        return unsafe { super::avx2::backward_lanes(s, terms, dy, span, k, row, v, acc) };
-    }
-    backward_lanes(s, terms, dy, span, k, row, v, acc)
-}
-
-/// The body of [`backward_row`].
+/// 16 lanes computed, the rest masked, as in [`composite_lanes`] (masked
+/// lanes add exact zeros).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn backward_lanes(
@@ -554,6 +626,128 @@ fn backward_lanes(
     any != 0
 }
 
+/// A tile's backward state: per pixel the running transmittance, the
+/// suffix sums, one past the last Gaussian composited, and the image
+/// gradients (red, green, blue, depth), one array of 16 lanes per row.
+pub(super) struct BackTile {
+    pub(super) t_run: [[f32; TILE]; TILE],
+    pub(super) s_acc: [[f32; TILE]; TILE],
+    pub(super) last: [[u32; TILE]; TILE],
+    pub(super) v: [[[f32; TILE]; TILE]; 4],
+}
+
+/// The backward of splat `s` (list position `k`) over the rows `ya..yb`
+/// of the tile at `(x_base, y_base)`, each row's columns `spans`, into the
+/// lane accumulators `acc` (zero on entry), row by row; whether any lane
+/// was used.
+#[inline(always)]
+fn backward_splat<const AVX2: bool>(
+    s: &Splat,
+    ((x_base, y_base), (ya, yb)): ((usize, usize), (usize, usize)),
+    spans: &Spans,
+    k: u32,
+    bt: &mut BackTile,
+    acc: &mut [[f32; TILE]; ACC],
+) -> bool {
+    let mut any = false;
+    for y in ya..yb {
+        let ly = y - y_base;
+        let (rlo, rhi) = (spans.first[ly], spans.end[ly]);
+        if rlo >= rhi {
+            continue;
+        }
+        let dy = y as f32 + 0.5 - s.mean2d[1];
+        let terms = RowTerms::new(s, x_base, dy);
+        let v = &bt.v;
+        let row = (&mut bt.t_run[ly], &mut bt.s_acc[ly], &bt.last[ly]);
+        let v = [&v[0][ly], &v[1][ly], &v[2][ly], &v[3][ly]];
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: `AVX2` is true only in the `*_tile_avx2` functions,
+            // called after checking that the CPU has the feature.
+            #[allow(unsafe_code)]
+            let used =
+                unsafe { super::avx2::backward_lanes(s, &terms, dy, (rlo, rhi), k, row, v, acc) };
+            any |= used;
+            continue;
+        }
+        any |= backward_lanes(s, &terms, dy, (rlo, rhi), k, row, v, acc);
+    }
+    any
+}
+
+/// The backward of one tile: walks `list` (the tile's Gaussians up to the
+/// last one composited anywhere in it) back to front, writing each
+/// Gaussian's partial gradient to `out` (parallel to `list`) where it
+/// touched a pixel. `AVX2` as in [`forward_tile`].
+#[inline(always)]
+fn backward_tile<const AVX2: bool>(
+    splats: &[Splat],
+    list: &[u32],
+    r: &TileRect,
+    bt: &mut BackTile,
+    out: &mut [RasterGrad],
+) {
+    let TileRect {
+        x_base,
+        x_end,
+        y_base,
+        y_end,
+    } = *r;
+    for k in (0..list.len()).rev() {
+        let s = &splats[list[k] as usize];
+        let (lo, hi) = lane_range(s, x_base, x_end);
+        let ya = (s.bbox[1] as usize).max(y_base);
+        let yb = (s.bbox[3] as usize).min(y_end);
+        // Lane accumulators (`Acc`), reduced once per Gaussian.
+        let mut acc = [[0.0f32; TILE]; ACC];
+        let spans = row_spans::<AVX2>(s, x_base, y_base, (ya, yb), (lo, hi));
+        let rows = ((x_base, y_base), (ya, yb));
+        let any = backward_splat::<AVX2>(s, rows, &spans, k as u32, bt, &mut acc);
+        if any {
+            let sum = |a: Acc| acc[a as usize].iter().sum::<f32>();
+            out[k] = RasterGrad {
+                mean2d: [sum(Acc::MeanX), sum(Acc::MeanY)],
+                conic: [sum(Acc::ConicA), sum(Acc::ConicB), sum(Acc::ConicC)],
+                depth: sum(Acc::Depth),
+                opacity: sum(Acc::Opacity),
+                color: [sum(Acc::Red), sum(Acc::Green), sum(Acc::Blue)],
+            };
+        }
+    }
+}
+
+/// [`backward_tile`] compiled for AVX2, its kernels inlined.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn backward_tile_avx2(
+    splats: &[Splat],
+    list: &[u32],
+    r: &TileRect,
+    bt: &mut BackTile,
+    out: &mut [RasterGrad],
+) {
+    backward_tile::<true>(splats, list, r, bt, out);
+}
+
+/// [`backward_tile`] with the AVX2 kernels where the CPU has them.
+fn backward_tile_any(
+    splats: &[Splat],
+    list: &[u32],
+    r: &TileRect,
+    bt: &mut BackTile,
+    out: &mut [RasterGrad],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if simd::avx2() {
+        // SAFETY: the function's only requirement is the AVX2 feature,
+        // which the CPU has (checked at run time).
+        #[allow(unsafe_code)]
+        return unsafe { backward_tile_avx2(splats, list, r, bt, out) };
+    }
+    backward_tile::<false>(splats, list, r, bt, out);
+}
+
 /// Backward of [`forward`]: per-splat raster gradients (indexed like
 /// `splats`), accumulated in a fixed order.
 #[allow(clippy::too_many_arguments)]
@@ -592,12 +786,12 @@ pub(crate) fn backward(
                 let x_end = (x_base + TILE).min(width);
                 let lo_list = bins.offsets[tile];
                 let list = &bins.list[lo_list..bins.offsets[tile + 1]];
-                // Per-pixel running state and image gradients, tile-local,
-                // one array of 16 lanes per row.
-                let mut t_run = [[0.0f32; TILE]; TILE];
-                let mut s_acc = [[0.0f32; TILE]; TILE];
-                let mut last = [[0u32; TILE]; TILE];
-                let mut v = [[[0.0f32; TILE]; TILE]; 4];
+                let mut bt = BackTile {
+                    t_run: [[0.0; TILE]; TILE],
+                    s_acc: [[0.0; TILE]; TILE],
+                    last: [[0; TILE]; TILE],
+                    v: [[[0.0; TILE]; TILE]; 4],
+                };
                 let mut max_last = 0u32;
                 for y in y_base..y_end {
                     let ly = y - y_base;
@@ -605,65 +799,36 @@ pub(crate) fn backward(
                         let p = y * width + x;
                         let lx = x - x_base;
                         let tf = fwd.t_final[p];
-                        t_run[ly][lx] = tf;
+                        bt.t_run[ly][lx] = tf;
                         let mut g_t = 0.0;
                         if let Some(g) = v_rgb {
                             for c in 0..3 {
-                                v[c][ly][lx] = g[3 * p + c];
+                                bt.v[c][ly][lx] = g[3 * p + c];
                             }
-                            g_t += background[0] * v[0][ly][lx]
-                                + background[1] * v[1][ly][lx]
-                                + background[2] * v[2][ly][lx];
+                            g_t += background[0] * bt.v[0][ly][lx]
+                                + background[1] * bt.v[1][ly][lx]
+                                + background[2] * bt.v[2][ly][lx];
                         }
                         if let Some(g) = v_alpha {
                             g_t -= g[p];
                         }
                         if let Some(g) = v_depth {
-                            v[3][ly][lx] = g[p];
+                            bt.v[3][ly][lx] = g[p];
                         }
-                        s_acc[ly][lx] = tf * g_t;
-                        last[ly][lx] = fwd.last[p];
+                        bt.s_acc[ly][lx] = tf * g_t;
+                        bt.last[ly][lx] = fwd.last[p];
                         max_last = max_last.max(fwd.last[p]);
                     }
                 }
-                for k in (0..max_last as usize).rev() {
-                    let s = &splats[list[k] as usize];
-                    let (lo, hi) = lane_range(s, x_base, x_end);
-                    let ya = (s.bbox[1] as usize).max(y_base);
-                    let yb = (s.bbox[3] as usize).min(y_end);
-                    // Lane accumulators (`Acc`), reduced once per Gaussian.
-                    let mut acc = [[0.0f32; TILE]; ACC];
-                    let mut any = false;
-                    for y in ya..yb {
-                        let ly = y - y_base;
-                        let dy = y as f32 + 0.5 - s.mean2d[1];
-                        let (rlo, rhi) = row_span(s, x_base, dy, lo, hi);
-                        if rlo >= rhi {
-                            continue;
-                        }
-                        let terms = RowTerms::new(s, x_base, dy);
-                        any |= backward_row(
-                            s,
-                            &terms,
-                            dy,
-                            (rlo as i32, rhi as i32),
-                            k as u32,
-                            (&mut t_run[ly], &mut s_acc[ly], &last[ly]),
-                            [&v[0][ly], &v[1][ly], &v[2][ly], &v[3][ly]],
-                            &mut acc,
-                        );
-                    }
-                    if any {
-                        let sum = |a: Acc| acc[a as usize].iter().sum::<f32>();
-                        chunk[lo_list - band_start + k] = RasterGrad {
-                            mean2d: [sum(Acc::MeanX), sum(Acc::MeanY)],
-                            conic: [sum(Acc::ConicA), sum(Acc::ConicB), sum(Acc::ConicC)],
-                            depth: sum(Acc::Depth),
-                            opacity: sum(Acc::Opacity),
-                            color: [sum(Acc::Red), sum(Acc::Green), sum(Acc::Blue)],
-                        };
-                    }
-                }
+                let rect = TileRect {
+                    x_base,
+                    x_end,
+                    y_base,
+                    y_end,
+                };
+                let n = max_last as usize;
+                let out = &mut chunk[lo_list - band_start..][..n];
+                backward_tile_any(splats, &list[..n], &rect, &mut bt, out);
             }
         });
     let mut out = vec![RasterGrad::default(); splats.len()];
@@ -824,6 +989,170 @@ mod tests {
         assert!(
             forward_lanes > 1000 && backward_used > 300,
             "{forward_lanes} {backward_used}"
+        );
+    }
+
+    /// Whole tiles, forward then backward, through the AVX2 and the
+    /// portable paths: the same images, tape and gradients, bit for bit.
+    /// Random overlapping splats, some opaque enough to finish pixels.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_tiles_equal_the_portable_ones() {
+        if !simd::avx2() {
+            eprintln!("skipped: this CPU has no AVX2");
+            return;
+        }
+        let mut rng = gsgtrack_lie::rng::Rng::new(13);
+        let mut u = |lo: f32, hi: f32| lo + (hi - lo) * rng.uniform() as f32;
+        let (mut finished, mut touched) = (0, 0);
+        for case in 0..60 {
+            let (x_base, y_base) = (16 * (case % 3), 16 * (case % 2));
+            let rect = TileRect {
+                x_base,
+                x_end: x_base + if case % 4 == 3 { 11 } else { TILE },
+                y_base,
+                y_end: y_base + if case % 5 == 4 { 7 } else { TILE },
+            };
+            let splats: Vec<Splat> = (0..80 + case)
+                .map(|i| {
+                    let (sa, sc) = (u(0.01, 0.3), u(0.01, 0.3));
+                    let b = u(-0.9, 0.9) * (sa * sc).sqrt();
+                    let m = [x_base as f32 + u(-6.0, 22.0), y_base as f32 + u(-6.0, 22.0)];
+                    let r = u(2.0, 12.0);
+                    let clip = |v: f32| v.max(0.0) as u32;
+                    Splat {
+                        mean2d: m,
+                        conic: [sa, b, sc],
+                        depth: u(0.2, 2.0),
+                        opacity: if i % 3 == 0 { 1.0 } else { u(0.05, 1.0) },
+                        color: [u(0.0, 1.0), u(0.0, 1.0), u(0.0, 1.0)],
+                        bbox: [
+                            clip(m[0] - r),
+                            clip(m[1] - r),
+                            clip(m[0] + r + 1.0),
+                            clip(m[1] + r + 1.0),
+                        ],
+                        radius: r,
+                        sigma_cut: u(2.0, 7.0),
+                    }
+                })
+                .collect();
+            let list: Vec<u32> = (0..splats.len() as u32).collect();
+            let (mut fa, mut fp) = (TileState::new(), TileState::new());
+            // SAFETY: the CPU has AVX2 (checked above).
+            #[allow(unsafe_code)]
+            let ea = unsafe { forward_tile_avx2(&splats, &list, &rect, &mut fa) };
+            let ep = forward_tile::<false>(&splats, &list, &rect, &mut fp);
+            assert_eq!(ea, ep, "case {case}: evaluations");
+            let bits = |x: &[[f32; TILE]; TILE]| x.map(|r| r.map(f32::to_bits));
+            for (x, y) in [
+                (&fa.t, &fp.t),
+                (&fa.cr, &fp.cr),
+                (&fa.cg, &fp.cg),
+                (&fa.cb, &fp.cb),
+                (&fa.cd, &fp.cd),
+            ] {
+                assert_eq!(bits(x), bits(y), "case {case}: forward");
+            }
+            assert_eq!((fa.done, fa.lastk), (fp.done, fp.lastk), "case {case}");
+            finished += fa.done.iter().flatten().filter(|&&d| d != 0).count();
+
+            let v = std::array::from_fn(|_| {
+                std::array::from_fn(|_| std::array::from_fn(|_| u(-1.0, 1.0)))
+            });
+            let s_acc = std::array::from_fn(|_| std::array::from_fn(|_| u(-0.5, 0.5)));
+            let tile = || BackTile {
+                t_run: fa.t,
+                s_acc,
+                last: fa.lastk,
+                v,
+            };
+            let n = fa.lastk.iter().flatten().copied().max().unwrap_or(0) as usize;
+            let (mut ba, mut bp) = (tile(), tile());
+            let mut oa = vec![RasterGrad::default(); n];
+            let mut op = vec![RasterGrad::default(); n];
+            // SAFETY: the CPU has AVX2 (checked above).
+            #[allow(unsafe_code)]
+            unsafe {
+                backward_tile_avx2(&splats, &list[..n], &rect, &mut ba, &mut oa)
+            };
+            backward_tile::<false>(&splats, &list[..n], &rect, &mut bp, &mut op);
+            assert_eq!(bits(&ba.t_run), bits(&bp.t_run), "case {case}: t_run");
+            assert_eq!(bits(&ba.s_acc), bits(&bp.s_acc), "case {case}: s_acc");
+            let flat = |g: &RasterGrad| {
+                [
+                    g.mean2d[0],
+                    g.mean2d[1],
+                    g.conic[0],
+                    g.conic[1],
+                    g.conic[2],
+                    g.depth,
+                    g.opacity,
+                    g.color[0],
+                    g.color[1],
+                    g.color[2],
+                ]
+                .map(f32::to_bits)
+            };
+            for (k, (x, y)) in oa.iter().zip(&op).enumerate() {
+                assert_eq!(flat(x), flat(y), "case {case}: gradient of splat {k}");
+            }
+            touched += oa.iter().filter(|g| g.opacity != 0.0).count();
+        }
+        // The tiles composited, finished pixels and produced gradients.
+        assert!(finished > 2000 && touched > 1000, "{finished} {touched}");
+    }
+
+    /// The vector spans equal the scalar ones on random splats, tiles and
+    /// lane ranges, including rows the ellipse misses and splats off the
+    /// tile.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_row_spans_equal_the_scalar_ones() {
+        if !simd::avx2() {
+            eprintln!("skipped: this CPU has no AVX2");
+            return;
+        }
+        let mut rng = gsgtrack_lie::rng::Rng::new(11);
+        let mut u = |lo: f32, hi: f32| lo + (hi - lo) * rng.uniform() as f32;
+        let (mut rows, mut nonempty) = (0, 0);
+        for case in 0..4000 {
+            let (sa, sc) = (u(0.005, 1.0), u(0.005, 1.0));
+            let b = u(-0.99, 0.99) * (sa * sc).sqrt();
+            let (x_base, y_base) = (16 * (case % 5), 16 * (case % 3));
+            let s = Splat {
+                mean2d: [x_base as f32 + u(-8.0, 24.0), y_base as f32 + u(-8.0, 24.0)],
+                conic: [if case % 97 == 0 { -sa } else { sa }, b, sc],
+                sigma_cut: u(0.0, 7.0),
+                ..Splat::default()
+            };
+            let lo = (u(0.0, 16.0) as usize).min(15);
+            let hi = (lo + 1 + u(0.0, 16.0) as usize).min(16);
+            let ya = y_base + (u(0.0, 16.0) as usize).min(15);
+            let yb = (ya + 1 + u(0.0, 16.0) as usize).min(y_base + 16);
+            let p = row_spans::<false>(&s, x_base, y_base, (ya, yb), (lo, hi));
+            // SAFETY: the CPU has AVX2 (checked above).
+            #[allow(unsafe_code)]
+            let a = unsafe { super::super::avx2::row_spans(&s, x_base, y_base, lo, hi) };
+            for y in ya..yb {
+                let ly = y - y_base;
+                let (pe, ae) = (p.first[ly] >= p.end[ly], a.first[ly] >= a.end[ly]);
+                assert_eq!(pe, ae, "case {case} row {ly}: empty");
+                if !pe {
+                    assert_eq!(
+                        (p.first[ly], p.end[ly]),
+                        (a.first[ly], a.end[ly]),
+                        "case {case} row {ly}"
+                    );
+                    nonempty += 1;
+                }
+                rows += 1;
+            }
+        }
+        // Both kinds of rows were met.
+        assert!(
+            nonempty > rows / 10 && nonempty < rows * 9 / 10,
+            "{nonempty} of {rows}"
         );
     }
 
