@@ -12,7 +12,10 @@
 use std::arch::x86_64::*;
 
 use super::project::Splat;
-use super::raster::{ACC, ALPHA_MAX, ALPHA_MIN, Acc, LANE, RowTerms, Spans, T_MIN, TILE};
+use super::raster::{
+    ACC, ALPHA_MAX, ALPHA_MIN, Acc, BackTile, EXP2_TAYLOR, LANE, RowTerms, Spans, T_MIN, TILE,
+    TileState,
+};
 
 /// Lanes per vector.
 const W: usize = 8;
@@ -57,26 +60,21 @@ fn set_half_i(row: &mut [u32; TILE], c: usize, v: __m256i) {
 fn exp_neg(x: __m256) -> __m256 {
     // `x.clamp(0, 30)`: the argument order keeps `x` on ties (-0.0 stays).
     let c = _mm256_max_ps(splat(0.0), _mm256_min_ps(splat(30.0), x));
-    let y = _mm256_mul_ps(
-        _mm256_xor_ps(c, splat(-0.0)),
-        splat(std::f32::consts::LOG2_E),
-    );
+    let y = _mm256_mul_ps(c, splat(-std::f32::consts::LOG2_E));
     let shifted = _mm256_add_ps(y, splat(12_582_912.0));
     let n = _mm256_sub_ps(shifted, splat(12_582_912.0));
     let n_int = _mm256_sub_epi32(_mm256_castps_si256(shifted), _mm256_set1_epi32(0x4B40_0000));
-    let f = _mm256_mul_ps(_mm256_sub_ps(y, n), splat(std::f32::consts::LN_2));
-    let mut p = splat(1.0 / 5040.0);
-    for c in [
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
-        p = _mm256_add_ps(splat(c), _mm256_mul_ps(f, p));
-    }
+    let r = _mm256_sub_ps(y, n);
+    let k = EXP2_TAYLOR;
+    let r2 = _mm256_mul_ps(r, r);
+    let pair = |i: usize| _mm256_add_ps(splat(k[i]), _mm256_mul_ps(splat(k[i + 1]), r));
+    let p = _mm256_add_ps(
+        _mm256_add_ps(pair(0), _mm256_mul_ps(r2, pair(2))),
+        _mm256_mul_ps(
+            _mm256_mul_ps(r2, r2),
+            _mm256_add_ps(pair(4), _mm256_mul_ps(r2, pair(6))),
+        ),
+    );
     _mm256_castsi256_ps(_mm256_add_epi32(
         _mm256_castps_si256(p),
         _mm256_slli_epi32::<23>(n_int),
@@ -124,12 +122,16 @@ fn span_mask(c: usize, lo: i32, hi: i32) -> __m256 {
 }
 
 /// Whether half `c` meets `[lo, hi)`.
+#[cfg(test)]
 #[inline(always)]
 fn meets(c: usize, lo: i32, hi: i32) -> bool {
     ((c * W) as i32) < hi && lo < ((c + 1) * W) as i32
 }
 
-/// `raster::composite_lanes` with AVX2: the same arguments and results.
+/// `raster::composite_lanes` with AVX2: the same arguments and results
+/// (for the kernels' equality test; the renderer runs
+/// [`composite_splat`]).
+#[cfg(test)]
 #[inline]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
@@ -145,44 +147,133 @@ pub(super) fn composite_lanes(
 ) -> u32 {
     let mut stops = 0u32;
     for c in 0..2 {
-        if !meets(c, lo, hi) {
-            continue;
+        if meets(c, lo, hi) {
+            let acc = [&mut *cr, &mut *cg, &mut *cb, &mut *cd];
+            stops += composite_half(s, terms, (lo, hi), k1, c, acc, t, done, lastk);
         }
-        let (a, _, ok, _) = alpha(s, terms, c);
-        let d = half_i(done, c);
-        let not_done = _mm256_castsi256_ps(_mm256_cmpeq_epi32(d, _mm256_setzero_si256()));
-        let valid = _mm256_and_ps(_mm256_and_ps(ok, span_mask(c, lo, hi)), not_done);
-        let tp = half(t, c);
-        let next_t = _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a));
-        let stop = _mm256_and_ps(valid, _mm256_cmp_ps::<_CMP_LE_OQ>(next_t, splat(T_MIN)));
-        let used = _mm256_andnot_ps(stop, valid);
-        let w = _mm256_and_ps(used, _mm256_mul_ps(a, tp));
-        for (row, k) in [
-            (&mut *cr, s.color[0]),
-            (&mut *cg, s.color[1]),
-            (&mut *cb, s.color[2]),
-            (&mut *cd, s.depth),
-        ] {
-            let v = _mm256_add_ps(half(row, c), _mm256_mul_ps(w, splat(k)));
-            set_half(row, c, v);
-        }
-        // `used ? next_t : tp` as `tp (1 - (used ? a : 0))`, the same
-        // bits (`tp 1 = tp`), and `used ? k1 : lastk` as a bitwise merge:
-        // as selects, the compiler makes masked stores of them, which
-        // AMD's CPUs run slowly.
-        let a_used = _mm256_and_ps(used, a);
-        set_half(t, c, _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a_used)));
-        let lk = half_i(lastk, c);
-        let flip = _mm256_and_si256(
-            _mm256_castps_si256(used),
-            _mm256_xor_si256(lk, _mm256_set1_epi32(k1 as i32)),
-        );
-        set_half_i(lastk, c, _mm256_xor_si256(lk, flip));
-        let stop_i = _mm256_srli_epi32::<31>(_mm256_castps_si256(stop));
-        set_half_i(done, c, _mm256_or_si256(d, stop_i));
-        stops += _mm256_movemask_ps(stop).count_ones();
     }
     stops
+}
+
+/// The half rows `(row, half)` of a tile that a splat's `spans` meet in
+/// rows `ya..yb` (tile-relative `ly = y - y_base`) and that `live(ly)`
+/// allows, in row order, packed as `2 ly + half`; and their number. Built
+/// without branches, so that the loop over them has one data-dependent
+/// exit instead of a mispredicted branch or two per row, which would
+/// leave the processor waiting out each row's chain of dependent
+/// operations in turn.
+#[inline(always)]
+fn half_rows(
+    spans: &Spans,
+    y_base: usize,
+    (ya, yb): (usize, usize),
+    live: impl Fn(usize) -> bool,
+) -> ([u8; 2 * TILE], usize) {
+    let mut items = [0u8; 2 * TILE];
+    let mut n = 0;
+    for y in ya..yb {
+        let ly = y - y_base;
+        let (lo, hi) = (spans.first[ly], spans.end[ly]);
+        let on = (lo < hi) & live(ly);
+        items[n] = (2 * ly) as u8;
+        n += usize::from(on & (lo < W as i32));
+        items[n] = (2 * ly + 1) as u8;
+        n += usize::from(on & (hi > W as i32));
+    }
+    (items, n)
+}
+
+/// Composites splat `s` (list position `k1 - 1`) over its spans in rows
+/// `ya..yb` of the tile at `(x_base, y_base)` whose rows are not yet
+/// finished (`row_left`, updated); returns how many pixels it finished.
+/// Each half row gets the operations of `raster::composite_lanes`.
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) fn composite_splat(
+    s: &Splat,
+    ((x_base, y_base), (ya, yb)): ((usize, usize), (usize, usize)),
+    spans: &Spans,
+    k1: u32,
+    st: &mut TileState,
+    row_left: &mut [usize; TILE],
+) -> usize {
+    let (items, n) = half_rows(spans, y_base, (ya, yb), |ly| row_left[ly] != 0);
+    let mut stopped = 0;
+    for &it in &items[..n] {
+        let (ly, c) = (usize::from(it >> 1), usize::from(it & 1));
+        let dy = (y_base + ly) as f32 + 0.5 - s.mean2d[1];
+        let terms = RowTerms::new(s, x_base, dy);
+        let acc = [
+            &mut st.cr[ly],
+            &mut st.cg[ly],
+            &mut st.cb[ly],
+            &mut st.cd[ly],
+        ];
+        let stops = composite_half(
+            s,
+            &terms,
+            (spans.first[ly], spans.end[ly]),
+            k1,
+            c,
+            acc,
+            &mut st.t[ly],
+            &mut st.done[ly],
+            &mut st.lastk[ly],
+        ) as usize;
+        row_left[ly] -= stops;
+        stopped += stops;
+    }
+    stopped
+}
+
+/// Half `c` of `raster::composite_lanes`: the pixels it finished.
+#[inline]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn composite_half(
+    s: &Splat,
+    terms: &RowTerms,
+    (lo, hi): (i32, i32),
+    k1: u32,
+    c: usize,
+    [cr, cg, cb, cd]: [&mut [f32; TILE]; 4],
+    t: &mut [f32; TILE],
+    done: &mut [u32; TILE],
+    lastk: &mut [u32; TILE],
+) -> u32 {
+    let (a, _, ok, _) = alpha(s, terms, c);
+    let d = half_i(done, c);
+    let not_done = _mm256_castsi256_ps(_mm256_cmpeq_epi32(d, _mm256_setzero_si256()));
+    let valid = _mm256_and_ps(_mm256_and_ps(ok, span_mask(c, lo, hi)), not_done);
+    let tp = half(t, c);
+    let next_t = _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a));
+    let stop = _mm256_and_ps(valid, _mm256_cmp_ps::<_CMP_LE_OQ>(next_t, splat(T_MIN)));
+    let used = _mm256_andnot_ps(stop, valid);
+    let w = _mm256_and_ps(used, _mm256_mul_ps(a, tp));
+    for (row, k) in [
+        (cr, s.color[0]),
+        (cg, s.color[1]),
+        (cb, s.color[2]),
+        (cd, s.depth),
+    ] {
+        let v = _mm256_add_ps(half(row, c), _mm256_mul_ps(w, splat(k)));
+        set_half(row, c, v);
+    }
+    // `used ? next_t : tp` as `tp (1 - (used ? a : 0))`, the same
+    // bits (`tp 1 = tp`), and `used ? k1 : lastk` as a bitwise merge:
+    // as selects, the compiler makes masked stores of them, which
+    // AMD's CPUs run slowly.
+    let a_used = _mm256_and_ps(used, a);
+    set_half(t, c, _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a_used)));
+    let lk = half_i(lastk, c);
+    let flip = _mm256_and_si256(
+        _mm256_castps_si256(used),
+        _mm256_xor_si256(lk, _mm256_set1_epi32(k1 as i32)),
+    );
+    set_half_i(lastk, c, _mm256_xor_si256(lk, flip));
+    let stop_i = _mm256_srli_epi32::<31>(_mm256_castps_si256(stop));
+    set_half_i(done, c, _mm256_or_si256(d, stop_i));
+    _mm256_movemask_ps(stop).count_ones()
 }
 
 /// Adds `x` to half `c` of accumulator `which`.
@@ -201,7 +292,10 @@ fn acc_sub(acc: &mut [[f32; TILE]; ACC], which: Acc, c: usize, x: __m256) {
     set_half(row, c, _mm256_sub_ps(half(row, c), x));
 }
 
-/// `raster::backward_lanes` with AVX2: the same arguments and results.
+/// `raster::backward_lanes` with AVX2: the same arguments and results
+/// (for the kernels' equality test; the renderer runs
+/// [`backward_splat`]).
+#[cfg(test)]
 #[inline]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
@@ -212,72 +306,123 @@ pub(super) fn backward_lanes(
     (lo, hi): (i32, i32),
     k: u32,
     (t_run, s_acc, last): (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
-    [vr, vg, vb, vd]: [&[f32; TILE]; 4],
+    v: [&[f32; TILE]; 4],
     acc: &mut [[f32; TILE]; ACC],
 ) -> bool {
-    let [ca, cb, cc] = s.conic;
     let mut any = 0;
     for c in 0..2 {
-        if !meets(c, lo, hi) {
-            continue;
+        if meets(c, lo, hi) {
+            let row = (&mut *t_run, &mut *s_acc, last);
+            any |= backward_half(s, terms, dy, (lo, hi), k, c, row, v, acc);
         }
-        let (a, g, ok, dx) = alpha(s, terms, c);
-        let composited = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
-            half_i(last, c),
-            _mm256_set1_epi32(k as i32),
-        ));
-        let used = _mm256_and_ps(_mm256_and_ps(ok, span_mask(c, lo, hi)), composited);
-        any |= _mm256_movemask_ps(used);
-        let one_minus = _mm256_sub_ps(splat(1.0), a);
-        let tr = half(t_run, c);
-        let t_k = _mm256_div_ps(tr, one_minus);
-        let w = _mm256_and_ps(used, _mm256_mul_ps(a, t_k));
-        let (r, gr, b, d) = (half(vr, c), half(vg, c), half(vb, c), half(vd, c));
-        acc_add(acc, Acc::Red, c, _mm256_mul_ps(w, r));
-        acc_add(acc, Acc::Green, c, _mm256_mul_ps(w, gr));
-        acc_add(acc, Acc::Blue, c, _mm256_mul_ps(w, b));
-        acc_add(acc, Acc::Depth, c, _mm256_mul_ps(w, d));
-        let f = _mm256_add_ps(
-            _mm256_add_ps(
-                _mm256_add_ps(
-                    _mm256_mul_ps(splat(s.color[0]), r),
-                    _mm256_mul_ps(splat(s.color[1]), gr),
-                ),
-                _mm256_mul_ps(splat(s.color[2]), b),
-            ),
-            _mm256_mul_ps(splat(s.depth), d),
-        );
-        let fw = _mm256_mul_ps(f, w);
-        let sa = _mm256_add_ps(half(s_acc, c), fw);
-        set_half(s_acc, c, sa);
-        let v_a = _mm256_sub_ps(
-            _mm256_mul_ps(f, t_k),
-            _mm256_div_ps(_mm256_sub_ps(sa, fw), one_minus),
-        );
-        set_half(t_run, c, _mm256_blendv_ps(tr, t_k, used));
-        // No gradient through alpha where it is clamped at 0.999.
-        let unclamped =
-            _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_mul_ps(splat(s.opacity), g), splat(ALPHA_MAX));
-        let v_a = _mm256_and_ps(_mm256_and_ps(used, unclamped), v_a);
-        acc_add(acc, Acc::Opacity, c, _mm256_mul_ps(v_a, g));
-        let v_sigma = _mm256_mul_ps(_mm256_xor_ps(v_a, splat(-0.0)), a);
-        let dyv = splat(dy);
-        let half_dx2 = _mm256_mul_ps(_mm256_mul_ps(splat(0.5), dx), dx);
-        acc_add(acc, Acc::ConicA, c, _mm256_mul_ps(half_dx2, v_sigma));
-        acc_add(
-            acc,
-            Acc::ConicB,
-            c,
-            _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma),
-        );
-        let half_dy2 = splat(0.5 * dy * dy);
-        acc_add(acc, Acc::ConicC, c, _mm256_mul_ps(half_dy2, v_sigma));
-        let mx = _mm256_add_ps(_mm256_mul_ps(splat(ca), dx), splat(cb * dy));
-        acc_sub(acc, Acc::MeanX, c, _mm256_mul_ps(v_sigma, mx));
-        let my = _mm256_add_ps(_mm256_mul_ps(splat(cb), dx), splat(cc * dy));
-        acc_sub(acc, Acc::MeanY, c, _mm256_mul_ps(v_sigma, my));
     }
     any != 0
+}
+
+/// The backward of splat `s` (list position `k`) over its `spans` in rows
+/// `ya..yb` of the tile at `(x_base, y_base)`, into the lane accumulators
+/// `acc` (zero on entry); whether any lane was used. Each half row gets
+/// the operations of `raster::backward_lanes`, the half rows in the
+/// order of [`half_rows`].
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(super) fn backward_splat(
+    s: &Splat,
+    ((x_base, y_base), (ya, yb)): ((usize, usize), (usize, usize)),
+    spans: &Spans,
+    k: u32,
+    bt: &mut BackTile,
+    acc: &mut [[f32; TILE]; ACC],
+) -> bool {
+    let (items, n) = half_rows(spans, y_base, (ya, yb), |_| true);
+    let mut any = 0;
+    for &it in &items[..n] {
+        let (ly, c) = (usize::from(it >> 1), usize::from(it & 1));
+        let dy = (y_base + ly) as f32 + 0.5 - s.mean2d[1];
+        let terms = RowTerms::new(s, x_base, dy);
+        let v = &bt.v;
+        any |= backward_half(
+            s,
+            &terms,
+            dy,
+            (spans.first[ly], spans.end[ly]),
+            k,
+            c,
+            (&mut bt.t_run[ly], &mut bt.s_acc[ly], &bt.last[ly]),
+            [&v[0][ly], &v[1][ly], &v[2][ly], &v[3][ly]],
+            acc,
+        );
+    }
+    any != 0
+}
+
+/// Half `c` of `raster::backward_lanes`: the mask of the lanes used.
+#[inline]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn backward_half(
+    s: &Splat,
+    terms: &RowTerms,
+    dy: f32,
+    (lo, hi): (i32, i32),
+    k: u32,
+    c: usize,
+    (t_run, s_acc, last): (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
+    [vr, vg, vb, vd]: [&[f32; TILE]; 4],
+    acc: &mut [[f32; TILE]; ACC],
+) -> i32 {
+    let [ca, cb, cc] = s.conic;
+    let (a, g, ok, dx) = alpha(s, terms, c);
+    let composited = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
+        half_i(last, c),
+        _mm256_set1_epi32(k as i32),
+    ));
+    let used = _mm256_and_ps(_mm256_and_ps(ok, span_mask(c, lo, hi)), composited);
+    let ra = _mm256_div_ps(splat(1.0), _mm256_sub_ps(splat(1.0), a));
+    let tr = half(t_run, c);
+    let t_k = _mm256_mul_ps(tr, ra);
+    let w = _mm256_and_ps(used, _mm256_mul_ps(a, t_k));
+    let (r, gr, b, d) = (half(vr, c), half(vg, c), half(vb, c), half(vd, c));
+    acc_add(acc, Acc::Red, c, _mm256_mul_ps(w, r));
+    acc_add(acc, Acc::Green, c, _mm256_mul_ps(w, gr));
+    acc_add(acc, Acc::Blue, c, _mm256_mul_ps(w, b));
+    acc_add(acc, Acc::Depth, c, _mm256_mul_ps(w, d));
+    let f = _mm256_add_ps(
+        _mm256_add_ps(
+            _mm256_add_ps(
+                _mm256_mul_ps(splat(s.color[0]), r),
+                _mm256_mul_ps(splat(s.color[1]), gr),
+            ),
+            _mm256_mul_ps(splat(s.color[2]), b),
+        ),
+        _mm256_mul_ps(splat(s.depth), d),
+    );
+    let s_old = half(s_acc, c);
+    set_half(s_acc, c, _mm256_add_ps(s_old, _mm256_mul_ps(f, w)));
+    let v_a = _mm256_sub_ps(_mm256_mul_ps(f, t_k), _mm256_mul_ps(s_old, ra));
+    set_half(t_run, c, _mm256_blendv_ps(tr, t_k, used));
+    // No gradient through alpha where it is clamped at 0.999.
+    let unclamped =
+        _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_mul_ps(splat(s.opacity), g), splat(ALPHA_MAX));
+    let v_a = _mm256_and_ps(_mm256_and_ps(used, unclamped), v_a);
+    acc_add(acc, Acc::Opacity, c, _mm256_mul_ps(v_a, g));
+    let v_sigma = _mm256_mul_ps(_mm256_xor_ps(v_a, splat(-0.0)), a);
+    let dyv = splat(dy);
+    let half_dx2 = _mm256_mul_ps(_mm256_mul_ps(splat(0.5), dx), dx);
+    acc_add(acc, Acc::ConicA, c, _mm256_mul_ps(half_dx2, v_sigma));
+    acc_add(
+        acc,
+        Acc::ConicB,
+        c,
+        _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma),
+    );
+    let half_dy2 = splat(0.5 * dy * dy);
+    acc_add(acc, Acc::ConicC, c, _mm256_mul_ps(half_dy2, v_sigma));
+    let mx = _mm256_add_ps(_mm256_mul_ps(splat(ca), dx), splat(cb * dy));
+    acc_sub(acc, Acc::MeanX, c, _mm256_mul_ps(v_sigma, mx));
+    let my = _mm256_add_ps(_mm256_mul_ps(splat(cb), dx), splat(cc * dy));
+    acc_sub(acc, Acc::MeanY, c, _mm256_mul_ps(v_sigma, my));
+    _mm256_movemask_ps(used)
 }
 
 /// `raster::row_span` of the 16 rows of the tile whose first row is

@@ -125,13 +125,30 @@ pub(crate) struct Forward {
     pub evaluations: u64,
 }
 
+/// The Taylor coefficients of `2^r = e^(r ln 2)`: `ln(2)^k / k!`.
+pub(super) const EXP2_TAYLOR: [f32; 8] = {
+    let mut c = [0.0f32; 8];
+    let mut v = 1.0f64;
+    let mut k = 0;
+    while k < 8 {
+        c[k] = v as f32;
+        k += 1;
+        v = v * std::f64::consts::LN_2 / k as f64;
+    }
+    c
+};
+
 /// `e^(-x)` for `x` in `[0, 30]` (clamped), relative error below 6e-7 on
 /// `[0, 6]` (the range of `sigma` that can pass the alpha test):
-/// `2^y` with `y = -x log2(e)` split into `n + f`, `|f| <= 1/2`, a degree-7
-/// Taylor polynomial of `2^f` and the exponent added to the bits.
+/// `2^y` with `y = -x log2(e)` split into `n + r`, `|r| <= 1/2`, the
+/// degree-7 Taylor polynomial of `2^r` and the exponent added to the
+/// bits. The polynomial is evaluated by Estrin's scheme (four pairs, then
+/// `r^2` and `r^4`), whose chain of dependent operations is half as long
+/// as Horner's: the compositing loops wait on this chain, so it sets
+/// their speed.
 #[inline(always)]
 fn exp_neg(x: f32) -> f32 {
-    let y = -x.clamp(0.0, 30.0) * std::f32::consts::LOG2_E;
+    let y = x.clamp(0.0, 30.0) * -std::f32::consts::LOG2_E;
     // Round to nearest without a branch (valid for |y| < 2^22).
     // `y + 1.5 2^23` keeps `round(y)` in the low mantissa bits: its
     // integer is read off the bits (no float-to-int conversion, which
@@ -139,13 +156,10 @@ fn exp_neg(x: f32) -> f32 {
     let shifted = y + 12_582_912.0;
     let n = shifted - 12_582_912.0;
     let n_int = shifted.to_bits() as i32 - 0x4B40_0000;
-    let f = (y - n) * std::f32::consts::LN_2;
-    let p = 1.0
-        + f * (1.0
-            + f * (0.5
-                + f * (1.0 / 6.0
-                    + f * (1.0 / 24.0
-                        + f * (1.0 / 120.0 + f * (1.0 / 720.0 + f * (1.0 / 5040.0)))))));
+    let r = y - n;
+    let c = EXP2_TAYLOR;
+    let (r2, pair) = (r * r, |k: usize| c[k] + c[k + 1] * r);
+    let p = (pair(0) + r2 * pair(2)) + (r2 * r2) * (pair(4) + r2 * pair(6));
     f32::from_bits((p.to_bits() as i32 + (n_int << 23)) as u32)
 }
 
@@ -296,18 +310,18 @@ fn lane_range(s: &Splat, x_base: usize, x_end: usize) -> (usize, usize) {
 }
 
 /// A tile's compositing state, one array of 16 lanes per row.
-struct TileState {
+pub(super) struct TileState {
     /// Transmittance.
-    t: [[f32; TILE]; TILE],
+    pub(super) t: [[f32; TILE]; TILE],
     /// Accumulated colour and depth.
-    cr: [[f32; TILE]; TILE],
-    cg: [[f32; TILE]; TILE],
-    cb: [[f32; TILE]; TILE],
-    cd: [[f32; TILE]; TILE],
+    pub(super) cr: [[f32; TILE]; TILE],
+    pub(super) cg: [[f32; TILE]; TILE],
+    pub(super) cb: [[f32; TILE]; TILE],
+    pub(super) cd: [[f32; TILE]; TILE],
     /// 1 once the pixel's transmittance has fallen below `T_MIN`.
-    done: [[u32; TILE]; TILE],
+    pub(super) done: [[u32; TILE]; TILE],
     /// One past the list position of the last Gaussian composited.
-    lastk: [[u32; TILE]; TILE],
+    pub(super) lastk: [[u32; TILE]; TILE],
 }
 
 impl TileState {
@@ -324,64 +338,65 @@ impl TileState {
     }
 }
 
-/// Composites splat `s` (list position `k1 - 1`) over the lanes
-/// `span = [lo, hi)` of tile row `ly`; returns how many pixels it
-/// finished. All 16 lanes are computed, the span and finished pixels
-/// masked: a fixed-width loop of selects that the compiler vectorises.
-/// Masked lanes add exact zeros, so the sums are those of a loop over the
-/// span alone, bit for bit.
+/// Composites splat `s` (list position `k1 - 1`) over its `spans` in rows
+/// `ya..yb` of the tile at `(x_base, y_base)` whose rows are not yet
+/// finished (`row_left`, updated); returns how many pixels it finished.
+/// With `AVX2`, `avx2::composite_splat`, the same operations on each pixel.
 #[inline(always)]
-fn composite_row<const AVX2: bool>(
+fn composite_splat<const AVX2: bool>(
     s: &Splat,
-    terms: &RowTerms,
-    (lo, hi): (i32, i32),
+    ((x_base, y_base), (ya, yb)): ((usize, usize), (usize, usize)),
+    spans: &Spans,
     k1: u32,
     st: &mut TileState,
-    ly: usize,
-) -> u32 {
-    let TileState {
-        t,
-        cr,
-        cg,
-        cb,
-        cd,
-        done,
-        lastk,
-    } = st;
-    let acc = [&mut cr[ly], &mut cg[ly], &mut cb[ly], &mut cd[ly]];
+    row_left: &mut [usize; TILE],
+) -> usize {
     #[cfg(target_arch = "x86_64")]
     if AVX2 {
         // SAFETY: `AVX2` is true only in the `*_tile_avx2` functions,
         // called after checking that the CPU has the feature.
         #[allow(unsafe_code)]
         return unsafe {
-            super::avx2::composite_lanes(
-                s,
-                terms,
-                (lo, hi),
-                k1,
-                acc,
-                &mut t[ly],
-                &mut done[ly],
-                &mut lastk[ly],
-            )
+            super::avx2::composite_splat(s, ((x_base, y_base), (ya, yb)), spans, k1, st, row_left)
         };
     }
-    composite_lanes(
-        s,
-        terms,
-        (lo, hi),
-        k1,
-        acc,
-        &mut t[ly],
-        &mut done[ly],
-        &mut lastk[ly],
-    )
+    let mut stopped = 0;
+    for y in ya..yb {
+        let ly = y - y_base;
+        let (rlo, rhi) = (spans.first[ly], spans.end[ly]);
+        if row_left[ly] == 0 || rlo >= rhi {
+            continue;
+        }
+        let dy = y as f32 + 0.5 - s.mean2d[1];
+        let terms = RowTerms::new(s, x_base, dy);
+        let stops = composite_lanes(
+            s,
+            &terms,
+            (rlo, rhi),
+            k1,
+            [
+                &mut st.cr[ly],
+                &mut st.cg[ly],
+                &mut st.cb[ly],
+                &mut st.cd[ly],
+            ],
+            &mut st.t[ly],
+            &mut st.done[ly],
+            &mut st.lastk[ly],
+        ) as usize;
+        row_left[ly] -= stops;
+        stopped += stops;
+    }
+    stopped
 }
 
-/// [`composite_row`] on one row's arrays, each its own `&mut` (so the
-/// compiler knows they do not overlap and vectorises without run-time
-/// overlap checks).
+/// Composites splat `s` (list position `k1 - 1`) over the lanes
+/// `span = [lo, hi)` of one tile row (its arrays, each its own `&mut`, so
+/// the compiler knows they do not overlap and vectorises without run-time
+/// overlap checks); returns how many pixels it finished. All 16 lanes are
+/// computed, the span and finished pixels masked: a fixed-width loop of
+/// selects that the compiler vectorises. Masked lanes add exact zeros, so
+/// the sums are those of a loop over the span alone, bit for bit.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn composite_lanes(
@@ -448,22 +463,12 @@ fn forward_tile<const AVX2: bool>(
         let (lo, hi) = lane_range(s, x_base, x_end);
         let ya = (s.bbox[1] as usize).max(y_base);
         let yb = (s.bbox[3] as usize).min(y_end);
-        let mut stopped = 0;
         let spans = row_spans::<AVX2>(s, x_base, y_base, (ya, yb), (lo, hi));
         for y in ya..yb {
-            let (rlo, rhi) = (spans.first[y - y_base], spans.end[y - y_base]);
-            evaluations += (rhi - rlo) as u64;
-            if row_left[y - y_base] == 0 || rlo >= rhi {
-                continue;
-            }
-            let dy = y as f32 + 0.5 - s.mean2d[1];
-            let terms = RowTerms::new(s, x_base, dy);
-            let stops =
-                composite_row::<AVX2>(s, &terms, (rlo, rhi), (k + 1) as u32, st, y - y_base);
-            row_left[y - y_base] -= stops as usize;
-            stopped += stops as usize;
+            evaluations += (spans.end[y - y_base] - spans.first[y - y_base]) as u64;
         }
-        remaining -= stopped;
+        let rows = ((x_base, y_base), (ya, yb));
+        remaining -= composite_splat::<AVX2>(s, rows, &spans, (k + 1) as u32, st, &mut row_left);
         if remaining == 0 {
             break;
         }
@@ -597,16 +602,18 @@ fn backward_lanes(
         let (a, g, ok) = alpha_lane(s, terms, LANE[i]);
         let used = ok & (LANE_I[i] >= lo) & (LANE_I[i] < hi) & (k < last[i]);
         any |= u32::from(used);
-        let one_minus = 1.0 - a;
-        let t_k = t_run[i] / one_minus;
+        let ra = 1.0 / (1.0 - a);
+        let t_k = t_run[i] * ra;
         let w = if used { a * t_k } else { 0.0 };
         acc[Acc::Red as usize][i] += w * vr[i];
         acc[Acc::Green as usize][i] += w * vg[i];
         acc[Acc::Blue as usize][i] += w * vb[i];
         acc[Acc::Depth as usize][i] += w * vd[i];
         let f = s.color[0] * vr[i] + s.color[1] * vg[i] + s.color[2] * vb[i] + s.depth * vd[i];
+        // gsplat's form: `1 / (1 - alpha)` once, and the suffix sum of the
+        // splats behind this one (before its own term is added).
+        let v_a = f * t_k - s_acc[i] * ra;
         s_acc[i] += f * w;
-        let v_a = f * t_k - (s_acc[i] - f * w) / one_minus;
         t_run[i] = if used { t_k } else { t_run[i] };
         // No gradient through alpha where it is clamped at 0.999.
         let v_a = if used & (s.opacity * g <= ALPHA_MAX) {
@@ -649,6 +656,15 @@ fn backward_splat<const AVX2: bool>(
     bt: &mut BackTile,
     acc: &mut [[f32; TILE]; ACC],
 ) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // SAFETY: `AVX2` is true only in the `*_tile_avx2` functions,
+        // called after checking that the CPU has the feature.
+        #[allow(unsafe_code)]
+        return unsafe {
+            super::avx2::backward_splat(s, ((x_base, y_base), (ya, yb)), spans, k, bt, acc)
+        };
+    }
     let mut any = false;
     for y in ya..yb {
         let ly = y - y_base;
@@ -661,16 +677,6 @@ fn backward_splat<const AVX2: bool>(
         let v = &bt.v;
         let row = (&mut bt.t_run[ly], &mut bt.s_acc[ly], &bt.last[ly]);
         let v = [&v[0][ly], &v[1][ly], &v[2][ly], &v[3][ly]];
-        #[cfg(target_arch = "x86_64")]
-        if AVX2 {
-            // SAFETY: `AVX2` is true only in the `*_tile_avx2` functions,
-            // called after checking that the CPU has the feature.
-            #[allow(unsafe_code)]
-            let used =
-                unsafe { super::avx2::backward_lanes(s, &terms, dy, (rlo, rhi), k, row, v, acc) };
-            any |= used;
-            continue;
-        }
         any |= backward_lanes(s, &terms, dy, (rlo, rhi), k, row, v, acc);
     }
     any
