@@ -56,6 +56,15 @@ impl CpuRenderer {
     }
 }
 
+/// `x`'s place in `f32::total_cmp`'s order as an unsigned integer.
+#[inline]
+fn total_order_key(x: f32) -> u32 {
+    let b = x.to_bits() as i32;
+    // `total_cmp`: flip every bit but the sign of a negative number, then
+    // compare as signed; the sign flip makes that an unsigned order.
+    ((b ^ (((b >> 31) as u32) >> 1) as i32) as u32) ^ 0x8000_0000
+}
+
 impl Renderer for CpuRenderer {
     fn name(&self) -> String {
         format!("cpu ({} threads)", rayon::current_num_threads())
@@ -70,12 +79,23 @@ impl Renderer for CpuRenderer {
         model.validate()?;
         camera.validate()?;
         let cam = CamParams::new(camera, settings.eps2d);
-        let mut visible: Vec<(u32, Splat)> = (0..model.len())
+        let visible: Vec<(u32, Splat)> = (0..model.len())
             .into_par_iter()
             .filter_map(|i| project(model, i, &cam).map(|s| (i as u32, s)))
             .collect();
-        visible.sort_by(|a, b| a.1.depth.total_cmp(&b.1.depth).then(a.0.cmp(&b.0)));
-        let (ids, splats): (Vec<u32>, Vec<Splat>) = visible.into_iter().unzip();
+        // Depth order, ties by index: one integer key per splat (the
+        // depth's `total_cmp` order in the high half, its place in
+        // `visible`, which is in index order, in the low half), sorted
+        // unstably, since the keys are distinct: the order of a stable sort
+        // by `(depth, index)` without moving the splats about.
+        let mut keys: Vec<u64> = visible
+            .iter()
+            .enumerate()
+            .map(|(p, (_, s))| (u64::from(total_order_key(s.depth)) << 32) | p as u64)
+            .collect();
+        keys.sort_unstable();
+        let (ids, splats): (Vec<u32>, Vec<Splat>) =
+            keys.iter().map(|&k| visible[k as u32 as usize]).unzip();
         let order: Vec<u32> = (0..splats.len() as u32).collect();
         let bins = bin(&splats, &order, camera.width, camera.height);
         let mut fwd = raster::forward(
@@ -175,5 +195,37 @@ impl Renderer for CpuRenderer {
             out.mean2d_norm[i] = ((rg.mean2d[0] * hw).powi(2) + (rg.mean2d[1] * hh).powi(2)).sqrt();
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::total_order_key;
+
+    #[test]
+    fn the_sort_key_orders_as_total_cmp() {
+        let xs = [
+            f32::NEG_INFINITY,
+            -3.5,
+            -1e-30,
+            -0.0,
+            0.0,
+            1e-38,
+            0.25,
+            0.5,
+            7.0,
+            f32::INFINITY,
+            f32::NAN,
+            -f32::NAN,
+        ];
+        for a in xs {
+            for b in xs {
+                assert_eq!(
+                    total_order_key(a).cmp(&total_order_key(b)),
+                    a.total_cmp(&b),
+                    "{a} {b}"
+                );
+            }
+        }
     }
 }
