@@ -1,13 +1,14 @@
 //! The two row kernels of [`super::raster`] written with AVX2 intrinsics,
-//! one 8-lane vector per half of a tile row, computing only the halves
-//! that a Gaussian's span meets (a span is a few pixels for the small
-//! Gaussians of an object model, so usually one half).
+//! one 8-lane vector per window of a tile row: a span of up to 8 lanes
+//! (nearly every span of an object model's small Gaussians) takes one
+//! window placed on it, a wider one the row's two halves.
 //!
 //! Every lane does the IEEE operations of the portable kernels in the same
-//! order (no FMA), and a skipped half is one whose lanes the portable
+//! order (no FMA), and a lane outside the windows is one that the portable
 //! kernels mask (they add exact zeros there), so the results equal theirs
 //! bit for bit; `tests::the_avx2_kernels_equal_the_portable_ones` checks
-//! it on random rows.
+//! it on random rows and `tests::the_avx2_tiles_equal_the_portable_ones`
+//! on whole tiles.
 
 use std::arch::x86_64::*;
 
@@ -26,32 +27,32 @@ fn splat(x: f32) -> __m256 {
     bytemuck::cast([x; W])
 }
 
-/// Half `c` of a 16-lane row.
+/// Lanes `start..start + 8` of a 16-lane row (`start <= 8`).
 #[inline(always)]
-fn half(row: &[f32; TILE], c: usize) -> __m256 {
-    let halves: &[[f32; W]; 2] = bytemuck::cast_ref(row);
-    bytemuck::cast(halves[c])
+fn lanes(row: &[f32; TILE], start: usize) -> __m256 {
+    let mut a = [0.0f32; W];
+    a.copy_from_slice(&row[start..start + W]);
+    bytemuck::cast(a)
 }
 
-/// Writes `v` into half `c` of a 16-lane row.
+/// Writes `v` into lanes `start..start + 8` of a 16-lane row.
 #[inline(always)]
-fn set_half(row: &mut [f32; TILE], c: usize, v: __m256) {
-    let halves: &mut [[f32; W]; 2] = bytemuck::cast_mut(row);
-    halves[c] = bytemuck::cast(v);
+fn set_lanes(row: &mut [f32; TILE], start: usize, v: __m256) {
+    row[start..start + W].copy_from_slice(&bytemuck::cast::<__m256, [f32; W]>(v));
 }
 
-/// Half `c` of a 16-lane row of integers.
+/// Lanes `start..start + 8` of a 16-lane row of integers.
 #[inline(always)]
-fn half_i(row: &[u32; TILE], c: usize) -> __m256i {
-    let halves: &[[u32; W]; 2] = bytemuck::cast_ref(row);
-    bytemuck::cast(halves[c])
+fn lanes_i(row: &[u32; TILE], start: usize) -> __m256i {
+    let mut a = [0u32; W];
+    a.copy_from_slice(&row[start..start + W]);
+    bytemuck::cast(a)
 }
 
-/// Writes `v` into half `c` of a 16-lane row of integers.
+/// Writes `v` into lanes `start..start + 8` of a 16-lane row of integers.
 #[inline(always)]
-fn set_half_i(row: &mut [u32; TILE], c: usize, v: __m256i) {
-    let halves: &mut [[u32; W]; 2] = bytemuck::cast_mut(row);
-    halves[c] = bytemuck::cast(v);
+fn set_lanes_i(row: &mut [u32; TILE], start: usize, v: __m256i) {
+    row[start..start + W].copy_from_slice(&bytemuck::cast::<__m256i, [u32; W]>(v));
 }
 
 /// `raster::exp_neg` on 8 lanes (the same operations).
@@ -81,13 +82,12 @@ fn exp_neg(x: __m256) -> __m256 {
     ))
 }
 
-/// Alpha, `exp(-sigma)` and the pass mask of `raster::alpha_lane` on half
-/// `c` of a row; also `dx`.
+/// Alpha, `exp(-sigma)` and the pass mask of `raster::alpha_lane` on lanes
+/// `at..at + 8` of a row; also `dx`.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn alpha(s: &Splat, r: &RowTerms, c: usize) -> (__m256, __m256, __m256, __m256) {
-    let lanes: &[[f32; W]; 2] = bytemuck::cast_ref(&LANE);
-    let dx = _mm256_add_ps(splat(r.dx0), bytemuck::cast(lanes[c]));
+fn alpha(s: &Splat, r: &RowTerms, at: usize) -> (__m256, __m256, __m256, __m256) {
+    let dx = _mm256_add_ps(splat(r.dx0), lanes(&LANE, at));
     let sigma = _mm256_add_ps(
         _mm256_add_ps(
             _mm256_mul_ps(_mm256_mul_ps(splat(r.half_a), dx), dx),
@@ -107,13 +107,13 @@ fn alpha(s: &Splat, r: &RowTerms, c: usize) -> (__m256, __m256, __m256, __m256) 
     (a, g, ok, dx)
 }
 
-/// The mask of lanes of half `c` inside `[lo, hi)`.
+/// The mask of lanes `at..at + 8` inside `[lo, hi)`.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn span_mask(c: usize, lo: i32, hi: i32) -> __m256 {
+fn span_mask(at: usize, lo: i32, hi: i32) -> __m256 {
     let lane = _mm256_add_epi32(
         _mm256_set_epi32(7, 6, 5, 4, 3, 2, 1, 0),
-        _mm256_set1_epi32((c * W) as i32),
+        _mm256_set1_epi32(at as i32),
     );
     _mm256_castsi256_ps(_mm256_and_si256(
         _mm256_cmpgt_epi32(lane, _mm256_set1_epi32(lo - 1)),
@@ -149,21 +149,24 @@ pub(super) fn composite_lanes(
     for c in 0..2 {
         if meets(c, lo, hi) {
             let acc = [&mut *cr, &mut *cg, &mut *cb, &mut *cd];
-            stops += composite_half(s, terms, (lo, hi), k1, c, acc, t, done, lastk);
+            stops += composite_half(s, terms, (lo, hi), k1, c * W, acc, t, done, lastk);
         }
     }
     stops
 }
 
-/// The half rows `(row, half)` of a tile that a splat's `spans` meet in
-/// rows `ya..yb` (tile-relative `ly = y - y_base`) and that `live(ly)`
-/// allows, in row order, packed as `2 ly + half`; and their number. Built
-/// without branches, so that the loop over them has one data-dependent
-/// exit instead of a mispredicted branch or two per row, which would
-/// leave the processor waiting out each row's chain of dependent
-/// operations in turn.
+/// The 8-lane windows that cover a splat's `spans` in rows `ya..yb` of a
+/// tile (tile-relative `ly = y - y_base`) where `live(ly)`, in row order,
+/// packed as `16 ly + at` for lanes `at..at + 8`; and their number. A span
+/// of at most 8 lanes (nearly all: an object model's Gaussians are a few
+/// pixels wide) takes one window placed on it, `at = min(lo, 8)`, a wider
+/// one the row's two halves, so no lane is covered twice and each
+/// composites as with [`super::raster`]'s whole-row kernels. Built without
+/// branches, so that the loop over the windows has one data-dependent exit
+/// instead of a mispredicted branch or two per row, which would leave the
+/// processor waiting out each row's chain of dependent operations in turn.
 #[inline(always)]
-fn half_rows(
+fn windows(
     spans: &Spans,
     y_base: usize,
     (ya, yb): (usize, usize),
@@ -171,14 +174,17 @@ fn half_rows(
 ) -> ([u8; 2 * TILE], usize) {
     let mut items = [0u8; 2 * TILE];
     let mut n = 0;
+    let w = W as i32;
     for y in ya..yb {
         let ly = y - y_base;
         let (lo, hi) = (spans.first[ly], spans.end[ly]);
         let on = (lo < hi) & live(ly);
-        items[n] = (2 * ly) as u8;
-        n += usize::from(on & (lo < W as i32));
-        items[n] = (2 * ly + 1) as u8;
-        n += usize::from(on & (hi > W as i32));
+        let one = (hi - lo <= w) | (lo >= w);
+        let at = if one { lo.min(w) } else { 0 };
+        items[n] = (16 * ly) as u8 | at as u8;
+        n += usize::from(on);
+        items[n] = (16 * ly + W) as u8;
+        n += usize::from(on & !one);
     }
     (items, n)
 }
@@ -197,10 +203,10 @@ pub(super) fn composite_splat(
     st: &mut TileState,
     row_left: &mut [usize; TILE],
 ) -> usize {
-    let (items, n) = half_rows(spans, y_base, (ya, yb), |ly| row_left[ly] != 0);
+    let (items, n) = windows(spans, y_base, (ya, yb), |ly| row_left[ly] != 0);
     let mut stopped = 0;
     for &it in &items[..n] {
-        let (ly, c) = (usize::from(it >> 1), usize::from(it & 1));
+        let (ly, at) = (usize::from(it >> 4), usize::from(it & 15));
         let dy = (y_base + ly) as f32 + 0.5 - s.mean2d[1];
         let terms = RowTerms::new(s, x_base, dy);
         let acc = [
@@ -214,7 +220,7 @@ pub(super) fn composite_splat(
             &terms,
             (spans.first[ly], spans.end[ly]),
             k1,
-            c,
+            at,
             acc,
             &mut st.t[ly],
             &mut st.done[ly],
@@ -226,7 +232,8 @@ pub(super) fn composite_splat(
     stopped
 }
 
-/// Half `c` of `raster::composite_lanes`: the pixels it finished.
+/// `raster::composite_lanes` on lanes `at..at + 8` (`at <= 8`), which
+/// hold the span or its part: the pixels it finished.
 #[inline]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
@@ -235,17 +242,17 @@ fn composite_half(
     terms: &RowTerms,
     (lo, hi): (i32, i32),
     k1: u32,
-    c: usize,
+    at: usize,
     [cr, cg, cb, cd]: [&mut [f32; TILE]; 4],
     t: &mut [f32; TILE],
     done: &mut [u32; TILE],
     lastk: &mut [u32; TILE],
 ) -> u32 {
-    let (a, _, ok, _) = alpha(s, terms, c);
-    let d = half_i(done, c);
+    let (a, _, ok, _) = alpha(s, terms, at);
+    let d = lanes_i(done, at);
     let not_done = _mm256_castsi256_ps(_mm256_cmpeq_epi32(d, _mm256_setzero_si256()));
-    let valid = _mm256_and_ps(_mm256_and_ps(ok, span_mask(c, lo, hi)), not_done);
-    let tp = half(t, c);
+    let valid = _mm256_and_ps(_mm256_and_ps(ok, span_mask(at, lo, hi)), not_done);
+    let tp = lanes(t, at);
     let next_t = _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a));
     let stop = _mm256_and_ps(valid, _mm256_cmp_ps::<_CMP_LE_OQ>(next_t, splat(T_MIN)));
     let used = _mm256_andnot_ps(stop, valid);
@@ -256,40 +263,40 @@ fn composite_half(
         (cb, s.color[2]),
         (cd, s.depth),
     ] {
-        let v = _mm256_add_ps(half(row, c), _mm256_mul_ps(w, splat(k)));
-        set_half(row, c, v);
+        let v = _mm256_add_ps(lanes(row, at), _mm256_mul_ps(w, splat(k)));
+        set_lanes(row, at, v);
     }
     // `used ? next_t : tp` as `tp (1 - (used ? a : 0))`, the same
     // bits (`tp 1 = tp`), and `used ? k1 : lastk` as a bitwise merge:
     // as selects, the compiler makes masked stores of them, which
     // AMD's CPUs run slowly.
     let a_used = _mm256_and_ps(used, a);
-    set_half(t, c, _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a_used)));
-    let lk = half_i(lastk, c);
+    set_lanes(t, at, _mm256_mul_ps(tp, _mm256_sub_ps(splat(1.0), a_used)));
+    let lk = lanes_i(lastk, at);
     let flip = _mm256_and_si256(
         _mm256_castps_si256(used),
         _mm256_xor_si256(lk, _mm256_set1_epi32(k1 as i32)),
     );
-    set_half_i(lastk, c, _mm256_xor_si256(lk, flip));
+    set_lanes_i(lastk, at, _mm256_xor_si256(lk, flip));
     let stop_i = _mm256_srli_epi32::<31>(_mm256_castps_si256(stop));
-    set_half_i(done, c, _mm256_or_si256(d, stop_i));
+    set_lanes_i(done, at, _mm256_or_si256(d, stop_i));
     _mm256_movemask_ps(stop).count_ones()
 }
 
-/// Adds `x` to half `c` of accumulator `which`.
+/// Adds `x` to lanes `at..at + 8` of accumulator `which`.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn acc_add(acc: &mut [[f32; TILE]; ACC], which: Acc, c: usize, x: __m256) {
+fn acc_add(acc: &mut [[f32; TILE]; ACC], which: Acc, at: usize, x: __m256) {
     let row = &mut acc[which as usize];
-    set_half(row, c, _mm256_add_ps(half(row, c), x));
+    set_lanes(row, at, _mm256_add_ps(lanes(row, at), x));
 }
 
-/// Subtracts `x` from half `c` of accumulator `which`.
+/// Subtracts `x` from lanes `at..at + 8` of accumulator `which`.
 #[inline]
 #[target_feature(enable = "avx2")]
-fn acc_sub(acc: &mut [[f32; TILE]; ACC], which: Acc, c: usize, x: __m256) {
+fn acc_sub(acc: &mut [[f32; TILE]; ACC], which: Acc, at: usize, x: __m256) {
     let row = &mut acc[which as usize];
-    set_half(row, c, _mm256_sub_ps(half(row, c), x));
+    set_lanes(row, at, _mm256_sub_ps(lanes(row, at), x));
 }
 
 /// `raster::backward_lanes` with AVX2: the same arguments and results
@@ -313,7 +320,7 @@ pub(super) fn backward_lanes(
     for c in 0..2 {
         if meets(c, lo, hi) {
             let row = (&mut *t_run, &mut *s_acc, last);
-            any |= backward_half(s, terms, dy, (lo, hi), k, c, row, v, acc);
+            any |= backward_half(s, terms, dy, (lo, hi), k, c * W, row, v, acc);
         }
     }
     any != 0
@@ -334,10 +341,10 @@ pub(super) fn backward_splat(
     bt: &mut BackTile,
     acc: &mut [[f32; TILE]; ACC],
 ) -> bool {
-    let (items, n) = half_rows(spans, y_base, (ya, yb), |_| true);
+    let (items, n) = windows(spans, y_base, (ya, yb), |_| true);
     let mut any = 0;
     for &it in &items[..n] {
-        let (ly, c) = (usize::from(it >> 1), usize::from(it & 1));
+        let (ly, at) = (usize::from(it >> 4), usize::from(it & 15));
         let dy = (y_base + ly) as f32 + 0.5 - s.mean2d[1];
         let terms = RowTerms::new(s, x_base, dy);
         let v = &bt.v;
@@ -347,7 +354,7 @@ pub(super) fn backward_splat(
             dy,
             (spans.first[ly], spans.end[ly]),
             k,
-            c,
+            at,
             (&mut bt.t_run[ly], &mut bt.s_acc[ly], &bt.last[ly]),
             [&v[0][ly], &v[1][ly], &v[2][ly], &v[3][ly]],
             acc,
@@ -356,7 +363,8 @@ pub(super) fn backward_splat(
     any != 0
 }
 
-/// Half `c` of `raster::backward_lanes`: the mask of the lanes used.
+/// `raster::backward_lanes` on lanes `at..at + 8` (`at <= 8`), which hold
+/// the span or its part: the mask of the lanes used.
 #[inline]
 #[target_feature(enable = "avx2")]
 #[allow(clippy::too_many_arguments)]
@@ -366,27 +374,27 @@ fn backward_half(
     dy: f32,
     (lo, hi): (i32, i32),
     k: u32,
-    c: usize,
+    at: usize,
     (t_run, s_acc, last): (&mut [f32; TILE], &mut [f32; TILE], &[u32; TILE]),
     [vr, vg, vb, vd]: [&[f32; TILE]; 4],
     acc: &mut [[f32; TILE]; ACC],
 ) -> i32 {
     let [ca, cb, cc] = s.conic;
-    let (a, g, ok, dx) = alpha(s, terms, c);
+    let (a, g, ok, dx) = alpha(s, terms, at);
     let composited = _mm256_castsi256_ps(_mm256_cmpgt_epi32(
-        half_i(last, c),
+        lanes_i(last, at),
         _mm256_set1_epi32(k as i32),
     ));
-    let used = _mm256_and_ps(_mm256_and_ps(ok, span_mask(c, lo, hi)), composited);
+    let used = _mm256_and_ps(_mm256_and_ps(ok, span_mask(at, lo, hi)), composited);
     let ra = _mm256_div_ps(splat(1.0), _mm256_sub_ps(splat(1.0), a));
-    let tr = half(t_run, c);
+    let tr = lanes(t_run, at);
     let t_k = _mm256_mul_ps(tr, ra);
     let w = _mm256_and_ps(used, _mm256_mul_ps(a, t_k));
-    let (r, gr, b, d) = (half(vr, c), half(vg, c), half(vb, c), half(vd, c));
-    acc_add(acc, Acc::Red, c, _mm256_mul_ps(w, r));
-    acc_add(acc, Acc::Green, c, _mm256_mul_ps(w, gr));
-    acc_add(acc, Acc::Blue, c, _mm256_mul_ps(w, b));
-    acc_add(acc, Acc::Depth, c, _mm256_mul_ps(w, d));
+    let (r, gr, b, d) = (lanes(vr, at), lanes(vg, at), lanes(vb, at), lanes(vd, at));
+    acc_add(acc, Acc::Red, at, _mm256_mul_ps(w, r));
+    acc_add(acc, Acc::Green, at, _mm256_mul_ps(w, gr));
+    acc_add(acc, Acc::Blue, at, _mm256_mul_ps(w, b));
+    acc_add(acc, Acc::Depth, at, _mm256_mul_ps(w, d));
     let f = _mm256_add_ps(
         _mm256_add_ps(
             _mm256_add_ps(
@@ -397,31 +405,31 @@ fn backward_half(
         ),
         _mm256_mul_ps(splat(s.depth), d),
     );
-    let s_old = half(s_acc, c);
-    set_half(s_acc, c, _mm256_add_ps(s_old, _mm256_mul_ps(f, w)));
+    let s_old = lanes(s_acc, at);
+    set_lanes(s_acc, at, _mm256_add_ps(s_old, _mm256_mul_ps(f, w)));
     let v_a = _mm256_sub_ps(_mm256_mul_ps(f, t_k), _mm256_mul_ps(s_old, ra));
-    set_half(t_run, c, _mm256_blendv_ps(tr, t_k, used));
+    set_lanes(t_run, at, _mm256_blendv_ps(tr, t_k, used));
     // No gradient through alpha where it is clamped at 0.999.
     let unclamped =
         _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_mul_ps(splat(s.opacity), g), splat(ALPHA_MAX));
     let v_a = _mm256_and_ps(_mm256_and_ps(used, unclamped), v_a);
-    acc_add(acc, Acc::Opacity, c, _mm256_mul_ps(v_a, g));
+    acc_add(acc, Acc::Opacity, at, _mm256_mul_ps(v_a, g));
     let v_sigma = _mm256_mul_ps(_mm256_xor_ps(v_a, splat(-0.0)), a);
     let dyv = splat(dy);
     let half_dx2 = _mm256_mul_ps(_mm256_mul_ps(splat(0.5), dx), dx);
-    acc_add(acc, Acc::ConicA, c, _mm256_mul_ps(half_dx2, v_sigma));
+    acc_add(acc, Acc::ConicA, at, _mm256_mul_ps(half_dx2, v_sigma));
     acc_add(
         acc,
         Acc::ConicB,
-        c,
+        at,
         _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma),
     );
     let half_dy2 = splat(0.5 * dy * dy);
-    acc_add(acc, Acc::ConicC, c, _mm256_mul_ps(half_dy2, v_sigma));
+    acc_add(acc, Acc::ConicC, at, _mm256_mul_ps(half_dy2, v_sigma));
     let mx = _mm256_add_ps(_mm256_mul_ps(splat(ca), dx), splat(cb * dy));
-    acc_sub(acc, Acc::MeanX, c, _mm256_mul_ps(v_sigma, mx));
+    acc_sub(acc, Acc::MeanX, at, _mm256_mul_ps(v_sigma, mx));
     let my = _mm256_add_ps(_mm256_mul_ps(splat(cb), dx), splat(cc * dy));
-    acc_sub(acc, Acc::MeanY, c, _mm256_mul_ps(v_sigma, my));
+    acc_sub(acc, Acc::MeanY, at, _mm256_mul_ps(v_sigma, my));
     _mm256_movemask_ps(used)
 }
 
