@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 // `CamParams` is the wgpu backend's camera too.
 pub(crate) use project::{CamParams, rotmat};
-use project::{RasterGrad, Splat, project, project_backward};
+use project::{Splat, SplatGrad, project, project_backward};
 use raster::{Binning, Forward, bin};
 
 use crate::renderer::{
@@ -54,6 +54,16 @@ impl CpuRenderer {
     pub fn last_pixel_evaluations(&self) -> u64 {
         self.state.as_ref().map_or(0, |s| s.fwd.evaluations)
     }
+}
+
+/// One field of every Gaussian's gradient, zero for the culled ones.
+fn gather<T: Copy + Default + Send>(
+    per: &[Option<SplatGrad>],
+    f: impl Fn(&SplatGrad) -> T + Sync,
+) -> Vec<T> {
+    per.par_iter()
+        .map(|g| g.as_ref().map_or_else(T::default, &f))
+        .collect()
 }
 
 /// `x`'s place in `f32::total_cmp`'s order as an unsigned integer.
@@ -158,41 +168,55 @@ impl Renderer for CpuRenderer {
             grads.alpha,
             grads.depth,
         );
-        let k = model.sh_rest_len();
-        let per_splat: Vec<(project::SplatGrad, Vec<f32>)> = st
-            .ids
-            .par_iter()
-            .zip(raster.par_iter())
-            .map(|(&i, g): (&u32, &RasterGrad)| {
-                let mut sh = vec![0.0; k];
-                let sg = project_backward(model, i as usize, &st.cam, g, &mut sh);
-                (sg, sh)
-            })
-            .collect();
         let n = model.len();
-        let mut out = Gradients {
-            means: vec![[0.0; 3]; n],
-            rotations: vec![[0.0; 4]; n],
-            scales: vec![[0.0; 3]; n],
-            opacities: vec![0.0; n],
-            colors: vec![[0.0; 3]; n],
-            sh_rest: vec![0.0; n * k],
-            pose: [0.0; 6],
-            mean2d_norm: vec![0.0; n],
+        let k = model.sh_rest_len();
+        // Each visible Gaussian's place in depth order (`u32::MAX`: culled),
+        // so that the projection's backward runs over the model in index
+        // order: it reads the model's arrays in order, and writes every
+        // output in parallel instead of scattering them afterwards.
+        let mut place = vec![u32::MAX; n];
+        for (p, &i) in st.ids.iter().enumerate() {
+            place[i as usize] = p as u32;
+        }
+        let one = |i: usize, sh: &mut [f32]| {
+            let p = place[i];
+            (p != u32::MAX).then(|| project_backward(model, i, &st.cam, &raster[p as usize], sh))
+        };
+        let mut sh_rest = vec![0.0; n * k];
+        let per: Vec<Option<SplatGrad>> = if k == 0 {
+            (0..n).into_par_iter().map(|i| one(i, &mut [])).collect()
+        } else {
+            sh_rest
+                .par_chunks_mut(k)
+                .enumerate()
+                .map(|(i, sh)| one(i, sh))
+                .collect()
         };
         let (hw, hh) = (0.5 * camera.width as f32, 0.5 * camera.height as f32);
-        for ((&i, (g, sh)), rg) in st.ids.iter().zip(&per_splat).zip(&raster) {
-            let i = i as usize;
-            out.means[i] = g.mean;
-            out.rotations[i] = g.rotation;
-            out.scales[i] = g.scale;
-            out.opacities[i] = g.opacity;
-            out.colors[i] = g.color;
-            out.sh_rest[i * k..(i + 1) * k].copy_from_slice(sh);
-            for (p, v) in out.pose.iter_mut().zip(g.pose) {
-                *p += v;
+        let mut out = Gradients {
+            means: gather(&per, |g| g.mean),
+            rotations: gather(&per, |g| g.rotation),
+            scales: gather(&per, |g| g.scale),
+            opacities: gather(&per, |g| g.opacity),
+            colors: gather(&per, |g| g.color),
+            sh_rest,
+            pose: [0.0; 6],
+            mean2d_norm: place
+                .par_iter()
+                .map(|&p| {
+                    raster.get(p as usize).map_or(0.0, |rg| {
+                        ((rg.mean2d[0] * hw).powi(2) + (rg.mean2d[1] * hh).powi(2)).sqrt()
+                    })
+                })
+                .collect(),
+        };
+        // The pose's shares summed in depth order, as before.
+        for &i in &st.ids {
+            if let Some(g) = &per[i as usize] {
+                for (p, v) in out.pose.iter_mut().zip(g.pose) {
+                    *p += v;
+                }
             }
-            out.mean2d_norm[i] = ((rg.mean2d[0] * hw).powi(2) + (rg.mean2d[1] * hh).powi(2)).sqrt();
         }
         Ok(out)
     }

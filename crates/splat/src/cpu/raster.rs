@@ -837,18 +837,27 @@ pub(crate) fn backward(
                 backward_tile_any(splats, &list[..n], &rect, &mut bt, out);
             }
         });
+    // Each splat's partials summed in list order. The splats are split
+    // into one range per thread, each thread reading the whole list for
+    // its range: the same sums as one pass, in parallel.
     let mut out = vec![RasterGrad::default(); splats.len()];
-    for (&g, pg) in bins.list.iter().zip(&partial) {
-        let o = &mut out[g as usize];
-        o.mean2d[0] += pg.mean2d[0];
-        o.mean2d[1] += pg.mean2d[1];
-        for c in 0..3 {
-            o.conic[c] += pg.conic[c];
-            o.color[c] += pg.color[c];
+    let chunk = splats.len().div_ceil(rayon::current_num_threads()).max(1);
+    out.par_chunks_mut(chunk).enumerate().for_each(|(c, out)| {
+        let lo = c * chunk;
+        for (&g, pg) in bins.list.iter().zip(&partial) {
+            let Some(o) = (g as usize).checked_sub(lo).and_then(|j| out.get_mut(j)) else {
+                continue;
+            };
+            o.mean2d[0] += pg.mean2d[0];
+            o.mean2d[1] += pg.mean2d[1];
+            for c in 0..3 {
+                o.conic[c] += pg.conic[c];
+                o.color[c] += pg.color[c];
+            }
+            o.depth += pg.depth;
+            o.opacity += pg.opacity;
         }
-        o.depth += pg.depth;
-        o.opacity += pg.opacity;
-    }
+    });
     out
 }
 
