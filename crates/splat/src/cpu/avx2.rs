@@ -14,8 +14,8 @@ use std::arch::x86_64::*;
 
 use super::project::Splat;
 use super::raster::{
-    ACC, ALPHA_MAX, ALPHA_MIN, Acc, BackTile, EXP2_TAYLOR, LANE, RowTerms, Spans, T_MIN, TILE,
-    TileState,
+    ACC, ALPHA_MAX, ALPHA_MIN, Acc, BackTile, EXP2_TAYLOR, LANE, RowMut, RowTerms, Spans, T_MIN,
+    TILE, TileState,
 };
 
 /// Lanes per vector.
@@ -134,22 +134,23 @@ fn meets(c: usize, lo: i32, hi: i32) -> bool {
 #[cfg(test)]
 #[inline]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
 pub(super) fn composite_lanes(
     s: &Splat,
     terms: &RowTerms,
     (lo, hi): (i32, i32),
     k1: u32,
-    [cr, cg, cb, cd]: [&mut [f32; TILE]; 4],
-    t: &mut [f32; TILE],
-    done: &mut [u32; TILE],
-    lastk: &mut [u32; TILE],
+    ([cr, cg, cb, cd], t, done, lastk): RowMut<'_>,
 ) -> u32 {
     let mut stops = 0u32;
     for c in 0..2 {
         if meets(c, lo, hi) {
-            let acc = [&mut *cr, &mut *cg, &mut *cb, &mut *cd];
-            stops += composite_half(s, terms, (lo, hi), k1, c * W, acc, t, done, lastk);
+            let row = (
+                [&mut *cr, &mut *cg, &mut *cb, &mut *cd],
+                &mut *t,
+                &mut *done,
+                &mut *lastk,
+            );
+            stops += composite_half(s, terms, (lo, hi), k1, c * W, row);
         }
     }
     stops
@@ -209,23 +210,8 @@ pub(super) fn composite_splat(
         let (ly, at) = (usize::from(it >> 4), usize::from(it & 15));
         let dy = (y_base + ly) as f32 + 0.5 - s.mean2d[1];
         let terms = RowTerms::new(s, x_base, dy);
-        let acc = [
-            &mut st.cr[ly],
-            &mut st.cg[ly],
-            &mut st.cb[ly],
-            &mut st.cd[ly],
-        ];
-        let stops = composite_half(
-            s,
-            &terms,
-            (spans.first[ly], spans.end[ly]),
-            k1,
-            at,
-            acc,
-            &mut st.t[ly],
-            &mut st.done[ly],
-            &mut st.lastk[ly],
-        ) as usize;
+        let span = (spans.first[ly], spans.end[ly]);
+        let stops = composite_half(s, &terms, span, k1, at, st.row(ly)) as usize;
         row_left[ly] -= stops;
         stopped += stops;
     }
@@ -236,17 +222,13 @@ pub(super) fn composite_splat(
 /// hold the span or its part: the pixels it finished.
 #[inline]
 #[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
 fn composite_half(
     s: &Splat,
     terms: &RowTerms,
     (lo, hi): (i32, i32),
     k1: u32,
     at: usize,
-    [cr, cg, cb, cd]: [&mut [f32; TILE]; 4],
-    t: &mut [f32; TILE],
-    done: &mut [u32; TILE],
-    lastk: &mut [u32; TILE],
+    ([cr, cg, cb, cd], t, done, lastk): RowMut<'_>,
 ) -> u32 {
     let (a, _, ok, _) = alpha(s, terms, at);
     let d = lanes_i(done, at);

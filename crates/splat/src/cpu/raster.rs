@@ -324,7 +324,34 @@ pub(super) struct TileState {
     pub(super) lastk: [[u32; TILE]; TILE],
 }
 
+/// One tile row's compositing arrays, each its own `&mut` (so the
+/// compiler knows they do not overlap and vectorises without run-time
+/// overlap checks): the accumulated red, green, blue and depth, the
+/// transmittance, the finished flags and the last positions.
+pub(super) type RowMut<'a> = (
+    [&'a mut [f32; TILE]; 4],
+    &'a mut [f32; TILE],
+    &'a mut [u32; TILE],
+    &'a mut [u32; TILE],
+);
+
 impl TileState {
+    /// Row `ly`'s arrays.
+    #[inline(always)]
+    pub(super) fn row(&mut self, ly: usize) -> RowMut<'_> {
+        (
+            [
+                &mut self.cr[ly],
+                &mut self.cg[ly],
+                &mut self.cb[ly],
+                &mut self.cd[ly],
+            ],
+            &mut self.t[ly],
+            &mut self.done[ly],
+            &mut self.lastk[ly],
+        )
+    }
+
     fn new() -> Self {
         Self {
             t: [[1.0; TILE]; TILE],
@@ -369,21 +396,7 @@ fn composite_splat<const AVX2: bool>(
         }
         let dy = y as f32 + 0.5 - s.mean2d[1];
         let terms = RowTerms::new(s, x_base, dy);
-        let stops = composite_lanes(
-            s,
-            &terms,
-            (rlo, rhi),
-            k1,
-            [
-                &mut st.cr[ly],
-                &mut st.cg[ly],
-                &mut st.cb[ly],
-                &mut st.cd[ly],
-            ],
-            &mut st.t[ly],
-            &mut st.done[ly],
-            &mut st.lastk[ly],
-        ) as usize;
+        let stops = composite_lanes(s, &terms, (rlo, rhi), k1, st.row(ly)) as usize;
         row_left[ly] -= stops;
         stopped += stops;
     }
@@ -391,23 +404,17 @@ fn composite_splat<const AVX2: bool>(
 }
 
 /// Composites splat `s` (list position `k1 - 1`) over the lanes
-/// `span = [lo, hi)` of one tile row (its arrays, each its own `&mut`, so
-/// the compiler knows they do not overlap and vectorises without run-time
-/// overlap checks); returns how many pixels it finished. All 16 lanes are
+/// `span = [lo, hi)` of one tile row; returns how many pixels it finished. All 16 lanes are
 /// computed, the span and finished pixels masked: a fixed-width loop of
 /// selects that the compiler vectorises. Masked lanes add exact zeros, so
 /// the sums are those of a loop over the span alone, bit for bit.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn composite_lanes(
     s: &Splat,
     terms: &RowTerms,
     (lo, hi): (i32, i32),
     k1: u32,
-    [cr, cg, cb, cd]: [&mut [f32; TILE]; 4],
-    t: &mut [f32; TILE],
-    done: &mut [u32; TILE],
-    lastk: &mut [u32; TILE],
+    ([cr, cg, cb, cd], t, done, lastk): RowMut<'_>,
 ) -> u32 {
     let mut stops = 0u32;
     for i in 0..TILE {
@@ -865,18 +872,34 @@ pub(crate) fn backward(
 mod tests {
     use super::*;
 
+    /// Whether the CPU has AVX2; the tests that compare the AVX2 code with
+    /// the portable code say that they are skipped where it has not.
+    #[cfg(target_arch = "x86_64")]
+    fn have_avx2() -> bool {
+        let yes = simd::avx2();
+        if !yes {
+            eprintln!("skipped: this CPU has no AVX2");
+        }
+        yes
+    }
+
+    /// Uniform draws in `[lo, hi)` from the stream seeded by `seed`.
+    #[cfg(target_arch = "x86_64")]
+    fn uniform(seed: u64) -> impl FnMut(f32, f32) -> f32 {
+        let mut rng = gsgtrack_lie::rng::Rng::new(seed);
+        move |lo, hi| lo + (hi - lo) * rng.uniform() as f32
+    }
+
     /// Random splats and tile rows: every lane state the kernels meet
     /// (spans at both edges and empty halves, opaque and finished pixels,
     /// alphas at the 0.999 clamp and below 1/255).
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_avx2_kernels_equal_the_portable_ones() {
-        if !simd::avx2() {
-            eprintln!("skipped: this CPU has no AVX2");
+        if !have_avx2() {
             return;
         }
-        let mut rng = gsgtrack_lie::rng::Rng::new(7);
-        let mut u = |lo: f32, hi: f32| lo + (hi - lo) * rng.uniform() as f32;
+        let mut u = uniform(7);
         let (mut forward_lanes, mut backward_used) = (0, 0);
         for case in 0..4000 {
             let (sa, sc) = (u(0.05, 2.0), u(0.05, 2.0));
@@ -911,32 +934,15 @@ mod tests {
             let run = |avx: bool| {
                 let (mut acc, mut t, mut done, mut lastk) = (acc0, t, done, lastk);
                 let [r, g, b, d] = &mut acc;
+                let row = ([r, g, b, d], &mut t, &mut done, &mut lastk);
                 let n = if avx {
                     #[allow(unsafe_code)]
                     // SAFETY: the CPU has AVX2 (checked above).
                     unsafe {
-                        super::super::avx2::composite_lanes(
-                            &s,
-                            &terms,
-                            (lo, hi),
-                            k1,
-                            [r, g, b, d],
-                            &mut t,
-                            &mut done,
-                            &mut lastk,
-                        )
+                        super::super::avx2::composite_lanes(&s, &terms, (lo, hi), k1, row)
                     }
                 } else {
-                    composite_lanes(
-                        &s,
-                        &terms,
-                        (lo, hi),
-                        k1,
-                        [r, g, b, d],
-                        &mut t,
-                        &mut done,
-                        &mut lastk,
-                    )
+                    composite_lanes(&s, &terms, (lo, hi), k1, row)
                 };
                 (n, acc, t, done, lastk)
             };
@@ -1013,12 +1019,10 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_avx2_tiles_equal_the_portable_ones() {
-        if !simd::avx2() {
-            eprintln!("skipped: this CPU has no AVX2");
+        if !have_avx2() {
             return;
         }
-        let mut rng = gsgtrack_lie::rng::Rng::new(13);
-        let mut u = |lo: f32, hi: f32| lo + (hi - lo) * rng.uniform() as f32;
+        let mut u = uniform(13);
         let (mut finished, mut touched) = (0, 0);
         for case in 0..60 {
             let (x_base, y_base) = (16 * (case % 3), 16 * (case % 2));
@@ -1124,12 +1128,10 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_avx2_row_spans_equal_the_scalar_ones() {
-        if !simd::avx2() {
-            eprintln!("skipped: this CPU has no AVX2");
+        if !have_avx2() {
             return;
         }
-        let mut rng = gsgtrack_lie::rng::Rng::new(11);
-        let mut u = |lo: f32, hi: f32| lo + (hi - lo) * rng.uniform() as f32;
+        let mut u = uniform(11);
         let (mut rows, mut nonempty) = (0, 0);
         for case in 0..4000 {
             let (sa, sc) = (u(0.005, 1.0), u(0.005, 1.0));
