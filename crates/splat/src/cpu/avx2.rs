@@ -193,7 +193,8 @@ fn windows(
 /// Composites splat `s` (list position `k1 - 1`) over its spans in rows
 /// `ya..yb` of the tile at `(x_base, y_base)` whose rows are not yet
 /// finished (`row_left`, updated); returns how many pixels it finished.
-/// Each half row gets the operations of `raster::composite_lanes`.
+/// Each window of [`windows`] gets the operations of
+/// `raster::composite_lanes` on its lanes.
 #[inline]
 #[target_feature(enable = "avx2")]
 pub(super) fn composite_splat(
@@ -310,9 +311,9 @@ pub(super) fn backward_lanes(
 
 /// The backward of splat `s` (list position `k`) over its `spans` in rows
 /// `ya..yb` of the tile at `(x_base, y_base)`, into the lane accumulators
-/// `acc` (zero on entry); whether any lane was used. Each half row gets
-/// the operations of `raster::backward_lanes`, the half rows in the
-/// order of [`half_rows`].
+/// `acc` (zero on entry); whether any lane was used. Each window of
+/// [`windows`] gets the operations of `raster::backward_lanes` on its
+/// lanes, in row order.
 #[inline]
 #[target_feature(enable = "avx2")]
 pub(super) fn backward_splat(

@@ -204,9 +204,11 @@ impl Renderer for CpuRenderer {
             mean2d_norm: place
                 .par_iter()
                 .map(|&p| {
-                    raster.get(p as usize).map_or(0.0, |rg| {
-                        ((rg.mean2d[0] * hw).powi(2) + (rg.mean2d[1] * hh).powi(2)).sqrt()
-                    })
+                    if p == u32::MAX {
+                        return 0.0;
+                    }
+                    let rg = &raster[p as usize];
+                    ((rg.mean2d[0] * hw).powi(2) + (rg.mean2d[1] * hh).powi(2)).sqrt()
                 })
                 .collect(),
         };

@@ -13,12 +13,13 @@
 //! masked by selects rather than skipped by branches, so the compiler
 //! vectorises it; masked lanes add exact zeros, so the sums are those of a
 //! loop over the span alone. On x86-64 CPUs with AVX2 (checked once at run
-//! time) the two row kernels are those of `cpu::avx2`: intrinsics on the
-//! two 8-lane halves of a row, skipping a half that the span misses (most
-//! spans of an object model's small Gaussians lie in one), with the same
-//! IEEE operations in the same order (no FMA), so every CPU gives the same
-//! bits (unit tests compare them on random rows and on whole tiles, and
-//! the 60-frame demo sequence tracks to byte-identical poses and model).
+//! time) the two row kernels are those of `cpu::avx2`: intrinsics on
+//! 8-lane windows of a row, one placed on a span of up to 8 lanes (nearly
+//! every span of an object model's small Gaussians), the row's two halves
+//! for a wider one, with the same IEEE operations in the same order (no
+//! FMA), so every CPU gives the same bits (unit tests compare them on
+//! random rows and on whole tiles, and the 60-frame demo sequence tracks
+//! to byte-identical poses and model).
 //! The tile loops are compiled twice (`forward_tile::<AVX2>`,
 //! `backward_tile::<AVX2>`), once inside an AVX2 function, so that the
 //! kernels inline into them; there a Gaussian's chords in the tile's 16
@@ -26,10 +27,10 @@
 //! (`avx2::row_spans`) instead of 16 scalar computations whose results
 //! the row loop's branches wait on. Calling AVX2 functions is the
 //! workspace's one `unsafe` (`#[target_feature]` functions;
-//! `unsafe_code` is denied everywhere else). The backward pass accumulates per (tile,
-//! Gaussian) partial gradients in a buffer parallel to the tile lists and
-//! reduces them in list order, so the result does not depend on the number
-//! of threads.
+//! `unsafe_code` is denied everywhere else). The backward pass accumulates
+//! per (tile, Gaussian) partial gradients in a buffer parallel to the tile
+//! lists and reduces them in list order, so the result does not depend on
+//! the number of threads.
 
 use rayon::prelude::*;
 
@@ -404,10 +405,11 @@ fn composite_splat<const AVX2: bool>(
 }
 
 /// Composites splat `s` (list position `k1 - 1`) over the lanes
-/// `span = [lo, hi)` of one tile row; returns how many pixels it finished. All 16 lanes are
-/// computed, the span and finished pixels masked: a fixed-width loop of
-/// selects that the compiler vectorises. Masked lanes add exact zeros, so
-/// the sums are those of a loop over the span alone, bit for bit.
+/// `span = [lo, hi)` of one tile row; returns how many pixels it
+/// finished. All 16 lanes are computed, the span and finished pixels
+/// masked: a fixed-width loop of selects that the compiler vectorises.
+/// Masked lanes add exact zeros, so the sums are those of a loop over the
+/// span alone, bit for bit.
 #[inline(always)]
 fn composite_lanes(
     s: &Splat,
