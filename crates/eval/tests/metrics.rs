@@ -7,7 +7,7 @@
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
 use gsgtrack_eval::metrics;
-use gsgtrack_lie::SE3;
+use gsgtrack_lie::{Action, LieGroup, SE3};
 use nalgebra::Vector3;
 
 #[test]
@@ -55,4 +55,36 @@ fn silhouette_iou_ignores_occluders_outside_the_mask() {
     let occ = [true, false, false, false];
     let alpha = [0.1f32, 0.9, 0.1, 0.1];
     assert!((metrics::silhouette_iou(&alpha, &mask, Some(&occ)) - 0.5).abs() < 1e-12);
+}
+
+#[test]
+fn ray_errors_split_the_position_error_about_the_viewing_ray() {
+    use gsgtrack_lie::SO3;
+    // The centre at (0, 0, 0.5) in the camera: the ray is +z.
+    let gt = SE3::from_parts(SO3::exp(&Vector3::new(0.2, -0.1, 0.3)), Vector3::zeros());
+    let centre = gt.rotation().inverse().act(&Vector3::new(0.0, 0.0, 0.5));
+    let moved = |d: Vector3<f64>| SE3::from_parts(*gt.rotation(), d);
+    let (along, across) =
+        metrics::ray_errors(&gt, &moved(Vector3::new(0.03, -0.04, 0.02)), &centre);
+    assert!(
+        (along - 0.02).abs() < 1e-12 && (across - 0.05).abs() < 1e-12,
+        "{along} {across}"
+    );
+    // Nearer than the truth: negative.
+    let (along, across) = metrics::ray_errors(&gt, &moved(Vector3::new(0.0, 0.0, -0.01)), &centre);
+    assert!(
+        (along + 0.01).abs() < 1e-12 && across < 1e-12,
+        "{along} {across}"
+    );
+    // A rotation about the centre moves nothing.
+    let turned = SE3::from_parts(
+        SO3::exp(&Vector3::new(0.0, 0.4, 0.0)) * *gt.rotation(),
+        Vector3::zeros(),
+    );
+    let spun = SE3::from_parts(
+        *turned.rotation(),
+        gt.act(&centre) - turned.rotation().act(&centre),
+    );
+    let (along, across) = metrics::ray_errors(&gt, &spun, &centre);
+    assert!(along.abs() < 1e-12 && across < 1e-12, "{along} {across}");
 }

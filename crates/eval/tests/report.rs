@@ -89,8 +89,24 @@ fn known_errors_give_known_figures() {
     let e = evaluate(&gt, &pred, &model, &EvalOptions::default()).unwrap();
 
     // A camera-frame translation moves every point by d: ADD = |d|, and the
-    // camera position in the object frame moves by |d| as well.
-    for (f, d) in e.per_frame.iter().zip(&offsets) {
+    // camera position in the object frame moves by |d| as well; the object
+    // centre moves by d, split about the true ray through it.
+    let centre = model.points.iter().sum::<Vector3<f64>>() / model.points.len() as f64;
+    let truth = gt.poses().unwrap();
+    let (mut sum_along, mut sum_across) = (0.0, 0.0);
+    for ((f, d), g) in e.per_frame.iter().zip(&offsets).zip(&truth) {
+        let ray = g.act(&centre).normalize();
+        let (along, across) = (d.dot(&ray), (d - ray * d.dot(&ray)).norm());
+        assert!(
+            (f.depth_error_m.unwrap() - along).abs() < 1e-9,
+            "{f:?} vs {along}"
+        );
+        assert!(
+            (f.lateral_error_m.unwrap() - across).abs() < 1e-9,
+            "{f:?} vs {across}"
+        );
+        sum_along += along;
+        sum_across += across;
         assert!(
             (f.add_m.unwrap() - d.norm()).abs() < 1e-9,
             "{f:?} vs {}",
@@ -135,6 +151,9 @@ fn known_errors_give_known_figures() {
         100.0 * rpe
     );
     assert!((s.mean_add_cm - 100.0 * add.iter().sum::<f64>() / 8.0).abs() < 1e-7);
+    assert!((s.mean_depth_error_cm.unwrap() - 100.0 * sum_along / 8.0).abs() < 1e-7);
+    assert!((s.mean_lateral_error_cm.unwrap() - 100.0 * sum_across / 8.0).abs() < 1e-7);
+    assert!(s.mean_abs_depth_error_cm.unwrap() >= s.mean_depth_error_cm.unwrap().abs() - 1e-9);
     assert_eq!((s.psnr, s.ssim, s.chamfer_cm), (None, None, None));
 
     // Without the first-frame alignment the object-frame offset counts.

@@ -115,16 +115,18 @@ pub fn bench_track(cfg: &TrackerConfig, spec: &BenchTrackSpec) -> Result<Vec<Ben
 /// (optional figures averaged over the rows that have them).
 pub fn bench_track_table(rows: &[BenchTrackRow]) -> String {
     let mut t = String::from(
-        "| object | seed | frames | ADD-S AUC | ADD AUC | rot. err. mean / max deg | PSNR / PSNR_gt | SSIM | IoU mean / min | floaters % | fps | standing still ADD-S / ADD, rot. |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| object | seed | frames | ADD-S AUC | ADD AUC | rot. err. mean / max deg | distance err. along / across cm | PSNR / PSNR_gt | SSIM | IoU mean / min | floaters % | fps | standing still ADD-S / ADD, rot. |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let opt = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |x| format!("{x:.d$}"));
     let line = |label: &str, seed: &str, frames: &str, m: &Summary, fps: f64, still: [f64; 3]| {
         format!(
-            "| {label} | {seed} | {frames} | {:.1} | {:.1} | {:.1} / {:.1} | {} / {} | {} | {} / {} | {} | {fps:.2} | {:.1} / {:.1}, {:.1} |\n",
+            "| {label} | {seed} | {frames} | {:.1} | {:.1} | {:.1} / {:.1} | {} / {} | {} / {} | {} | {} / {} | {} | {fps:.2} | {:.1} / {:.1}, {:.1} |\n",
             m.adds_auc_10cm,
             m.add_auc_10cm,
             m.mean_rotation_error_deg,
             m.max_rotation_error_deg,
+            opt(m.mean_abs_depth_error_cm, 1),
+            opt(m.mean_lateral_error_cm, 1),
             opt(m.psnr, 1),
             opt(m.psnr_gt, 1),
             opt(m.ssim, 3),
@@ -162,6 +164,9 @@ pub fn bench_track_table(rows: &[BenchTrackRow]) -> String {
             add_auc_10cm: mean(&|r| r.eval.add_auc_10cm),
             mean_rotation_error_deg: mean(&|r| r.eval.mean_rotation_error_deg),
             max_rotation_error_deg: mean(&|r| r.eval.max_rotation_error_deg),
+            mean_depth_error_cm: mean_opt(&|r| r.eval.mean_depth_error_cm),
+            mean_abs_depth_error_cm: mean_opt(&|r| r.eval.mean_abs_depth_error_cm),
+            mean_lateral_error_cm: mean_opt(&|r| r.eval.mean_lateral_error_cm),
             psnr: mean_opt(&|r| r.eval.psnr),
             psnr_gt: mean_opt(&|r| r.eval.psnr_gt),
             ssim: mean_opt(&|r| r.eval.ssim),

@@ -11,5 +11,5 @@ mod trajectory;
 
 pub use cloud::{chamfer, voxel_downsample};
 pub use image::{SSIM_WINDOW, masked_crop_psnr_ssim, psnr, silhouette_iou, ssim};
-pub use pose::{PointTree, add, adds, align_first_frame, auc_trapezoid, auc_vocap};
+pub use pose::{PointTree, add, adds, align_first_frame, auc_trapezoid, auc_vocap, ray_errors};
 pub use trajectory::{Alignment, ape_translation_rmse, rpe_translation_rmse};

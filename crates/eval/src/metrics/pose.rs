@@ -53,6 +53,25 @@ pub fn add(gt: &SE3<f64>, est: &SE3<f64>, points: &[Vector3<f64>]) -> f64 {
     sum / points.len().max(1) as f64
 }
 
+/// The error of the estimated position of the object point `centre`
+/// (object frame) split about the true viewing ray through it: the
+/// signed component along the ray (positive: the estimate is too far from
+/// the camera) and the length of the component across it, both in the
+/// units of the poses. A monocular tracker sees the object's distance only
+/// through its image size and texture scale, so the first is usually the
+/// larger; the second is what reprojects.
+pub fn ray_errors(gt: &SE3<f64>, est: &SE3<f64>, centre: &Vector3<f64>) -> (f64, f64) {
+    let (g, e) = (gt.act(centre), est.act(centre));
+    let d = e - g;
+    let n = g.norm();
+    if n == 0.0 {
+        return (0.0, d.norm());
+    }
+    let ray = g / n;
+    let along = d.dot(&ray);
+    (along, (d - ray * along).norm())
+}
+
 /// ADD-S: mean over the true-pose points of the distance to the nearest
 /// estimated-pose point (for symmetric objects).
 pub fn adds(gt: &SE3<f64>, est: &SE3<f64>, points: &[Vector3<f64>]) -> f64 {

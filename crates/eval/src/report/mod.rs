@@ -175,6 +175,15 @@ pub struct FrameMetrics {
     pub rotation_error_deg: Option<f64>,
     /// Translation error of `cam_from_obj`, metres.
     pub translation_error_m: Option<f64>,
+    /// The object centre's (the mean of the model points) position error
+    /// along the true viewing ray through it, metres, signed: positive when
+    /// the estimate is too far from the camera
+    /// ([`metrics::ray_errors`]).
+    #[serde(default)]
+    pub depth_error_m: Option<f64>,
+    /// Its length across that ray, metres.
+    #[serde(default)]
+    pub lateral_error_m: Option<f64>,
     /// PSNR of the render at the estimated pose, dB.
     pub psnr: Option<f64>,
     /// SSIM of the render at the estimated pose.
@@ -219,6 +228,17 @@ pub struct Summary {
     pub median_rotation_error_deg: f64,
     /// Largest rotation error over tracked frames, degrees.
     pub max_rotation_error_deg: f64,
+    /// Mean of the signed distance errors along the viewing ray
+    /// (`depth_error_m`) over tracked frames, cm: the bias of the object's
+    /// distance (positive: too far).
+    #[serde(default)]
+    pub mean_depth_error_cm: Option<f64>,
+    /// Mean of their absolute values, cm.
+    #[serde(default)]
+    pub mean_abs_depth_error_cm: Option<f64>,
+    /// Mean error across the viewing ray (`lateral_error_m`), cm.
+    #[serde(default)]
+    pub mean_lateral_error_cm: Option<f64>,
     /// APE (translation RMSE) of the camera trajectory in the object frame,
     /// after the first-frame alignment only, cm.
     pub ape_cm: f64,
@@ -352,6 +372,12 @@ impl Summary {
                 self.max_rotation_error_deg
             ),
             format!(
+                "distance error   {} cm mean |along the ray| ({} signed, + too far), {} cm across",
+                opt(self.mean_abs_depth_error_cm),
+                opt(self.mean_depth_error_cm),
+                opt(self.mean_lateral_error_cm)
+            ),
+            format!(
                 "APE              {:.3} cm (SE3-aligned {:.3}, Sim3-aligned {})",
                 self.ape_cm,
                 self.ape_se3_cm,
@@ -426,6 +452,11 @@ pub fn evaluate(
     let est: Vec<Option<SE3<f64>>> = pred.poses.iter().map(|p| p.map(|e| e * fix)).collect();
 
     let mut images = ModelImages::open(pred, opts)?;
+    let centre = if model.points.is_empty() {
+        Vector3::zeros()
+    } else {
+        model.points.iter().sum::<Vector3<f64>>() / model.points.len() as f64
+    };
     let mut per_frame = Vec::with_capacity(gt.len());
     let mut panels = Vec::new();
     let shown = [0, gt.len() / 2, gt.len().saturating_sub(1)];
@@ -443,6 +474,8 @@ pub fn evaluate(
             adds_m: e.map(|e| metrics::adds(g, &e, &model.points)),
             rotation_error_deg: e.map(|e| g.rotation_distance(&e).to_degrees()),
             translation_error_m: e.map(|e| (e.translation() - g.translation()).norm()),
+            depth_error_m: e.map(|e| metrics::ray_errors(g, &e, &centre).0),
+            lateral_error_m: e.map(|e| metrics::ray_errors(g, &e, &centre).1),
             psnr: im.psnr,
             ssim: im.ssim,
             psnr_gt: im.psnr_gt,
@@ -524,6 +557,9 @@ pub fn evaluate(
         mean_rotation_error_deg: frame_mean(|m| m.rotation_error_deg).unwrap_or(f64::INFINITY),
         median_rotation_error_deg: median_rot,
         max_rotation_error_deg: rot.last().copied().unwrap_or(f64::INFINITY),
+        mean_depth_error_cm: frame_mean(|m| m.depth_error_m).map(|v| v * 100.0),
+        mean_abs_depth_error_cm: frame_mean(|m| m.depth_error_m.map(f64::abs)).map(|v| v * 100.0),
+        mean_lateral_error_cm: frame_mean(|m| m.lateral_error_m).map(|v| v * 100.0),
         ape_cm: ape * 100.0,
         ape_se3_cm: ape_se3 * 100.0,
         ape_sim3_cm: ape_sim3.map(|v| v * 100.0),
