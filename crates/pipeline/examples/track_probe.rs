@@ -5,7 +5,9 @@
 //! starts: its true pose turned by `TURN` degrees (default 5) about a
 //! varying axis, the previous frame's true pose, and the true pose itself
 //! (how far tracking pulls a right pose towards the views the model was
-//! built from). Prints the rotation errors before and after, and the means.
+//! built from). Prints the rotation errors before and after, the signed
+//! change of the object's distance along the viewing ray (+ away from the
+//! camera) from the previous pose and from the truth, and the means.
 //!
 //! ```text
 //! cargo run --release -p gsgtrack-pipeline --example track_probe -- \
@@ -37,6 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .and_then(|s| s.parse().ok())
         .unwrap_or(5.0);
     let (mut sum_turn, mut sum_prev, mut sum_prev0, mut count) = (0.0, 0.0, 0.0, 0usize);
+    let (mut sum_dz_prev, mut sum_dz_truth) = (0.0, 0.0);
     let mut prev: Option<SE3<f64>> = None;
     for i in 0..n {
         let frame = load_frame(&seq, i, seq.rgb(i)?, i == 0, None)?;
@@ -82,9 +85,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 &cfg.occlusion,
             )?;
             let e_truth = c.pose.rotation_distance(&truth).to_degrees();
+            // Signed distance change along the viewing ray (mm, + away).
+            let along = |q: &SE3<f64>| (q.translation().norm() - truth.translation().norm()) * 1e3;
+            let (dz_prev, dz_truth) = (along(&b.pose), along(&c.pose));
+            sum_dz_prev += dz_prev;
+            sum_dz_truth += dz_truth;
             let towards = c.pose.rotation_distance(&p).to_degrees();
             println!(
-                "frame {i:3}: turned {turn_deg:.1} -> {e_turn:5.2} deg (iou {:.2}); previous {e_prev0:5.2} -> {e_prev:5.2} deg, {dt:5.1} mm (iou {:.2}, {} it); truth -> {e_truth:5.2} deg ({towards:5.2} from previous)",
+                "frame {i:3}: turned {turn_deg:.1} -> {e_turn:5.2} deg (iou {:.2}); previous {e_prev0:5.2} -> {e_prev:5.2} deg, {dt:5.1} mm (iou {:.2}, {} it); truth -> {e_truth:5.2} deg ({towards:5.2} from previous); along the ray: from previous {dz_prev:+5.1} mm, from truth {dz_truth:+5.1} mm",
                 a.iou, b.iou, b.iterations
             );
             sum_turn += e_turn;
@@ -97,10 +105,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let c = count.max(1) as f64;
     println!(
-        "mean: turned {turn_deg:.1} -> {:.2} deg; previous {:.2} -> {:.2} deg ({count} frames, {} gaussians)",
+        "mean: turned {turn_deg:.1} -> {:.2} deg; previous {:.2} -> {:.2} deg; along the ray from previous {:+.2} mm, from truth {:+.2} mm ({count} frames, {} gaussians)",
         sum_turn / c,
         sum_prev0 / c,
         sum_prev / c,
+        sum_dz_prev / c,
+        sum_dz_truth / c,
         tracker.model().len()
     );
     Ok(())

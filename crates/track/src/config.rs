@@ -193,6 +193,10 @@ impl TrackerConfig {
         pos("tracking.lr_translation", self.tracking.lr_translation)?;
         nonneg("tracking.lr_rotation", self.tracking.lr_rotation)?;
         nonneg("tracking.stop_update_norm", self.tracking.stop_update_norm)?;
+        nonneg(
+            "tracking.silhouette_truncate_px",
+            f64::from(self.tracking.silhouette_truncate_px),
+        )?;
         if self.tracking.velocity_span == 0 {
             return Err("tracking.velocity_span must be at least 1".into());
         }

@@ -198,6 +198,12 @@ pub fn track_pose<R: Renderer>(
             // towards uncovered mask pixels, only away from background.
             m.inside.iter_mut().for_each(|d| *d = 0.0);
         }
+        if cfg.silhouette_truncate_px > 0.0 {
+            let cap = cfg.silhouette_truncate_px;
+            for d in m.inside.iter_mut().chain(m.outside.iter_mut()) {
+                *d = d.min(cap);
+            }
+        }
         Some(m)
     } else {
         None
@@ -472,6 +478,13 @@ pub struct TrackingConfig {
     /// model does not cover yet are mostly surface it has not seen, and
     /// pulling towards them moves the object towards the camera (ours).
     pub silhouette_inside: bool,
+    /// The silhouette term's distances are capped at this many pixels
+    /// (ours; 0: no cap, the paper's untruncated distance transform). With
+    /// a cap, alpha far from the mask (a floater, or haze the model left
+    /// past an edge) costs a constant per unit of alpha and so exerts no
+    /// pull on the pose: only the edge band within the cap places the
+    /// outline, as truncated distances do in silhouette trackers.
+    pub silhouette_truncate_px: f32,
 }
 
 impl Default for TrackingConfig {
@@ -493,6 +506,7 @@ impl Default for TrackingConfig {
             cover_alpha: 0.5,
             photometric: TrackingPhotometric::CoveredAtStart,
             silhouette_inside: false,
+            silhouette_truncate_px: 0.0,
         }
     }
 }

@@ -100,6 +100,12 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
     assert!(!g.graph.enabled);
     let s = TrackerConfig::load(&dir.join("silhouette.toml")).unwrap();
     assert!(s.tracking.silhouette && s.graph.enabled);
+    // The truncated silhouette: the paper's term with the cap, nothing else.
+    let t = TrackerConfig::load(&dir.join("silhouette_truncated.toml")).unwrap();
+    let mut want = TrackerConfig::default();
+    want.tracking.silhouette = true;
+    want.tracking.silhouette_truncate_px = 3.0;
+    assert_eq!(t, want);
     // The pointwise option: the default chain with the pointwise pruner
     // (at its own defaults) before pose consistency, nothing else changed.
     let p = TrackerConfig::load(&dir.join("with_pointwise_pruner.toml")).unwrap();
@@ -263,6 +269,11 @@ fn bad_overrides_are_refused_naming_the_override() {
     let e = err("mapping.final_lr_means_fraction=0");
     assert!(
         e.contains("mapping.final_lr_means_fraction must be in (0, 1]"),
+        "{e}"
+    );
+    let e = err("tracking.silhouette_truncate_px=-1.0");
+    assert!(
+        e.contains("tracking.silhouette_truncate_px must be >= 0, got -1"),
         "{e}"
     );
 }

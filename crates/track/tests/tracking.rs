@@ -4,7 +4,7 @@
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
-use gsgtrack_lie::{SE3, SO3};
+use gsgtrack_lie::{Action, LieGroup, SE3, SO3};
 use gsgtrack_splat::{Camera, CpuRenderer, GaussianModel, Intrinsics, RenderSettings, Renderer};
 use gsgtrack_structure::Pinhole;
 use gsgtrack_track::occlusion::OcclusionConfig;
@@ -152,5 +152,98 @@ fn tracking_from_a_turned_start_recovers_the_rotation() {
     assert!(
         h_fixed < 0.5 * h_moving,
         "{h_fixed:.2} vs {h_moving:.2} deg"
+    );
+}
+
+/// The translation error (metres) of tracking from the truth against
+/// `model` with a strong silhouette term (weight 5, so that its pull
+/// shows against the photometric term's).
+fn track_silhouette(model: &GaussianModel, view: &View, truth: &SE3<f64>, cap_px: f32) -> f64 {
+    let cfg = TrackingConfig {
+        iterations: 60,
+        constant_velocity: false,
+        silhouette: true,
+        silhouette_weight: 5.0,
+        silhouette_truncate_px: cap_px,
+        ..TrackingConfig::default()
+    };
+    let out = track_pose(
+        &mut CpuRenderer::new(),
+        model,
+        view,
+        truth,
+        &cfg,
+        &OcclusionConfig::default(),
+    )
+    .unwrap();
+    (out.pose.translation() - truth.translation()).norm()
+}
+
+#[test]
+fn a_truncated_silhouette_term_is_not_pulled_by_a_far_floater() {
+    let m = model();
+    let truth = SE3::from_parts(
+        SO3::exp(&Vector3::new(0.3, -0.5, 0.2)),
+        Vector3::new(0.005, -0.004, 0.35),
+    );
+    let view = View::of(&frame(&m, &truth), [64, 64], 0.15).unwrap();
+    // A floater: a small blob of opaque Gaussians on the crop pixel
+    // farthest from the mask, at the object's depth.
+    let maps =
+        gsgtrack_splat::loss::SilhouetteMaps::new(&view.mask, view.width(), view.height()).unwrap();
+    let (far, dist) = maps
+        .outside
+        .iter()
+        .enumerate()
+        .fold((0, 0.0f32), |b, (i, &d)| if d > b.1 { (i, d) } else { b });
+    assert!(dist > 6.0, "the farthest crop pixel is only {dist} px out");
+    let centre = truth
+        .inverse()
+        .act(&view.intrinsics.unproject_pixel(far, view.width(), 0.35));
+    let mut floater = m.clone();
+    for k in 0..8 {
+        let o = 0.002 * (k as f64 - 3.5);
+        floater.push(
+            [
+                (centre.x + o) as f32,
+                (centre.y - o) as f32,
+                centre.z as f32,
+            ],
+            [1.0, 0.0, 0.0, 0.0],
+            [0.003; 3],
+            0.9,
+            [0.8, 0.8, 0.2],
+        );
+    }
+    // Without the floater the tracked pose is not the truth either (the
+    // frame is a render on black, masked and premultiplied once more, so
+    // its edges are darker than the model's): the floater's effect is the
+    // difference.
+    let clean = track_silhouette(&m, &view, &truth, 0.0);
+    let pulled = track_silhouette(&floater, &view, &truth, 0.0);
+    let capped_clean = track_silhouette(&m, &view, &truth, 3.0);
+    let capped = track_silhouette(&floater, &view, &truth, 3.0);
+    eprintln!(
+        "floater {dist:.1} px out: untruncated {:.2} mm, {:.2} mm without the floater; \
+         capped at 3 px {:.2} mm, {:.2} mm without",
+        pulled * 1e3,
+        clean * 1e3,
+        capped * 1e3,
+        capped_clean * 1e3
+    );
+    // Measured: 6.12 against 4.21 mm untruncated, 3.58 against 4.21 capped
+    // (the capped floater still moves the pose a little: its alpha grows
+    // with the pose's nearness).
+    let (pull, capped_pull) = ((pulled - clean).abs(), (capped - capped_clean).abs());
+    assert!(
+        pull > 1e-3,
+        "the floater did not pull: {:.2} mm",
+        pull * 1e3
+    );
+    assert!(
+        capped_pull < 0.5 * pull,
+        "capped {:.2} mm against {:.2} mm",
+        capped_pull * 1e3,
+        pull * 1e3
     );
 }
