@@ -65,21 +65,19 @@ fn frame(model: &GaussianModel, truth: &SE3<f64>) -> Frame {
     }
 }
 
-/// Tracks `view` against `model` from `start` (100 iterations, no
-/// constant-velocity prediction) and returns the rotation error (degrees)
-/// and translation error (metres) against `truth`.
-fn track(
+/// Tracks `view` against `model` from `start` with `cfg` (constant
+/// velocity off) and returns the rotation error (degrees) and translation
+/// error (metres) against `truth`.
+fn track_with(
     model: &GaussianModel,
     view: &View,
     start: &SE3<f64>,
     truth: &SE3<f64>,
-    photometric: TrackingPhotometric,
+    cfg: TrackingConfig,
 ) -> (f64, f64) {
     let cfg = TrackingConfig {
-        photometric,
-        iterations: 100,
         constant_velocity: false,
-        ..TrackingConfig::default()
+        ..cfg
     };
     let out = track_pose(
         &mut CpuRenderer::new(),
@@ -94,6 +92,22 @@ fn track(
         out.pose.rotation_distance(truth).to_degrees(),
         (out.pose.translation() - truth.translation()).norm(),
     )
+}
+
+/// [`track_with`] for 100 iterations of the given photometric rule.
+fn track(
+    model: &GaussianModel,
+    view: &View,
+    start: &SE3<f64>,
+    truth: &SE3<f64>,
+    photometric: TrackingPhotometric,
+) -> (f64, f64) {
+    let cfg = TrackingConfig {
+        photometric,
+        iterations: 100,
+        ..TrackingConfig::default()
+    };
+    track_with(model, view, start, truth, cfg)
 }
 
 #[test]
@@ -161,22 +175,12 @@ fn tracking_from_a_turned_start_recovers_the_rotation() {
 fn track_silhouette(model: &GaussianModel, view: &View, truth: &SE3<f64>, cap_px: f32) -> f64 {
     let cfg = TrackingConfig {
         iterations: 60,
-        constant_velocity: false,
         silhouette: true,
         silhouette_weight: 5.0,
         silhouette_truncate_px: cap_px,
         ..TrackingConfig::default()
     };
-    let out = track_pose(
-        &mut CpuRenderer::new(),
-        model,
-        view,
-        truth,
-        &cfg,
-        &OcclusionConfig::default(),
-    )
-    .unwrap();
-    (out.pose.translation() - truth.translation()).norm()
+    track_with(model, view, truth, truth, cfg).1
 }
 
 #[test]
