@@ -195,11 +195,12 @@ fn a_truncated_silhouette_term_is_not_pulled_by_a_far_floater() {
     // farthest from the mask, at the object's depth.
     let maps =
         gsgtrack_splat::loss::SilhouetteMaps::new(&view.mask, view.width(), view.height()).unwrap();
-    let (far, dist) = maps
+    let (far, &dist) = maps
         .outside
         .iter()
         .enumerate()
-        .fold((0, 0.0f32), |b, (i, &d)| if d > b.1 { (i, d) } else { b });
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .unwrap();
     assert!(dist > 6.0, "the farthest crop pixel is only {dist} px out");
     let centre = truth
         .inverse()

@@ -468,14 +468,15 @@ pub fn evaluate(
             _ => FrameImages::default(),
         };
         panels.extend(im.panel.take());
+        let ray = e.map(|e| metrics::ray_errors(g, &e, &centre));
         per_frame.push(FrameMetrics {
             frame: gt.frames[i].clone(),
             add_m: e.map(|e| metrics::add(g, &e, &model.points)),
             adds_m: e.map(|e| metrics::adds(g, &e, &model.points)),
             rotation_error_deg: e.map(|e| g.rotation_distance(&e).to_degrees()),
             translation_error_m: e.map(|e| (e.translation() - g.translation()).norm()),
-            depth_error_m: e.map(|e| metrics::ray_errors(g, &e, &centre).0),
-            lateral_error_m: e.map(|e| metrics::ray_errors(g, &e, &centre).1),
+            depth_error_m: ray.map(|r| r.0),
+            lateral_error_m: ray.map(|r| r.1),
             psnr: im.psnr,
             ssim: im.ssim,
             psnr_gt: im.psnr_gt,
