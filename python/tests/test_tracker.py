@@ -223,19 +223,27 @@ def test_the_gil_is_released_during_step(seq, config):
 
     th = threading.Thread(target=count)
     th.start()
+    spans = []
     try:
         time.sleep(0.02)
-        t0 = time.perf_counter()
-        t.step(**frames[0])
-        t1 = time.perf_counter()
+        # Step frames until the steps have taken at least 0.3 s together, so
+        # the check does not depend on how fast this machine is.
+        for f in frames:
+            t0 = time.perf_counter()
+            t.step(**f)
+            spans.append((t0, time.perf_counter()))
+            if sum(b - a for a, b in spans) > 0.3:
+                break
     finally:
         stop.set()
         th.join()
-    during = [x for x in ticks if t0 < x < t1]
-    # The first frame takes about a second; a thread blocked on the GIL
-    # would tick a few times at most (the switch interval is 5 ms).
-    assert t1 - t0 > 0.2
-    assert len(during) > 0.3 * (t1 - t0) / 0.0015, (len(during), t1 - t0)
+    busy = sum(b - a for a, b in spans)
+    # Ticks inside the steps only: between two steps a thread blocked on
+    # the GIL gets a turn, inside a step it would not (the tracker runs no
+    # Python bytecode there, so the 5 ms switch interval never fires).
+    during = [x for x in ticks if any(a < x < b for a, b in spans)]
+    assert busy > 0.05, busy
+    assert len(during) > 0.3 * busy / 0.0015, (len(during), busy, len(spans))
 
 
 def test_run_equals_cli_and_ctrl_c_keeps_a_checkpoint(cli_run, seq, config, tmp_path):
