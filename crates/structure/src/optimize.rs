@@ -15,6 +15,18 @@
 //! (relative sigma [`GeometricParams::depth_prior_rel_sigma`]) removes that
 //! and keeps pixels seen by one edge well posed.
 //!
+//! **The scale.** By default ([`GeometricParams::scale_invariant`]) each
+//! residual is also multiplied by `s0 / s`, the edge Sim(3)'s starting
+//! scale over its current one, so it is measured in the edge's units. A
+//! narrow field of view leaves one motion nearly free: every depth and the
+//! Sim(3)'s scale shrunk by one factor about the (nearby) cameras. Absolute
+//! residuals shrink with it wherever the pointmaps' noise cannot be fitted,
+//! so the paper's loss as written rewards that motion and only the depth
+//! priors hold it back; measured on a scene whose poses and depths are all
+//! true, 3 mm of pointmap noise shrinks the current depths by 2.7% and
+//! moves its camera 11 mm nearer, against 0.05% and 0.5 mm scale-invariant
+//! (test `noisy_pointmaps_shrink_the_absolute_loss_but_not_the_scale_invariant_one`).
+//!
 //! **The norm.** The paper sums unsquared norms `C_i |chi_i - S X_i|`. We
 //! minimise a Huber loss of the weighted residual instead (quadratic below
 //! [`GeometricParams::huber_m`], linear above), i.e. iteratively
@@ -84,6 +96,12 @@ pub struct GeometricParams {
     /// percent of the object distance; this fuses the two instead of
     /// letting the graph overwrite the tracker.
     pub current_pose_prior: Option<(f64, f64)>,
+    /// Pixel residuals in units of each edge's scale
+    /// ([`Pixel::scale_invariant`], ours; default true). With absolute
+    /// residuals (false, the paper's loss as written) the optimum shrinks
+    /// the depths towards the cameras wherever the pointmaps' noise
+    /// cannot be fitted, held back only by the depth priors.
+    pub scale_invariant: bool,
 }
 
 /// The linear solver of the geometric optimisation.
@@ -111,6 +129,7 @@ impl Default for GeometricParams {
             linear_solver: GeometricSolver::Schur,
             edge_frame_prior: Some((0.5, 0.002)),
             current_pose_prior: Some((5.0, 0.003)),
+            scale_invariant: true,
         }
     }
 }
@@ -136,16 +155,21 @@ pub struct GeometricReport {
     pub seconds: f64,
 }
 
-/// `r = c (X (d ray) - S x)` for a pose `X = obj_from_cam` (SE3), a depth
-/// `d` (scalar) and an edge transform `S = world_from_edge` (Sim3): one
-/// pixel of the structure graph's geometric loss.
-/// Jacobians under right perturbations: `c R [I, -[q]x]` for the pose with
-/// `q = d ray`, `c R ray` for the depth, `-c dS x/dS` for the Sim(3).
+/// `r = c k (X (d ray) - S x)` for a pose `X = obj_from_cam` (SE3), a
+/// depth `d` (scalar) and an edge transform `S = world_from_edge` (Sim3):
+/// one pixel of the structure graph's geometric loss. `k = s0 / s` with `s`
+/// the Sim(3)'s scale and `s0` a constant (its starting value) when the
+/// factor is scale-invariant ([`Pixel::scale_invariant`]), else `k = 1`.
+/// Jacobians under right perturbations: `c k R [I, -[q]x]` for the pose
+/// with `q = d ray`, `c k R ray` for the depth, `-c k dS x/dS` for the
+/// Sim(3), whose `sigma` column gains `-r` when `k = s0 / s`.
 #[derive(Clone, Debug)]
 pub struct Pixel {
     ray: Vector3<f64>,
     target: Vector3<f64>,
     weight: f64,
+    /// `s0`, or `None` for `k = 1`.
+    scale0: Option<f64>,
 }
 
 /// The factor of [`Pixel`]: keys `[pose, depth, edge]`.
@@ -167,6 +191,37 @@ impl Pixel {
                 ray,
                 target,
                 weight,
+                scale0: None,
+            },
+            noise,
+        )
+    }
+
+    /// The same factor measured in units of the edge's scale: the residual
+    /// is multiplied by `scale0 / s`, `s` the edge Sim(3)'s scale, so that
+    /// shrinking the whole configuration about the cameras (every depth and
+    /// the Sim(3)'s scale by one factor, which a narrow field of view
+    /// leaves nearly free) no longer shrinks the residuals with it. The
+    /// plain factor's absolute residuals reward that shrinking whenever
+    /// the pointmaps' noise cannot be fitted away, and the depths then
+    /// settle nearer the cameras than the data put them (docs: README
+    /// "The structure graph's depth, scale-invariant"). `scale0` must be
+    /// positive (the edge's starting scale makes `k = 1` at the start).
+    pub fn scale_invariant(
+        keys: [Key; 3],
+        ray: Vector3<f64>,
+        target: Vector3<f64>,
+        weight: f64,
+        scale0: f64,
+        noise: Noise,
+    ) -> Result<PixelFactor, GraphError> {
+        PixelFactor::from_residual(
+            keys,
+            Pixel {
+                ray,
+                target,
+                weight,
+                scale0: Some(scale0),
             },
             noise,
         )
@@ -187,14 +242,20 @@ impl Residual for Pixel {
         let d: &f64 = vars.get(1)?;
         let s: &Sim3<f64> = vars.get(2)?;
         let q = self.ray * *d;
-        let r = (x.act(&q) - s.act(&self.target)) * self.weight;
+        let k = self.weight * self.scale0.map_or(1.0, |s0| s0 / s.scale());
+        let r = (x.act(&q) - s.act(&self.target)) * k;
         residual.copy_from_slice(r.as_slice());
         if let Some(j) = jacobians {
             let rot = x.rotation().to_matrix();
-            let jx: SMatrix<f64, 3, 6> = x.act_jacobian_right(&q) * self.weight;
+            let jx: SMatrix<f64, 3, 6> = x.act_jacobian_right(&q) * k;
             j.set(0, &jx);
-            j.set(1, &(rot * self.ray * self.weight));
-            let js: SMatrix<f64, 3, 7> = s.act_jacobian_right(&self.target) * (-self.weight);
+            j.set(1, &(rot * self.ray * k));
+            let mut js: SMatrix<f64, 3, 7> = s.act_jacobian_right(&self.target) * (-k);
+            if self.scale0.is_some() {
+                // d k / d sigma = -k under S Exp(xi) (scale s e^sigma).
+                let mut col = js.fixed_view_mut::<3, 1>(0, 6);
+                col -= r;
+            }
             j.set(2, &js);
         }
         Ok(())
@@ -353,16 +414,24 @@ pub fn optimize_current(
                     values.insert(dk, d0);
                     depth_vars.push((slot, i, d0));
                 }
-                fg.add(
-                    Pixel::factor(
-                        [pose_key(slot), dk, edge_key(eslot)],
-                        n.intrinsics.unproject_pixel(i, n.width, 1.0),
-                        crate::point_f64(&points[i]),
+                let (keys, ray, target) = (
+                    [pose_key(slot), dk, edge_key(eslot)],
+                    n.intrinsics.unproject_pixel(i, n.width, 1.0),
+                    crate::point_f64(&points[i]),
+                );
+                let factor = if params.scale_invariant {
+                    Pixel::scale_invariant(
+                        keys,
+                        ray,
+                        target,
                         f64::from(c),
+                        e.world_from_edge.scale(),
                         huber_noise.clone(),
                     )
-                    .map_err(|e| StructureError::Invalid(e.to_string()))?,
-                );
+                } else {
+                    Pixel::factor(keys, ray, target, f64::from(c), huber_noise.clone())
+                };
+                fg.add(factor.map_err(|e| StructureError::Invalid(e.to_string()))?);
                 residuals += 1;
             }
         }

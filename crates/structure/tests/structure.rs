@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
 use gsgtrack_graph::factor::Noise;
-use gsgtrack_graph::testing::check_factor_jacobians;
+use gsgtrack_graph::testing::{analytic_jacobians, check_factor_jacobians};
 use gsgtrack_graph::{Key, NoiseModel, Values};
 use gsgtrack_lie::{LieGroup, SE3, SO3, Sim3};
 use gsgtrack_structure::testing::{
@@ -132,6 +132,24 @@ fn pixel_factor_jacobians_match_finite_differences() {
         ])),
     );
     check_factor_jacobians(&f, &values, 1e-6).unwrap();
+    // The scale-invariant factor: the residual scaled by s0 / s, and the
+    // extra term of the Sim(3)'s scale column.
+    let g = Pixel::scale_invariant(
+        keys,
+        Vector3::new(0.1, -0.2, 1.0),
+        Vector3::new(0.3, 0.1, 0.9),
+        4.0,
+        1.7,
+        Noise::from(NoiseModel::isotropic(3, 0.001).unwrap()),
+    )
+    .unwrap();
+    check_factor_jacobians(&g, &values, 1e-6).unwrap();
+    let (rf, _) = analytic_jacobians(&f, &values).unwrap();
+    let (rg, _) = analytic_jacobians(&g, &values).unwrap();
+    let s = values.get::<Sim3<f64>>(keys[2]).unwrap().scale();
+    for (a, b) in rf.iter().zip(&rg) {
+        assert!((b - a * 1.7 / s).abs() < 1e-12, "{rf:?} {rg:?}");
+    }
 }
 
 /// Two reference nodes at their true poses and depths, the current node 5
@@ -213,6 +231,89 @@ fn geometric_optimisation_recovers_pose_and_depth() {
         rel.len() > 100 && median < 0.01 && p90 < 0.01,
         "{} depths, median {median:.4}, p90 {p90:.4}",
         rel.len()
+    );
+}
+
+/// Two reference nodes and the current one, all at their true poses and
+/// depths, with edges whose pointmaps carry `sigma` metres of white noise
+/// (a pair prior's noise that no pose or depth can fit away). Returns the
+/// graph and the current node's true depth.
+fn noisy_true_scene(sigma: f64) -> (StructureGraph, Vec<f32>) {
+    let e = ellipsoid();
+    let (a, b, c) = (
+        make_node(0, view(-15.0), k(), W, H, &e),
+        make_node(1, view(25.0), k(), W, H, &e),
+        make_node(2, view(8.0), k(), W, H, &e),
+    );
+    let true_depth = c.depth.clone();
+    let mut g = StructureGraph::new();
+    for n in [&a, &b, &c] {
+        g.add_node(n.clone()).unwrap();
+    }
+    for (i, r) in [&a, &b].into_iter().enumerate() {
+        let noise = PredictionNoise {
+            scale: 1.3 + 0.5 * i as f64,
+            sigma,
+            seed: 20 + i as u64,
+            ..Default::default()
+        };
+        g.add_edge(r.frame, 2, make_edge(r, &c, &c.cam_from_obj, &noise))
+            .unwrap();
+        let s = align_edge(&g, r.frame, 2, 2.0, Some(2)).unwrap();
+        g.edge_mut(r.frame, 2).unwrap().world_from_edge = s;
+    }
+    (g, true_depth)
+}
+
+/// The median of the current node's optimised depth over its true depth
+/// at the sampled pixels, and its camera's distance change, metres.
+fn depth_ratio_after(
+    mut g: StructureGraph,
+    true_depth: &[f32],
+    scale_invariant: bool,
+) -> (f64, f64) {
+    let before = g.node(2).unwrap().cam_from_obj;
+    let params = GeometricParams {
+        depth_stride: 2,
+        scale_invariant,
+        ..Default::default()
+    };
+    optimize_current(&mut g, 2, &params).unwrap();
+    let n = g.node(2).unwrap();
+    let mut ratio: Vec<f64> = n
+        .depth
+        .iter()
+        .zip(true_depth)
+        .enumerate()
+        .filter(|&(i, (&d, &t))| {
+            (i % W) % 2 == 1 && (i / W) % 2 == 1 && d > 0.0 && t > 0.0 && n.mask[i]
+        })
+        .map(|(_, (&d, &t))| f64::from(d) / f64::from(t))
+        .collect();
+    ratio.sort_by(f64::total_cmp);
+    assert!(ratio.len() > 100, "{} depths", ratio.len());
+    let moved = n.cam_from_obj.translation().norm() - before.translation().norm();
+    (ratio[ratio.len() / 2], moved)
+}
+
+#[test]
+fn noisy_pointmaps_shrink_the_absolute_loss_but_not_the_scale_invariant_one() {
+    // 3 mm of pointmap noise (under 1% of the 0.45 m distance, a good pair
+    // prior's): absolute residuals are smaller in a smaller world, so the
+    // plain loss pulls the depths and the camera towards each other; the
+    // scale-invariant loss keeps them where they are.
+    let (g, true_depth) = noisy_true_scene(0.003);
+    let (plain, plain_moved) = depth_ratio_after(g.clone(), &true_depth, false);
+    let (inv, inv_moved) = depth_ratio_after(g, &true_depth, true);
+    assert!(
+        (inv - 1.0).abs() < 0.005 && inv_moved.abs() < 0.002,
+        "scale-invariant: median depth ratio {inv:.4}, camera moved {:.1} mm",
+        inv_moved * 1e3
+    );
+    assert!(
+        plain < 0.98,
+        "absolute: median depth ratio {plain:.4} (camera moved {:.1} mm), expected a shrink",
+        plain_moved * 1e3
     );
 }
 

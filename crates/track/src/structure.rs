@@ -330,7 +330,52 @@ pub fn add_keyframe(
         }
         out.rotations = Some(report);
     }
+    if cfg.depth_follows_pose
+        && out.from_graph
+        && let Some(n) = graph.node_mut(view.frame)
+    {
+        out.depth = reexpress_depth(
+            &out.depth,
+            |i| n.intrinsics.unproject_pixel(i, n.width, 1.0),
+            &n.cam_from_obj,
+            &out.cam_from_obj,
+        );
+        n.depth = out.depth.clone();
+        n.cam_from_obj = out.cam_from_obj;
+    }
     Ok(out)
+}
+
+/// The depth map `depth` (0: none), measured from the camera at `from`
+/// (`cam_from_obj`), as seen from `to`: each pixel keeps its ray and
+/// takes the depth its object point has in `to`'s camera, `z` of
+/// `to from^-1 (d ray)`. `ray(i)` is pixel `i`'s ray with `z = 1`. The
+/// points' sideways shift is not resampled: the keyframes' pose changes
+/// here (the tracked position kept, the rotation averaged) move the
+/// object by millimetres across the view but up to centimetres along it.
+pub fn reexpress_depth(
+    depth: &[f32],
+    ray: impl Fn(usize) -> nalgebra::Vector3<f64>,
+    from: &SE3<f64>,
+    to: &SE3<f64>,
+) -> Vec<f32> {
+    let t = *to * from.inverse();
+    depth
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| {
+            if d > 0.0 {
+                let z = t.act(&(ray(i) * f64::from(d))).z;
+                if z > 0.0 && z.is_finite() {
+                    z as f32
+                } else {
+                    0.0
+                }
+            } else {
+                0.0
+            }
+        })
+        .collect()
 }
 
 /// How [`fit_edges_to_model`] corrects an edge's pointmap of the current
@@ -583,6 +628,13 @@ pub struct GraphConfig {
     /// tracked translation (the object centre's position in the camera)
     /// (ours; see the README).
     pub keep_tracked_translation: bool,
+    /// The keyframe's depth target, and its graph node's depth, re-expressed
+    /// at the pose the keyframe is given (see [`reexpress_depth`]) rather
+    /// than left at the geometric optimisation's pose (ours). With
+    /// `keep_tracked_translation` and the rotation averaging the two differ
+    /// by 1-2 cm along the viewing ray (spread), which the depth otherwise
+    /// carries into mapping and into every later edge placed on the node.
+    pub depth_follows_pose: bool,
     /// Refuse the geometric optimisation's pose (and depths) when it turns
     /// the keyframe from the tracked pose by more than the farthest
     /// surviving edge's own PnP pose does, plus this many degrees (ours;
@@ -652,6 +704,7 @@ impl Default for GraphConfig {
             seed_whole_neighbourhood: false,
             fit_depth_to_model: DepthFit::None,
             keep_tracked_translation: true,
+            depth_follows_pose: false,
             refuse_beyond_edges_deg: 3.0,
             rotation_averaging: RotationAveragingParams::default(),
         }

@@ -655,3 +655,52 @@ fn fusing_a_second_prediction_of_the_first_view_halves_its_bend() {
     }
     assert!(moved > map.len() / 2, "{moved} of {} moved", map.len());
 }
+
+#[test]
+fn a_reexpressed_depth_keeps_each_object_point() {
+    use gsgtrack_track::structure::reexpress_depth;
+    let k = Pinhole::new(150.0, 150.0, 32.0, 32.0);
+    let w = 64;
+    let ray = |i: usize| k.unproject_pixel(i, w, 1.0);
+    // A tilted plane 0.4-0.5 m away, a hole of no depth in it.
+    let depth: Vec<f32> = (0..w * w)
+        .map(|i| {
+            if (20..24).contains(&(i % w)) {
+                0.0
+            } else {
+                0.4 + 0.1 * (i / w) as f32 / w as f32
+            }
+        })
+        .collect();
+    let from = SE3::from_parts(
+        SO3::exp(&Vector3::new(0.1, -0.2, 0.05)),
+        Vector3::new(0.01, -0.02, 0.45),
+    );
+    // Moved 2 cm away along the optical axis: every depth 2 cm more.
+    let away = SE3::from_translation(Vector3::new(0.0, 0.0, 0.02)) * from;
+    let d = reexpress_depth(&depth, ray, &from, &away);
+    for (a, b) in depth.iter().zip(&d) {
+        if *a == 0.0 {
+            assert_eq!(*b, 0.0);
+        } else {
+            assert!((b - a - 0.02).abs() < 1e-6, "{a} -> {b}");
+        }
+    }
+    // Turned 3 degrees about the object centre: z of the same object
+    // point in the new camera, pixel by pixel.
+    let turned = from * SE3::from_parts(SO3::exp(&Vector3::new(0.0, 0.05, 0.0)), Vector3::zeros());
+    let d = reexpress_depth(&depth, ray, &from, &turned);
+    for i in [0, 5 * w + 7, 40 * w + 50, w * w - 1] {
+        let p = from.inverse().act(&(ray(i) * f64::from(depth[i])));
+        let z = turned.act(&p).z;
+        assert!((f64::from(d[i]) - z).abs() < 1e-6, "{i}: {} vs {z}", d[i]);
+        assert!((f64::from(d[i]) - f64::from(depth[i])).abs() > 1e-4);
+    }
+    // A point that lands behind the new camera has no depth.
+    let behind = SE3::from_translation(Vector3::new(0.0, 0.0, -1.0)) * from;
+    assert!(
+        reexpress_depth(&depth, ray, &from, &behind)
+            .iter()
+            .all(|&z| z == 0.0)
+    );
+}
