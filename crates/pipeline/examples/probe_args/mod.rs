@@ -1,5 +1,6 @@
-//! The command line the diagnostic examples (`track_probe`, `depth_probe`)
-//! share: `SEQ CONFIG.toml [FRAMES] [--set KEY=VALUE ...]`.
+//! The command line the diagnostic examples (`track_probe`, `depth_probe`,
+//! `keyframe_depth_probe`) share: `SEQ CONFIG.toml [FRAMES] [--set
+//! KEY=VALUE ...]`.
 
 use std::path::Path;
 
