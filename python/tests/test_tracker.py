@@ -211,8 +211,12 @@ def test_masks_propagate_when_not_given(seq, config):
 
 def test_the_gil_is_released_during_step(seq, config):
     K, frames = read_frames(seq)
-    t = gsgtrack.Tracker(K, 320, 240, config=str(config),
-                         prior=gsgtrack.SimulatedPrior.from_sequence(seq))
+
+    def tracker():
+        return gsgtrack.Tracker(K, 320, 240, config=str(config),
+                                prior=gsgtrack.SimulatedPrior.from_sequence(seq))
+
+    t = tracker()
     ticks = []
     stop = threading.Event()
 
@@ -224,26 +228,30 @@ def test_the_gil_is_released_during_step(seq, config):
     th = threading.Thread(target=count)
     th.start()
     spans = []
+    busy = lambda: sum(b - a for a, b in spans)
     try:
         time.sleep(0.02)
-        # Step frames until the steps have taken at least 0.3 s together, so
-        # the check does not depend on how fast this machine is.
-        for f in frames:
-            t0 = time.perf_counter()
-            t.step(**f)
-            spans.append((t0, time.perf_counter()))
-            if sum(b - a for a, b in spans) > 0.3:
-                break
+        # Step frames until the steps have taken at least 0.3 s together
+        # (a fresh tracker when the frames run out), so the check does not
+        # depend on how fast this machine is.
+        while busy() <= 0.3:
+            for f in frames:
+                t0 = time.perf_counter()
+                t.step(**f)
+                spans.append((t0, time.perf_counter()))
+                if busy() > 0.3:
+                    break
+            else:
+                t = tracker()
     finally:
         stop.set()
         th.join()
-    busy = sum(b - a for a, b in spans)
     # Ticks inside the steps only: between two steps a thread blocked on
     # the GIL gets a turn, inside a step it would not (the tracker runs no
     # Python bytecode there, so the 5 ms switch interval never fires).
     during = [x for x in ticks if any(a < x < b for a, b in spans)]
-    assert busy > 0.05, busy
-    assert len(during) > 0.3 * busy / 0.0015, (len(during), busy, len(spans))
+    assert busy() > 0.3, busy()
+    assert len(during) > 0.3 * busy() / 0.0015, (len(during), busy(), len(spans))
 
 
 def test_run_equals_cli_and_ctrl_c_keeps_a_checkpoint(cli_run, seq, config, tmp_path):

@@ -185,16 +185,7 @@ impl Pixel {
         weight: f64,
         noise: Noise,
     ) -> Result<PixelFactor, GraphError> {
-        PixelFactor::from_residual(
-            keys,
-            Pixel {
-                ray,
-                target,
-                weight,
-                scale0: None,
-            },
-            noise,
-        )
+        Self::with_scale0(keys, ray, target, weight, None, noise)
     }
 
     /// The same factor measured in units of the edge's scale: the residual
@@ -204,9 +195,9 @@ impl Pixel {
     /// leaves nearly free) no longer shrinks the residuals with it. The
     /// plain factor's absolute residuals reward that shrinking whenever
     /// the pointmaps' noise cannot be fitted away, and the depths then
-    /// settle nearer the cameras than the data put them (docs: README
-    /// "The structure graph's depth, scale-invariant"). `scale0` must be
-    /// positive (the edge's starting scale makes `k = 1` at the start).
+    /// settle nearer the cameras than the data put them (README "The
+    /// structure graph's scale"). `scale0` must be positive (the edge's
+    /// starting scale makes `k = 1` at the start).
     pub fn scale_invariant(
         keys: [Key; 3],
         ray: Vector3<f64>,
@@ -215,13 +206,25 @@ impl Pixel {
         scale0: f64,
         noise: Noise,
     ) -> Result<PixelFactor, GraphError> {
+        Self::with_scale0(keys, ray, target, weight, Some(scale0), noise)
+    }
+
+    /// [`Pixel::scale_invariant`] with `scale0`, [`Pixel::factor`] without.
+    fn with_scale0(
+        keys: [Key; 3],
+        ray: Vector3<f64>,
+        target: Vector3<f64>,
+        weight: f64,
+        scale0: Option<f64>,
+        noise: Noise,
+    ) -> Result<PixelFactor, GraphError> {
         PixelFactor::from_residual(
             keys,
             Pixel {
                 ray,
                 target,
                 weight,
-                scale0: Some(scale0),
+                scale0,
             },
             noise,
         )
@@ -414,24 +417,17 @@ pub fn optimize_current(
                     values.insert(dk, d0);
                     depth_vars.push((slot, i, d0));
                 }
-                let (keys, ray, target) = (
-                    [pose_key(slot), dk, edge_key(eslot)],
-                    n.intrinsics.unproject_pixel(i, n.width, 1.0),
-                    crate::point_f64(&points[i]),
-                );
-                let factor = if params.scale_invariant {
-                    Pixel::scale_invariant(
-                        keys,
-                        ray,
-                        target,
+                fg.add(
+                    Pixel::with_scale0(
+                        [pose_key(slot), dk, edge_key(eslot)],
+                        n.intrinsics.unproject_pixel(i, n.width, 1.0),
+                        crate::point_f64(&points[i]),
                         f64::from(c),
-                        e.world_from_edge.scale(),
+                        params.scale_invariant.then(|| e.world_from_edge.scale()),
                         huber_noise.clone(),
                     )
-                } else {
-                    Pixel::factor(keys, ray, target, f64::from(c), huber_noise.clone())
-                };
-                fg.add(factor.map_err(|e| StructureError::Invalid(e.to_string()))?);
+                    .map_err(|e| StructureError::Invalid(e.to_string()))?,
+                );
                 residuals += 1;
             }
         }

@@ -364,16 +364,10 @@ pub fn reexpress_depth(
         .iter()
         .enumerate()
         .map(|(i, &d)| {
-            if d > 0.0 {
-                let z = t.act(&(ray(i) * f64::from(d))).z;
-                if z > 0.0 && z.is_finite() {
-                    z as f32
-                } else {
-                    0.0
-                }
-            } else {
-                0.0
-            }
+            (d > 0.0)
+                .then(|| t.act(&(ray(i) * f64::from(d))).z)
+                .filter(|z| *z > 0.0 && z.is_finite())
+                .map_or(0.0, |z| z as f32)
         })
         .collect()
 }
@@ -634,6 +628,9 @@ pub struct GraphConfig {
     /// `keep_tracked_translation` and the rotation averaging the two differ
     /// by 1-2 cm along the viewing ray (spread), which the depth otherwise
     /// carries into mapping and into every later edge placed on the node.
+    /// Default off: measured worse in two of three benchmark groups, since
+    /// the depth left at the graph's pose carries the graph's opinion of
+    /// the distance into mapping (README "The structure graph's scale").
     pub depth_follows_pose: bool,
     /// Refuse the geometric optimisation's pose (and depths) when it turns
     /// the keyframe from the tracked pose by more than the farthest
