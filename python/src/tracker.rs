@@ -319,8 +319,10 @@ impl Tracker {
     }
 
     /// Ends tracking: runs the final refinement over every keyframe when
-    /// `refine` (as `gsgtrack run` does; the poses do not change) and
-    /// returns the `Reconstruction`. The tracker cannot step afterwards.
+    /// `refine` (as `gsgtrack run` does; the poses change only under
+    /// `mapping.final_refine_poses`, and then the `Reconstruction`'s poses
+    /// are the refined ones) and returns the `Reconstruction`. The tracker
+    /// cannot step afterwards.
     #[pyo3(signature = (refine=true))]
     fn finish(&self, py: Python<'_>, refine: bool) -> PyResult<Reconstruction> {
         let rec = self.with_state(py, |st| -> Result<_, StepError> {
@@ -415,10 +417,26 @@ impl Reconstruction {
         self.rec.diameter
     }
 
-    /// Every frame's `cam_from_obj`, an N x 4 x 4 array.
+    /// Every frame's `cam_from_obj`, an N x 4 x 4 array: the run's answer,
+    /// what `gsgtrack run` writes to `poses/` (refined by the final
+    /// refinement under `mapping.final_refine_poses`, the default).
     #[getter]
     fn poses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let poses: Vec<_> = self.rec.results.iter().map(|r| r.cam_from_obj).collect();
+        poses_array(py, &poses)
+    }
+
+    /// Every frame's pose as `Tracker.step` returned it online, before the
+    /// final refinement moved it (N x 4 x 4; equal to `poses` when it did
+    /// not).
+    #[getter]
+    fn online_poses<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let poses: Vec<_> = self
+            .rec
+            .results
+            .iter()
+            .map(|r| r.online_cam_from_obj.unwrap_or(r.cam_from_obj))
+            .collect();
         poses_array(py, &poses)
     }
 

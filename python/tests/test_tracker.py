@@ -36,14 +36,29 @@ def builtin(seq, config):
     return t, poses
 
 
-def test_step_equals_cli_to_the_last_bit(builtin, cli_run, seq):
+def pose_of_json(p):
+    w, x, y, z = p["quat_wxyz"]
+    m = np.eye(4)
+    m[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    m[:3, 3] = p["translation"]
+    return m
+
+
+def test_step_equals_cli_online(builtin, cli_run, seq):
     _, poses = builtin
-    ref = cli_poses(cli_run, seq)
+    run = json.loads((Path(cli_run) / "run.json").read_text())
+    # The CLI's online poses (before the final refinement moved them).
+    online = np.stack(
+        [pose_of_json(r["online_cam_from_obj"] or r["cam_from_obj"]) for r in run["per_frame"]]
+    )
     assert poses.shape == (FRAMES, 4, 4)
-    # Bit for bit: the same floats, not merely close ones.
-    assert np.array_equal(poses, ref), np.abs(poses - ref).max()
+    assert np.allclose(poses, online, rtol=0, atol=1e-12), np.abs(poses - online).max()
     # And the tracker really moved the object (the test can fail).
-    assert not np.allclose(ref[0], ref[-1])
+    assert not np.allclose(online[0], online[-1])
 
 
 def test_last_render_and_finish(builtin, cli_run, seq, tmp_path):
@@ -74,7 +89,13 @@ def test_last_render_and_finish(builtin, cli_run, seq, tmp_path):
         t.render(np.ones((4, 4)))
     rec = t.finish()
     assert rec.gaussians == run["gaussians"]
-    assert np.array_equal(rec.poses, poses)
+    # The final refinement moved the poses as the CLI's did, bit for bit
+    # (the same floats, not merely close ones); the first is the gauge.
+    ref = cli_poses(cli_run, seq)
+    assert np.array_equal(rec.poses, ref), np.abs(rec.poses - ref).max()
+    assert np.array_equal(rec.online_poses, poses)
+    assert np.array_equal(rec.poses[0], poses[0])
+    assert not np.array_equal(rec.poses[1:], poses[1:])
     assert rec.points.ndim == 2 and rec.points.shape[1] == 3 and len(rec.points) > 100
     assert rec.means.shape == (rec.gaussians, 3)
     rec.save_ply(tmp_path / "model.ply")
@@ -315,7 +336,9 @@ def test_file_prior_as_the_cli_and_as_a_callable(gsgtrack_bin, tmp_path):
         "--prior", f"file:{fx / 'pairs'}", "--out", out)
     ref = cli_poses(out, fx)
     prior = gsgtrack.FilePrior(fx / "pairs")
-    _, direct = track(fx, fx / "run.toml", prior)
+    # The CLI writes the poses after the final refinement: compare those.
+    t, _ = track(fx, fx / "run.toml", prior)
+    direct = t.finish().poses
     assert np.array_equal(direct, ref), np.abs(direct - ref).max()
     calls = []
 
@@ -323,8 +346,8 @@ def test_file_prior_as_the_cli_and_as_a_callable(gsgtrack_bin, tmp_path):
         calls.append((u["frame"], v["frame"]))
         return prior(u, v)
 
-    _, via = track(fx, fx / "run.toml", wrapped)
-    assert np.array_equal(via, ref)
+    t, _ = track(fx, fx / "run.toml", wrapped)
+    assert np.array_equal(t.finish().poses, ref)
     assert (0, 1) in calls
     with pytest.raises(gsgtrack.PriorError, match="does not exist"):
         gsgtrack.FilePrior(tmp_path / "no-such-folder")

@@ -33,8 +33,9 @@ pub const CHECKPOINT_MAGIC: &[u8; 8] = b"GSGTCKPT";
 /// failure of each judged edge; format 7 its fitted depth factor
 /// (`EdgeRecord::depth_fit`); format 8 each edge's measured rotation, the
 /// frame results' rotation averaging and the graph's rotation-only
-/// measurements (`graph.rotation_averaging`).
-pub const CHECKPOINT_FORMAT: u32 = 8;
+/// measurements (`graph.rotation_averaging`); format 9 the frame results'
+/// online pose (`FrameResult::online_cam_from_obj`).
+pub const CHECKPOINT_FORMAT: u32 = 9;
 
 /// The checkpoint: the whole tracker state (3DGS model, optimiser moments,
 /// structure graph, keyframes, random generator, per-frame results) plus

@@ -247,6 +247,20 @@ pub fn write_reconstruction(rec: &Reconstruction, seq: &Sequence, out: &Path) ->
         })
         .collect();
     write_tum(&out.join("trajectory_obj_from_cam.tum"), &tum)?;
+    // The poses the final refinement moved (`mapping.final_refine_poses`)
+    // replace the ones written online.
+    for r in rec
+        .results
+        .iter()
+        .filter(|r| r.online_cam_from_obj.is_some())
+    {
+        if let Some(name) = seq.frames.get(r.frame) {
+            gsgtrack_eval::io::write_pose(
+                &out.join("poses").join(format!("{name}.txt")),
+                &r.cam_from_obj,
+            )?;
+        }
+    }
     // A converted BOP scene names its scene and object (convert.rs);
     // otherwise scene 0, object 1.
     let bop_ids = crate::convert::BopIds::read(&seq.dir)?;

@@ -16,7 +16,10 @@
 //!     let r = tracker.step(&f)?;
 //!     println!("frame {}: {:?}", r.frame, r.status);
 //! }
-//! // The closing refinement over every keyframe (`mapping.final_iterations`).
+//! // The closing refinement over every keyframe (`mapping.final_iterations`);
+//! // by default it refines the keyframes' poses too, and the results
+//! // that `finish` returns carry every frame along (`online_cam_from_obj`
+//! // keeps the pose `step` returned).
 //! tracker.refine_final()?;
 //! let reconstruction = tracker.finish();
 //! # Ok::<(), gsgtrack_track::TrackError>(())
@@ -48,6 +51,8 @@ pub use error::TrackError;
 pub use frame::{Frame, View};
 pub use keyframes::{Keyframe, KeyframeStore};
 pub use map::GaussianMap;
-pub use result::{FrameResult, FrameStatus, Reconstruction, Timings, TrackerState};
+pub use result::{
+    FrameResult, FrameStatus, Reconstruction, Timings, TrackerState, carry_keyframe_poses,
+};
 pub use structure::GeometricSummary;
 pub use tracker::{Tracker, TrackerBuilder};

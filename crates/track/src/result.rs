@@ -1,8 +1,8 @@
 //! What the tracker reports: per-frame results with timings, the
 //! checkpointable state and the final reconstruction.
 
-use gsgtrack_lie::SE3;
 use gsgtrack_lie::rng::Rng;
+use gsgtrack_lie::{LieGroup, SE3};
 use gsgtrack_prune::EdgeRecord;
 use gsgtrack_splat::{Adam, GaussianModel};
 use gsgtrack_structure::StructureSnapshot;
@@ -55,6 +55,10 @@ pub struct FrameResult {
     pub start_cam_from_obj: SE3<f64>,
     /// The pose after tracking, before the structure graph and mapping.
     pub tracked_cam_from_obj: SE3<f64>,
+    /// The pose the frame reported online, when the final refinement
+    /// (`mapping.final_refine_poses`) has since moved `cam_from_obj`.
+    #[serde(default)]
+    pub online_cam_from_obj: Option<SE3<f64>>,
     /// The rotation tracking alone contributed: the angle from the
     /// starting pose to the tracked one, degrees (the rest of the frame's
     /// rotation came from the prediction, the graph or the mapping).
@@ -98,6 +102,7 @@ impl FrameResult {
             cam_from_obj,
             start_cam_from_obj: cam_from_obj,
             tracked_cam_from_obj: cam_from_obj,
+            online_cam_from_obj: None,
             tracking_rotation_deg: 0.0,
             status,
             keyframe: false,
@@ -112,6 +117,59 @@ impl FrameResult {
             seconds: Timings::default(),
         }
     }
+}
+
+/// Moves every frame's reported pose by the keyframes' final poses
+/// (`mapping.final_refine_poses`): a keyframe `k` whose final pose is
+/// `T'_k` takes it, and every other frame `i` keeps its pose relative to
+/// its keyframes, `T'_i = T_i D_i` with `D_k = T_k^-1 T'_k` (the correction
+/// in the object frame, which leaves `T_i T_k^-1`, the camera's motion
+/// from keyframe `k` to frame `i`, as it was) and `D_i` the geodesic
+/// interpolation between the corrections of the keyframes on either side
+/// of `i` by frame index (the nearest one's before the first and after the
+/// last). `keyframe_poses` are `(frame, final pose)` pairs in any order;
+/// frames without a result are ignored. The online pose goes to
+/// `online_cam_from_obj` of every frame that moved. Returns how many did.
+pub fn carry_keyframe_poses(
+    results: &mut [FrameResult],
+    keyframe_poses: &[(usize, SE3<f64>)],
+) -> usize {
+    // (frame, correction, final pose).
+    let mut anchors: Vec<(usize, SE3<f64>, SE3<f64>)> = keyframe_poses
+        .iter()
+        .filter_map(|&(frame, pose)| {
+            let r = results.iter().find(|r| r.frame == frame)?;
+            Some((frame, r.cam_from_obj.between(&pose), pose))
+        })
+        .collect();
+    anchors.sort_by_key(|a| a.0);
+    anchors.dedup_by_key(|a| a.0);
+    let (Some(first), Some(last)) = (anchors.first().copied(), anchors.last().copied()) else {
+        return 0;
+    };
+    let mut moved = 0;
+    for r in results.iter_mut() {
+        // `anchors[j - 1].0 < r.frame <= anchors[j].0`.
+        let j = anchors.partition_point(|a| a.0 < r.frame);
+        let (d, exact) = match anchors.get(j) {
+            Some(a) if a.0 == r.frame => (a.1, Some(a.2)),
+            _ if r.frame < first.0 => (first.1, None),
+            _ if r.frame > last.0 => (last.1, None),
+            _ => {
+                let ((f0, d0, _), (f1, d1, _)) = (anchors[j - 1], anchors[j]);
+                let t = (r.frame - f0) as f64 / (f1 - f0) as f64;
+                (d0.interpolate(&d1, t), None)
+            }
+        };
+        if d.log().norm() < 1e-12 {
+            continue;
+        }
+        let online = r.online_cam_from_obj.unwrap_or(r.cam_from_obj);
+        r.cam_from_obj = exact.unwrap_or_else(|| r.cam_from_obj.compose(&d));
+        r.online_cam_from_obj = Some(online);
+        moved += 1;
+    }
+    moved
 }
 
 /// Everything needed to continue a run (checkpoints).
@@ -155,4 +213,90 @@ pub struct Reconstruction {
     pub fused_colors: Vec<[f32; 3]>,
     /// Object diameter estimate.
     pub diameter: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
+
+    use super::*;
+    use nalgebra::Vector6;
+
+    fn pose(x: f64, yaw: f64) -> SE3<f64> {
+        SE3::exp(&Vector6::new(x, 0.01 * x, 0.5 + x, 0.1 * yaw, yaw, 0.0))
+    }
+
+    fn results(n: usize) -> Vec<FrameResult> {
+        (0..n)
+            .map(|i| {
+                FrameResult::new(
+                    i,
+                    pose(0.01 * i as f64, 0.05 * i as f64),
+                    FrameStatus::Tracked,
+                    0,
+                )
+            })
+            .collect()
+    }
+
+    fn close(a: &SE3<f64>, b: &SE3<f64>) -> f64 {
+        a.local(b).norm()
+    }
+
+    #[test]
+    fn keyframes_take_their_final_poses_and_the_frames_between_keep_their_motion() {
+        let mut r = results(9);
+        let before = r.clone();
+        let d2 = SE3::exp(&Vector6::new(0.003, -0.002, 0.001, 0.02, -0.01, 0.005));
+        let d6 = SE3::exp(&Vector6::new(-0.001, 0.004, 0.0, -0.01, 0.03, 0.0));
+        // Frame 0 (the gauge) keeps its pose; 2 and 6 move.
+        let kf = [
+            (6, before[6].cam_from_obj.compose(&d6)),
+            (0, before[0].cam_from_obj),
+            (2, before[2].cam_from_obj.compose(&d2)),
+        ];
+        let moved = carry_keyframe_poses(&mut r, &kf);
+        for &(f, p) in &kf {
+            assert_eq!(r[f].cam_from_obj, p, "frame {f}");
+        }
+        // The gauge did not move, so it records no online pose.
+        assert_eq!(r[0].cam_from_obj, before[0].cam_from_obj);
+        assert_eq!(r[0].online_cam_from_obj, None);
+        assert_eq!(moved, 8);
+        // Frame 1: halfway between the identity and frame 2's correction.
+        let d1 = SE3::identity().interpolate(&d2, 0.5);
+        assert!(close(&r[1].cam_from_obj, &before[1].cam_from_obj.compose(&d1)) < 1e-12);
+        // Frame 4: halfway between frame 2's and frame 6's.
+        let d4 = d2.interpolate(&d6, 0.5);
+        assert!(close(&r[4].cam_from_obj, &before[4].cam_from_obj.compose(&d4)) < 1e-12);
+        // After the last keyframe: its correction, so the camera's motion
+        // from keyframe 6 to frames 7 and 8 is what it was.
+        for i in 7..9 {
+            let was = before[i]
+                .cam_from_obj
+                .compose(&before[6].cam_from_obj.inverse());
+            let now = r[i].cam_from_obj.compose(&r[6].cam_from_obj.inverse());
+            assert!(close(&was, &now) < 1e-12, "frame {i}");
+            assert_eq!(r[i].online_cam_from_obj, Some(before[i].cam_from_obj));
+        }
+    }
+
+    #[test]
+    fn carrying_twice_keeps_the_first_online_pose_and_nothing_moves_without_keyframes() {
+        let mut r = results(4);
+        let before = r.clone();
+        assert_eq!(carry_keyframe_poses(&mut r, &[]), 0);
+        // A keyframe the results do not hold is ignored.
+        assert_eq!(carry_keyframe_poses(&mut r, &[(10, pose(0.3, 0.3))]), 0);
+        assert_eq!(r, before);
+        let d = SE3::exp(&Vector6::new(0.002, 0.0, 0.0, 0.0, 0.01, 0.0));
+        carry_keyframe_poses(&mut r, &[(1, before[1].cam_from_obj.compose(&d))]);
+        let once = r.clone();
+        carry_keyframe_poses(&mut r, &[(1, once[1].cam_from_obj.compose(&d))]);
+        for i in 0..4 {
+            assert_eq!(r[i].online_cam_from_obj, Some(before[i].cam_from_obj));
+            let twice = before[i].cam_from_obj.compose(&d).compose(&d);
+            assert!(close(&r[i].cam_from_obj, &twice) < 1e-12, "frame {i}");
+        }
+    }
 }

@@ -16,7 +16,9 @@ use crate::frame::{Frame, View};
 use crate::keyframes::{Keyframe, KeyframeStore};
 use crate::map::GaussianMap;
 use crate::prior::{PairPrior, infer_timed};
-use crate::result::{FrameResult, FrameStatus, Reconstruction, Timings, TrackerState};
+use crate::result::{
+    FrameResult, FrameStatus, Reconstruction, Timings, TrackerState, carry_keyframe_poses,
+};
 use crate::structure::node_of;
 use crate::{init, mapping, reloc, structure, tracking};
 
@@ -545,16 +547,37 @@ impl<R: Renderer> Tracker<R> {
     /// The final refinement of the model over every stored keyframe
     /// (`mapping.final_iterations`; see [`mapping::refine_final`]): call it
     /// once after the last frame, before [`Tracker::finish`]. The poses do
-    /// not change. Returns its last epoch's mean loss, `None` when
+    /// not change unless `mapping.final_refine_poses` is on: then every
+    /// keyframe but the first is refined with the model and every frame's
+    /// result is carried along (see [`carry_keyframe_poses`]). Returns its last epoch's mean loss, `None` when
     /// disabled.
     pub fn refine_final(&mut self) -> Result<Option<f64>, TrackError> {
-        mapping::refine_final(
+        let Some(out) = mapping::refine_final(
             &mut self.renderer,
             &mut self.map,
             &self.keyframes,
             &self.cfg,
             &mut self.rng,
-        )
+        )?
+        else {
+            return Ok(None);
+        };
+        for &(frame, p) in &out.poses {
+            self.keyframes.set_pose(frame, p);
+            if let Some(n) = self.graph.node_mut(frame) {
+                n.cam_from_obj = p;
+            }
+        }
+        if self.cfg.mapping.final_refine_poses {
+            let kf: Vec<(usize, SE3<f64>)> = self
+                .keyframes
+                .as_slice()
+                .iter()
+                .map(|k| (k.view.frame, k.cam_from_obj))
+                .collect();
+            carry_keyframe_poses(&mut self.results, &kf);
+        }
+        Ok(Some(out.loss))
     }
 
     /// Ends the run: the model, the results and the fused point cloud of

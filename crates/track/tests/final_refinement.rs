@@ -1,6 +1,7 @@
 //! The final refinement (`mapping.final_iterations`): after the last
 //! frame, every stored keyframe takes its turn, so the model ends fitted
-//! to all of them and not mostly to the last; the poses do not move.
+//! to all of them and not mostly to the last; the poses do not move
+//! unless `mapping.final_refine_poses` refines them with it.
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
@@ -46,10 +47,21 @@ fn tracker(final_iterations: usize) -> Tracker<CpuRenderer> {
 /// [`tracker`] whose final refinement lowers the means' learning rate to
 /// `fraction` of `mapping.lr_means`.
 fn tracker_with(final_iterations: usize, fraction: f32) -> Tracker<CpuRenderer> {
+    tracker_posed(final_iterations, fraction, false)
+}
+
+/// [`tracker_with`], the final refinement also refining the keyframes'
+/// poses when `refine_poses`.
+fn tracker_posed(
+    final_iterations: usize,
+    fraction: f32,
+    refine_poses: bool,
+) -> Tracker<CpuRenderer> {
     let mut cfg = common::small_config();
     cfg.keyframe.max_interval = 1;
     cfg.mapping.final_iterations = final_iterations;
     cfg.mapping.final_lr_means_fraction = fraction;
+    cfg.mapping.final_refine_poses = refine_poses;
     let (frames, prior) = common::mustard(10, 2, true, &cfg);
     let mut t = Tracker::new(cfg, Box::new(prior), CpuRenderer::new()).unwrap();
     for f in &frames {
@@ -109,4 +121,35 @@ fn a_falling_means_rate_acts_in_the_final_refinement_only_and_is_restored_after_
         falling.map().adam().lr.means,
         common::small_config().mapping.lr_means
     );
+}
+
+#[test]
+fn refined_final_poses_are_reported_fit_the_model_better_and_keep_the_gauge() {
+    let mut fixed = tracker_posed(300, 1.0, false);
+    let mut free = tracker_posed(300, 1.0, true);
+    // The switch acts in the final refinement only.
+    assert_eq!(all_poses(&fixed), all_poses(&free));
+    let online: Vec<SE3<f64>> = free.results().iter().map(|r| r.cam_from_obj).collect();
+    fixed.refine_final().unwrap();
+    free.refine_final().unwrap();
+    let (reported, stored) = all_poses(&free);
+    let first = free.keyframes().as_slice()[0].view.frame;
+    assert_eq!(reported[first], online[first], "the gauge moved");
+    // Every keyframe reports its refined pose; the rest moved with them and
+    // keep the online pose beside it.
+    for (k, p) in free.keyframes().as_slice().iter().zip(&stored) {
+        assert_eq!(reported[k.view.frame], *p, "keyframe {}", k.view.frame);
+    }
+    let moved = free
+        .results()
+        .iter()
+        .filter(|r| r.online_cam_from_obj.is_some())
+        .count();
+    assert!(moved >= free.results().len() - 1, "{moved} moved");
+    for (r, o) in free.results().iter().zip(&online) {
+        assert_eq!(r.online_cam_from_obj.unwrap_or(r.cam_from_obj), *o);
+    }
+    let (a, b) = (keyframes_psnr(&fixed), keyframes_psnr(&free));
+    eprintln!("poses fixed {a:.2} dB, refined {b:.2} dB");
+    assert!(b > a + 0.2, "poses fixed {a:.2} dB, refined {b:.2} dB");
 }

@@ -435,28 +435,34 @@ pub fn map_keyframe<R: Renderer>(
 /// The final refinement (`mapping.final_iterations`, ours, as MonoGS's
 /// closing colour refinement): `cfg.mapping.final_iterations` iterations
 /// over every stored keyframe in turn, shuffled each epoch, at their poses
-/// (held fixed: the poses are the run's answer and stay the ones it
-/// reported), with the keyframe loss and opacity pruning every
-/// `mapping.densify_every` iterations but no new Gaussians. Online, each
-/// keyframe's refinement can only revisit a few earlier views, so the
-/// model ends fitted best to the last ones; this pass fits it to all of
-/// them. Returns the mean loss of the last epoch (`None` without
-/// keyframes or iterations).
+/// (refined with the model, the first keyframe's excepted, under
+/// `mapping.final_refine_poses`; held fixed otherwise, and always under
+/// `tracking.method = "given"`), with the keyframe loss and opacity
+/// pruning every `mapping.densify_every` iterations but no new Gaussians.
+/// Online, each keyframe's refinement can only revisit a few earlier
+/// views, so the model ends fitted best to the last ones; this pass fits
+/// it to all of them. Returns the mean loss of the last epoch and the
+/// refined poses (`None` without keyframes or iterations).
 pub fn refine_final<R: Renderer>(
     renderer: &mut R,
     map: &mut GaussianMap,
     keyframes: &KeyframeStore,
     cfg: &TrackerConfig,
     rng: &mut Rng,
-) -> Result<Option<f64>, TrackError> {
+) -> Result<Option<FinalOutcome>, TrackError> {
     let m = &cfg.mapping;
     if m.final_iterations == 0 || keyframes.is_empty() || map.is_empty() {
         return Ok(None);
     }
+    let given = cfg.tracking.method == TrackingMethod::Given;
+    let gauge = keyframes.as_slice().first().map(|k| k.view.frame);
     let views: Vec<MapView<'_>> = keyframes
         .as_slice()
         .iter()
-        .map(|k| MapView::of_keyframe(k, false))
+        .map(|k| {
+            let free = m.final_refine_poses && !given && Some(k.view.frame) != gauge;
+            MapView::of_keyframe(k, free)
+        })
         .collect();
     // The keyframes' pruning rule, without clone and split.
     let density = DensityParams {
@@ -470,15 +476,34 @@ pub fn refine_final<R: Renderer>(
         extent: views_extent(&views),
         depth_weight: m.depth_weight,
         ssim_weight: m.ssim_weight,
-        pose_lr: (0.0, 0.0),
+        pose_lr: (
+            cfg.tracking.lr_translation * m.final_pose_lr_scale,
+            cfg.tracking.lr_rotation * m.final_pose_lr_scale,
+        ),
         photometric_in_mask: m.photometric_in_mask,
         ignore_occluded: m.ignore_occluded,
         occlusion: &cfg.occlusion,
         round_robin: true,
         means_lr_final_fraction: m.final_lr_means_fraction,
     };
-    let (loss, _) = refine(renderer, map, &views, &settings, rng)?;
-    Ok(Some(loss))
+    let (loss, poses) = refine(renderer, map, &views, &settings, rng)?;
+    let poses = views
+        .iter()
+        .zip(poses)
+        .filter(|(v, _)| v.refine_pose)
+        .map(|(v, p)| (v.view.frame, p))
+        .collect();
+    Ok(Some(FinalOutcome { loss, poses }))
+}
+
+/// What the final refinement made of the run.
+#[derive(Clone, Debug)]
+pub struct FinalOutcome {
+    /// Mean loss of the last epoch.
+    pub loss: f64,
+    /// The refined poses of the keyframes, by frame
+    /// (`mapping.final_refine_poses`; empty when off).
+    pub poses: Vec<(usize, SE3<f64>)>,
 }
 
 /// Joint 3DGS and pose refinement on keyframes (step 9).
@@ -602,7 +627,8 @@ pub struct MappingConfig {
     pub density: DensityParams,
     /// Iterations of the final refinement over all keyframes at the end of
     /// a run (ours, as MonoGS's closing colour refinement; 0: none; see
-    /// [`refine_final`]). The poses are not changed. On four 60-frame
+    /// [`refine_final`]). The poses change only with
+    /// `final_refine_poses`. On four 60-frame
     /// `ho3d` sequences (20 keyframes each) 1000 iterations raised the
     /// final model's PSNR at the estimated poses from 19.7 to 21.4 dB
     /// (SSIM 0.76 to 0.80, IoU 0.83 to 0.86) for 12-19 s per run.
@@ -613,6 +639,22 @@ pub struct MappingConfig {
     /// every Gaussian moving by about `lr_means` a step to the end, a
     /// fraction of a working pixel, which blurs fine texture.
     pub final_lr_means_fraction: f32,
+    /// The final refinement also refines every keyframe's pose but the
+    /// first (the gauge) with the model (ours; default on): a photometric
+    /// bundle adjustment over all keyframes, as the paper's joint
+    /// optimisation is online over a few. The run then reports the
+    /// refined poses: each keyframe its own, every other frame carried
+    /// along by its neighbouring keyframes' corrections
+    /// ([`crate::carry_keyframe_poses`]), the online pose kept in
+    /// `online_cam_from_obj`. On 14 100-frame `ho3d` sequences (README
+    /// "Poses refined with the final model") it lowered the mean rotation
+    /// error in every group (3.75 to 3.45 degrees under `reference`, seeds
+    /// 2 and 3) and raised the final model's PSNR by 1.5-1.9 dB.
+    pub final_refine_poses: bool,
+    /// The final refinement's pose learning rates, as a multiple of
+    /// tracking's (ours: 0.2, as keyframe mapping's; at 1 the keyframes'
+    /// rotation came out 0.05-0.4 degrees worse on four sequences).
+    pub final_pose_lr_scale: f64,
 }
 
 impl Default for MappingConfig {
@@ -648,6 +690,8 @@ impl Default for MappingConfig {
             },
             final_iterations: 1000,
             final_lr_means_fraction: 1.0,
+            final_refine_poses: true,
+            final_pose_lr_scale: 0.2,
         }
     }
 }
