@@ -634,10 +634,14 @@ pub struct MappingConfig {
     /// (SSIM 0.76 to 0.80, IoU 0.83 to 0.86) for 12-19 s per run.
     pub final_iterations: usize,
     /// The means' learning rate in the final refinement falls log-linearly
-    /// to this fraction of `lr_means` (ours, after 3DGS's position
-    /// schedule, which ends at 0.01; 1: constant). A constant rate keeps
-    /// every Gaussian moving by about `lr_means` a step to the end, a
-    /// fraction of a working pixel, which blurs fine texture.
+    /// to this fraction of `lr_means` (ours: 0.01, 3DGS's position
+    /// schedule's end; 1: constant). A constant rate keeps every Gaussian
+    /// moving by about `lr_means` a step to the end, a fraction of a
+    /// working pixel, which blurs fine texture. With the poses fixed it
+    /// gained nothing at the estimated poses (the views disagreed by their
+    /// pose errors); with `final_refine_poses` it raised the final model's
+    /// PSNR by 0.7-1.1 dB in each group of README "Poses refined with the
+    /// final model".
     pub final_lr_means_fraction: f32,
     /// The final refinement also refines every keyframe's pose but the
     /// first (the gauge) with the model (ours; default on): a photometric
@@ -689,7 +693,7 @@ impl Default for MappingConfig {
                 ..DensityParams::default()
             },
             final_iterations: 1000,
-            final_lr_means_fraction: 1.0,
+            final_lr_means_fraction: 0.01,
             final_refine_poses: true,
             final_pose_lr_scale: 0.2,
         }
