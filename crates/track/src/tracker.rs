@@ -488,12 +488,7 @@ impl<R: Renderer> Tracker<R> {
             &mut self.rng,
         )?;
         let (loss, pose) = (mapped.loss, mapped.pose);
-        for &(frame, p) in &mapped.past_poses {
-            self.keyframes.set_pose(frame, p);
-            if let Some(n) = self.graph.node_mut(frame) {
-                n.cam_from_obj = p;
-            }
-        }
+        self.set_keyframe_poses(&mapped.past_poses);
         if let Some(n) = self.graph.node_mut(view.frame) {
             n.cam_from_obj = pose;
             n.confidence = target.confidence.clone();
@@ -544,13 +539,24 @@ impl<R: Renderer> Tracker<R> {
         Ok(())
     }
 
+    /// Sets refined keyframe poses, `(frame, cam_from_obj)`, in the
+    /// keyframe store and on the keyframes' graph nodes.
+    fn set_keyframe_poses(&mut self, poses: &[(usize, SE3<f64>)]) {
+        for &(frame, p) in poses {
+            self.keyframes.set_pose(frame, p);
+            if let Some(n) = self.graph.node_mut(frame) {
+                n.cam_from_obj = p;
+            }
+        }
+    }
+
     /// The final refinement of the model over every stored keyframe
     /// (`mapping.final_iterations`; see [`mapping::refine_final`]): call it
     /// once after the last frame, before [`Tracker::finish`]. The poses do
     /// not change unless `mapping.final_refine_poses` is on: then every
     /// keyframe but the first is refined with the model and every frame's
-    /// result is carried along (see [`carry_keyframe_poses`]). Returns its last epoch's mean loss, `None` when
-    /// disabled.
+    /// result is carried along (see [`carry_keyframe_poses`]). Returns its
+    /// last epoch's mean loss, `None` when disabled.
     pub fn refine_final(&mut self) -> Result<Option<f64>, TrackError> {
         let Some(out) = mapping::refine_final(
             &mut self.renderer,
@@ -562,12 +568,7 @@ impl<R: Renderer> Tracker<R> {
         else {
             return Ok(None);
         };
-        for &(frame, p) in &out.poses {
-            self.keyframes.set_pose(frame, p);
-            if let Some(n) = self.graph.node_mut(frame) {
-                n.cam_from_obj = p;
-            }
-        }
+        self.set_keyframe_poses(&out.poses);
         if self.cfg.mapping.final_refine_poses {
             let kf: Vec<(usize, SE3<f64>)> = self
                 .keyframes

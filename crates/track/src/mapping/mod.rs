@@ -417,13 +417,7 @@ pub fn map_keyframe<R: Renderer>(
         },
         &cfg.occlusion,
     );
-    let past_poses = views
-        .iter()
-        .zip(&poses)
-        .skip(1)
-        .filter(|(v, _)| v.refine_pose)
-        .map(|(v, p)| (v.view.frame, *p))
-        .collect();
+    let past_poses = refined_poses(&views[1..], &poses[1..]);
     Ok(MappingOutcome {
         loss,
         pose: poses[0],
@@ -487,13 +481,19 @@ pub fn refine_final<R: Renderer>(
         means_lr_final_fraction: m.final_lr_means_fraction,
     };
     let (loss, poses) = refine(renderer, map, &views, &settings, rng)?;
-    let poses = views
+    let poses = refined_poses(&views, &poses);
+    Ok(Some(FinalOutcome { loss, poses }))
+}
+
+/// `(frame, pose)` of the views whose pose the refinement refined, from
+/// the poses [`refine`] returned for them.
+fn refined_poses(views: &[MapView<'_>], poses: &[SE3<f64>]) -> Vec<(usize, SE3<f64>)> {
+    views
         .iter()
         .zip(poses)
         .filter(|(v, _)| v.refine_pose)
-        .map(|(v, p)| (v.view.frame, p))
-        .collect();
-    Ok(Some(FinalOutcome { loss, poses }))
+        .map(|(v, p)| (v.view.frame, *p))
+        .collect()
 }
 
 /// What the final refinement made of the run.
