@@ -8,7 +8,7 @@
 //! along the true viewing ray through the object frame's origin (+ too
 //! far). A target nearer than the render by more than the pose error
 //! explains is a depth target that pulls the object towards the camera
-//! (README "The structure graph's scale").
+//! (docs/RESULTS.md "The structure graph's scale").
 //!
 //! ```text
 //! cargo run --release -p gsgtrack-pipeline --example keyframe_depth_probe -- \

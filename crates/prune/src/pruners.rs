@@ -349,7 +349,7 @@ impl Pruner for ChamferPruner {
 /// is aligned on its own; pose consistency catches it).
 ///
 /// Not in the tracker's default chain: on held-out sequences it did not
-/// lower the rotation error (README "A pointwise pruner and a steadier
+/// lower the rotation error (docs/RESULTS.md "A pointwise pruner and a steadier
 /// rate"); `configs/ablations/with_pointwise_pruner.toml` adds it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

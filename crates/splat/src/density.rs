@@ -27,8 +27,8 @@ pub struct DensityParams {
     /// split zero the radii just before it; graphdeco-inria/gaussian-splatting
     /// issues 544 and 643), so `None` is what 3DGS does. Enabled at a
     /// 128-pixel crop it starved the tracker's model: mapping alone with
-    /// true poses scored 21.8 dB with 20 and 24.2 without (README "What it
-    /// reaches").
+    /// true poses scored 21.8 dB with 20 and 24.2 without (docs/RESULTS.md
+    /// "The final refinement and no screen-radius cull").
     pub max_screen_radius: Option<f32>,
     /// Prune Gaussians larger than this fraction of the extent (0.1).
     pub max_world_fraction: f32,

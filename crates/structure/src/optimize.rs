@@ -195,7 +195,7 @@ impl Pixel {
     /// leaves nearly free) no longer shrinks the residuals with it. The
     /// plain factor's absolute residuals reward that shrinking whenever
     /// the pointmaps' noise cannot be fitted away, and the depths then
-    /// settle nearer the cameras than the data put them (README "The
+    /// settle nearer the cameras than the data put them (docs/RESULTS.md "The
     /// structure graph's scale"). `scale0` must be positive (the edge's
     /// starting scale makes `k = 1` at the start).
     pub fn scale_invariant(

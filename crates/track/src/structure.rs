@@ -604,11 +604,11 @@ pub struct GraphConfig {
     /// silhouette. On, the IoU and rotation improved under the `reference`
     /// prior, but surface whose confidence is near the threshold was
     /// seeded less, and the forgetting test's first view fell by 2.1 dB
-    /// (README "What limits the model, and flying pixels").
+    /// (docs/RESULTS.md "What limits the model, and flying pixels").
     pub seed_whole_neighbourhood: bool,
     /// Before seeding, bend each edge's current-view pointmap onto the
     /// model where the model covers the view (ours, default `none`; see
-    /// [`fit_edges_to_model`] and README "The model's geometry"). With
+    /// [`fit_edges_to_model`] and docs/RESULTS.md "The model's geometry"). With
     /// `scale`, on the four 60-frame `ho3d` sequences the object's
     /// distance error fell on every one (mean 5.1% to 4.1%) and ADD
     /// AUC@10cm rose from 75.2 to 80.3 (`reference` prior) and 87.7 to
@@ -630,7 +630,7 @@ pub struct GraphConfig {
     /// carries into mapping and into every later edge placed on the node.
     /// Default off: measured worse in two of three benchmark groups, since
     /// the depth left at the graph's pose carries the graph's opinion of
-    /// the distance into mapping (README "The structure graph's scale").
+    /// the distance into mapping (docs/RESULTS.md "The structure graph's scale").
     pub depth_follows_pose: bool,
     /// Refuse the geometric optimisation's pose (and depths) when it turns
     /// the keyframe from the tracked pose by more than the farthest
@@ -642,7 +642,7 @@ pub struct GraphConfig {
     /// six sequences' mean / mean-of-max rotation error fell from
     /// 6.0 / 16.7 to 5.4 / 12.0 degrees, and no sequence's rotation got
     /// worse; with none (0) the mean was 5.7 but good corrections were
-    /// refused too (README "On several sequences").
+    /// refused too (docs/RESULTS.md "On several sequences").
     pub refuse_beyond_edges_deg: f64,
     /// After the geometric optimisation, solve every node's rotation from
     /// the relative rotations all kept edges measure by PnP (ours; see
@@ -661,7 +661,7 @@ pub struct GraphConfig {
 /// diameter, because the reference profile's 4% low-frequency depth field
 /// alone gives good pairs 2-5%; PnP inliers within 2 crop pixels. The
 /// pointwise pruner (ours) is not in it: measured, it was no clear gain
-/// (README "A pointwise pruner and a steadier rate";
+/// (docs/RESULTS.md "A pointwise pruner and a steadier rate";
 /// `configs/ablations/with_pointwise_pruner.toml` adds it).
 pub fn tracker_chain() -> ChainConfig {
     use gsgtrack_prune::{ChamferPruner, ConfidencePruner, PoseConsistencyPruner, PrunerConfig};

@@ -420,7 +420,7 @@ pub struct TrackingConfig {
     /// Iterations at half the working size before the `iterations` at full
     /// size (coarse to fine; ours, default 0: none). At the 128 x 128
     /// working size a half-size iteration still costs about half a full
-    /// one, and 30 + 20 tracked worse than 50 at full size (README "Coarse
+    /// one, and 30 + 20 tracked worse than 50 at full size (docs/RESULTS.md "Coarse
     /// to fine").
     pub coarse_iterations: usize,
     /// Stop when the pose update norm falls below this (paper: 1e-4).

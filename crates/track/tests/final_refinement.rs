@@ -112,7 +112,7 @@ fn a_falling_means_rate_acts_in_the_final_refinement_only_and_is_restored_after_
     eprintln!("constant rate {a:.2} dB, falling to 1% {b:.2} dB");
     // On this small model it fits the keyframes about as well (27.5 and
     // 27.3 dB); on the 60-frame can with true poses and the perfect prior
-    // it gained 1.5 dB (README "What limits the model").
+    // it gained 1.5 dB (docs/RESULTS.md "What limits the model").
     assert!(
         (b - a).abs() < 1.0,
         "constant rate {a:.2} dB, falling {b:.2} dB"

@@ -640,7 +640,7 @@ pub struct MappingConfig {
     /// working pixel, which blurs fine texture. With the poses fixed it
     /// gained nothing at the estimated poses (the views disagreed by their
     /// pose errors); with `final_refine_poses` it raised the final model's
-    /// PSNR by 0.7-1.1 dB in each group of README "Poses refined with the
+    /// PSNR by 0.7-1.1 dB in each group of docs/RESULTS.md "Poses refined with the
     /// final model".
     pub final_lr_means_fraction: f32,
     /// The final refinement also refines every keyframe's pose but the
