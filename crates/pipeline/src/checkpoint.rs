@@ -34,8 +34,9 @@ pub const CHECKPOINT_MAGIC: &[u8; 8] = b"GSGTCKPT";
 /// (`EdgeRecord::depth_fit`); format 8 each edge's measured rotation, the
 /// frame results' rotation averaging and the graph's rotation-only
 /// measurements (`graph.rotation_averaging`); format 9 the frame results'
-/// online pose (`FrameResult::online_cam_from_obj`).
-pub const CHECKPOINT_FORMAT: u32 = 9;
+/// online pose (`FrameResult::online_cam_from_obj`); format 10 each
+/// keyframe's surround masks (`Keyframe::surround`).
+pub const CHECKPOINT_FORMAT: u32 = 10;
 
 /// The checkpoint: the whole tracker state (3DGS model, optimiser moments,
 /// structure graph, keyframes, random generator, per-frame results) plus

@@ -213,6 +213,12 @@ impl TrackerConfig {
         }
         pos("mapping.lr_means", f64::from(self.mapping.lr_means))?;
         nonneg("mapping.depth_weight", self.mapping.depth_weight)?;
+        let f = self.mapping.prune_surround;
+        if !(0.0..=100.0).contains(&f) {
+            return Err(format!(
+                "mapping.prune_surround must be in [0, 100] (0 or 1: off), got {f}"
+            ));
+        }
         let w = self.mapping.ssim_weight;
         if !(0.0..=1.0).contains(&w) {
             return Err(format!("mapping.ssim_weight must be in [0, 1], got {w}"));

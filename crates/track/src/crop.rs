@@ -69,6 +69,34 @@ impl Crop {
         })
     }
 
+    /// The crop `factor` times as wide and as high about the same centre,
+    /// at the same working size (its scale divided by `factor`).
+    pub fn widened(&self, factor: f64) -> Self {
+        let (w, h) = (
+            self.width as f64 / self.scale,
+            self.height as f64 / self.scale,
+        );
+        let (cx, cy) = (self.x0 + 0.5 * w, self.y0 + 0.5 * h);
+        Self {
+            x0: cx - 0.5 * factor * w,
+            y0: cy - 0.5 * factor * h,
+            scale: self.scale / factor,
+            ..*self
+        }
+    }
+
+    /// The pixel of this crop at `other`'s crop coordinates `(u, v)`
+    /// (continuous, pixel centres at +0.5), if inside.
+    pub fn pixel_from(&self, other: &Crop, u: f64, v: f64) -> Option<usize> {
+        let (x, y) = (other.x0 + u / other.scale, other.y0 + v / other.scale);
+        let (px, py) = (
+            ((x - self.x0) * self.scale).floor(),
+            ((y - self.y0) * self.scale).floor(),
+        );
+        (px >= 0.0 && py >= 0.0 && px < self.width as f64 && py < self.height as f64)
+            .then(|| py as usize * self.width + px as usize)
+    }
+
     /// The crop's intrinsics.
     pub fn intrinsics(&self, k: &Pinhole) -> Pinhole {
         Pinhole::new(

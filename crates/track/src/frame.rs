@@ -70,6 +70,39 @@ impl Frame {
     }
 }
 
+/// The masks of a window around a view's crop (ours): the crop holds the
+/// visible mask with a margin, so Gaussians that drift beyond it meet no
+/// loss, and where an occluder reaches the crop's border mask-based
+/// pruning cannot tell background from occluder beyond it. The window is
+/// the crop widened about its centre, sampled at the crop's working size
+/// (coarser by the widening factor): enough to classify a Gaussian's
+/// centre (`mapping.prune_surround`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Surround {
+    /// The window's crop transform.
+    pub crop: Crop,
+    /// The object mask in it.
+    pub mask: Vec<bool>,
+    /// The occluder mask in it, when the frame has one.
+    pub occluder: Option<Vec<bool>>,
+}
+
+impl Surround {
+    /// The window `factor` times `crop` (a view of `frame`) about its
+    /// centre.
+    pub fn of(frame: &Frame, crop: &Crop, factor: f64) -> Self {
+        let wide = crop.widened(factor);
+        Self {
+            mask: wide.resample_nearest(&frame.mask, frame.width, frame.height, false),
+            occluder: frame
+                .occluder
+                .as_ref()
+                .map(|o| wide.resample_nearest(o, frame.width, frame.height, false)),
+            crop: wide,
+        }
+    }
+}
+
 /// A frame cropped around its mask and scaled to the working size.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct View {

@@ -4,7 +4,7 @@
 use gsgtrack_lie::SE3;
 use serde::{Deserialize, Serialize};
 
-use crate::frame::View;
+use crate::frame::{Surround, View};
 
 /// A stored keyframe: its crop, pose and depth target.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -20,6 +20,9 @@ pub struct Keyframe {
     pub depth: Vec<f32>,
     /// Its confidence.
     pub confidence: Vec<f32>,
+    /// The masks around its crop, for mask-based pruning beyond it
+    /// (`mapping.prune_surround`; `None` when off).
+    pub surround: Option<Surround>,
 }
 
 /// The keyframes in the order they were added (frame order).

@@ -48,7 +48,7 @@ pub mod tracking;
 
 pub use config::TrackerConfig;
 pub use error::TrackError;
-pub use frame::{Frame, View};
+pub use frame::{Frame, Surround, View};
 pub use keyframes::{Keyframe, KeyframeStore};
 pub use map::GaussianMap;
 pub use result::{

@@ -69,14 +69,30 @@ impl Default for OcclusionConfig {
 
 /// The three classes of `view`'s pixels under `cfg`.
 pub fn classify(view: &View, cfg: &OcclusionConfig) -> Vec<PixelClass> {
-    let (w, h) = (view.width(), view.height());
-    let unknown = match (&view.occluder, cfg.occluder_masks, cfg.hull_gaps) {
-        (Some(o), true, _) => dilate(o, w, h, cfg.dilate_px),
-        (_, _, true) => dilate(&hull_gaps(&view.mask, w, h), w, h, cfg.dilate_px),
-        _ => vec![false; view.pixels()],
+    classify_masks(
+        &view.mask,
+        view.occluder.as_deref(),
+        (view.width(), view.height()),
+        cfg,
+        cfg.dilate_px,
+    )
+}
+
+/// [`classify`] on bare masks (`w x h`), the unknown region dilated by
+/// `dilate_px` pixels.
+pub fn classify_masks(
+    mask: &[bool],
+    occluder: Option<&[bool]>,
+    (w, h): (usize, usize),
+    cfg: &OcclusionConfig,
+    dilate_px: usize,
+) -> Vec<PixelClass> {
+    let unknown = match (occluder, cfg.occluder_masks, cfg.hull_gaps) {
+        (Some(o), true, _) => dilate(o, w, h, dilate_px),
+        (_, _, true) => dilate(&hull_gaps(mask, w, h), w, h, dilate_px),
+        _ => vec![false; mask.len()],
     };
-    view.mask
-        .iter()
+    mask.iter()
         .zip(&unknown)
         .map(|(&m, &u)| {
             if m {

@@ -12,7 +12,7 @@ use gsgtrack_structure::StructureGraph;
 
 use crate::TrackError;
 use crate::config::{TrackerConfig, TrackingMethod};
-use crate::frame::{Frame, View};
+use crate::frame::{Frame, Surround, View};
 use crate::keyframes::{Keyframe, KeyframeStore};
 use crate::map::GaussianMap;
 use crate::prior::{PairPrior, infer_timed};
@@ -285,7 +285,10 @@ impl<R: Renderer> Tracker<R> {
                 FrameResult::new(frame.index, pose, FrameStatus::Lost, self.map.len())
             }
             (Some(view), true) => self.initialise(frame, view, &mut timings)?,
-            (Some(view), false) => self.track(view, &mut timings)?,
+            (Some(view), false) => {
+                let surround = self.surround_of(frame, &view);
+                self.track(view, surround, &mut timings)?
+            }
         };
         result.seconds = timings;
         result.seconds.total = t0.elapsed().as_secs_f64();
@@ -323,7 +326,8 @@ impl<R: Renderer> Tracker<R> {
         let depth = self
             .map
             .depth_or_render(&mut self.renderer, &view, &pose, &init.depth)?;
-        self.store_keyframe(view, pose, depth, init.confidence)?;
+        let surround = self.surround_of(frame, &view);
+        self.store_keyframe(view, surround, pose, depth, init.confidence)?;
         timings.mapping = t.elapsed().as_secs_f64();
         Ok(FrameResult {
             keyframe: true,
@@ -334,7 +338,21 @@ impl<R: Renderer> Tracker<R> {
     }
 
     /// Steps 4-9 on a frame after the first.
-    fn track(&mut self, view: View, timings: &mut Timings) -> Result<FrameResult, TrackError> {
+    /// The masks around `view`'s crop that its keyframe keeps for
+    /// mask-based pruning (`mapping.prune_surround`), under the occlusion
+    /// rule.
+    fn surround_of(&self, frame: &Frame, view: &View) -> Option<Surround> {
+        let factor = self.cfg.mapping.prune_surround;
+        (self.cfg.occlusion.enabled && factor > 1.0)
+            .then(|| Surround::of(frame, &view.crop, factor))
+    }
+
+    fn track(
+        &mut self,
+        view: View,
+        surround: Option<Surround>,
+        timings: &mut Timings,
+    ) -> Result<FrameResult, TrackError> {
         let t = Instant::now();
         let cfg = &self.cfg;
         let min_c = cfg.graph.geometric.min_confidence;
@@ -493,7 +511,7 @@ impl<R: Renderer> Tracker<R> {
             n.cam_from_obj = pose;
             n.confidence = target.confidence.clone();
         }
-        self.store_keyframe(view, pose, target.depth, target.confidence)?;
+        self.store_keyframe(view, surround, pose, target.depth, target.confidence)?;
         timings.mapping = t.elapsed().as_secs_f64();
         result.cam_from_obj = pose;
         result.mapping_loss = Some(loss);
@@ -510,6 +528,7 @@ impl<R: Renderer> Tracker<R> {
     fn store_keyframe(
         &mut self,
         view: View,
+        surround: Option<Surround>,
         cam_from_obj: SE3<f64>,
         depth: Vec<f32>,
         confidence: Vec<f32>,
@@ -527,6 +546,7 @@ impl<R: Renderer> Tracker<R> {
             cam_from_obj,
             depth,
             confidence,
+            surround,
         };
         for frame in self
             .keyframes

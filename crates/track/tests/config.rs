@@ -156,6 +156,13 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
     assert!(want.graph.rotation_averaging.dropped_on_translation);
     want.graph.rotation_averaging.dropped_on_translation = false;
     assert_eq!(o, want);
+    // Pruning as before the surround: the defaults with those two switches.
+    let s = TrackerConfig::load(&dir.join("no_surround_pruning.toml")).unwrap();
+    let mut want = TrackerConfig::default();
+    assert!(want.mapping.prune_surround > 1.0 && want.mapping.prune_majority_of_judged);
+    want.mapping.prune_surround = 0.0;
+    want.mapping.prune_majority_of_judged = false;
+    assert_eq!(s, want);
 }
 
 #[test]
@@ -269,6 +276,11 @@ fn bad_overrides_are_refused_naming_the_override() {
     let e = err("mapping.final_lr_means_fraction=0");
     assert!(
         e.contains("mapping.final_lr_means_fraction must be in (0, 1]"),
+        "{e}"
+    );
+    let e = err("mapping.prune_surround=-3.0");
+    assert!(
+        e.contains("mapping.prune_surround must be in [0, 100]"),
         "{e}"
     );
     let e = err("tracking.silhouette_truncate_px=-1.0");

@@ -331,14 +331,53 @@ fn step_9_inserts_gaussians_where_the_model_leaves_the_mask_uncovered() {
     );
 }
 
+/// The names of the Gaussians (one per named object-frame point) that
+/// mask-based pruning under `rule` keeps with `store`.
+fn kept_by_pruning<'a>(
+    named: &[(&'a str, [f32; 3])],
+    store: &KeyframeStore,
+    rule: &gsgtrack_track::mapping::PruneRule,
+) -> Vec<&'a str> {
+    use gsgtrack_splat::{Adam, GaussianModel};
+    let mut model = GaussianModel::new(0).unwrap();
+    for (_, p) in named {
+        model.push(*p, [1.0, 0.0, 0.0, 0.0], [0.01; 3], 0.9, [0.5; 3]);
+    }
+    let tags = vec![0; named.len()];
+    let mut map =
+        GaussianMap::from_parts(model, Adam::new(LearningRates::default()), tags).unwrap();
+    gsgtrack_track::mapping::prune_outside_masks(
+        &mut map,
+        store,
+        None,
+        rule,
+        &OcclusionConfig::default(),
+    );
+    named
+        .iter()
+        .filter(|(_, p)| map.model().means.contains(p))
+        .map(|(name, _)| *name)
+        .collect()
+}
+
+/// The default rule of the tests below (two keyframes, a 1-pixel margin,
+/// the majority of all keyframes that see it).
+const RULE: gsgtrack_track::mapping::PruneRule = gsgtrack_track::mapping::PruneRule {
+    need: 2,
+    margin_px: 1,
+    majority: true,
+    unsupported: false,
+    beyond_crop_by_border: false,
+    majority_of_judged: false,
+};
+
 /// Mask-based pruning, rule by rule, on two keyframes of the occluded
 /// square (the occluder bar crosses the whole crop, so it reaches the
 /// crop's border on both sides).
 #[test]
 fn mask_based_pruning_removes_background_and_by_its_switches_more() {
-    use gsgtrack_splat::{Adam, GaussianModel};
     use gsgtrack_track::keyframes::Keyframe;
-    use gsgtrack_track::mapping::{PruneRule, prune_outside_masks};
+    use gsgtrack_track::mapping::PruneRule;
     let f = frame(true);
     let v = view_of(&f);
     let n = v.pixels();
@@ -348,6 +387,7 @@ fn mask_based_pruning_removes_background_and_by_its_switches_more() {
         cam_from_obj: pose,
         depth: vec![0.0; n],
         confidence: vec![1.0; n],
+        surround: None,
     };
     let store = KeyframeStore::from_vec(vec![kf(), kf()]);
     // Object-frame points (camera depth 0.5) seen at pixel (u, v).
@@ -359,28 +399,8 @@ fn mask_based_pruning_removes_background_and_by_its_switches_more() {
         ("beyond the crop, next to background", at(-4.5, 4.5)),
         ("beyond the crop, next to the occluder", at(-4.5, 15.5)),
     ];
-    let kept = |rule: PruneRule| -> Vec<&str> {
-        let mut model = GaussianModel::new(0).unwrap();
-        for (_, p) in &named {
-            model.push(*p, [1.0, 0.0, 0.0, 0.0], [0.01; 3], 0.9, [0.5; 3]);
-        }
-        let mut map =
-            GaussianMap::from_parts(model, Adam::new(LearningRates::default()), vec![0; 5])
-                .unwrap();
-        prune_outside_masks(&mut map, &store, None, &rule, &OcclusionConfig::default());
-        named
-            .iter()
-            .filter(|(_, p)| map.model().means.contains(p))
-            .map(|(name, _)| *name)
-            .collect()
-    };
-    let base = PruneRule {
-        need: 2,
-        margin_px: 1,
-        majority: true,
-        unsupported: false,
-        beyond_crop_by_border: false,
-    };
+    let kept = |rule: PruneRule| kept_by_pruning(&named, &store, &rule);
+    let base = RULE;
     assert_eq!(
         kept(base),
         [
@@ -414,4 +434,122 @@ fn mask_based_pruning_removes_background_and_by_its_switches_more() {
     );
     // One keyframe is not enough for any rule.
     assert_eq!(kept(PruneRule { need: 3, ..base }).len(), 5);
+}
+
+/// Under the majority rule a keyframe that sees a Gaussian on an unknown
+/// pixel (the hand) abstains with `majority_of_judged`; without, it votes
+/// to keep it, so what hides behind the hand in most views stays.
+#[test]
+fn keyframes_that_see_a_gaussian_under_the_hand_abstain_from_the_majority() {
+    use gsgtrack_track::keyframes::Keyframe;
+    use gsgtrack_track::mapping::PruneRule;
+    let pose = SE3::from_translation(Vector3::new(0.0, 0.0, 0.5));
+    let kf = |occluded: bool| {
+        let v = view_of(&frame(occluded));
+        let n = v.pixels();
+        Keyframe {
+            view: v,
+            cam_from_obj: pose,
+            depth: vec![0.0; n],
+            confidence: vec![1.0; n],
+            surround: None,
+        }
+    };
+    // Three keyframes with the hand's bar over rows 14..18, two without.
+    let store = KeyframeStore::from_vec(vec![kf(true), kf(true), kf(true), kf(false), kf(false)]);
+    let at = |u: f64, y: f64| [((u - 16.0) / 80.0) as f32, ((y - 16.0) / 80.0) as f32, 0.0];
+    let named = [
+        ("object", at(12.5, 10.5)),
+        ("object under the bar", at(12.5, 15.5)),
+        ("beside the object, under the bar in three", at(2.5, 15.5)),
+        ("background", at(2.5, 2.5)),
+    ];
+    let kept = |majority_of_judged: bool| {
+        let rule = PruneRule {
+            majority_of_judged,
+            ..RULE
+        };
+        kept_by_pruning(&named, &store, &rule)
+    };
+    // Background in two of five: no majority of all five.
+    assert_eq!(
+        kept(false),
+        [
+            "object",
+            "object under the bar",
+            "beside the object, under the bar in three"
+        ]
+    );
+    // The three that see it on the hand abstain: background in both that
+    // judge it. The object under the bar is on the mask where it is judged.
+    assert_eq!(kept(true), ["object", "object under the bar"]);
+}
+
+/// Beyond a keyframe's crop, a hand that reaches the crop's border leaves
+/// every projection there undecided, so Gaussians that drift beside the
+/// hand were never pruned; the surround (the frame's masks over a window
+/// three times the crop) tells background from hand there.
+#[test]
+fn pruning_beyond_the_crop_reads_the_surround_masks() {
+    use gsgtrack_track::Surround;
+    use gsgtrack_track::keyframes::Keyframe;
+    // A 96 x 96 frame, the object the square [40, 56)^2, a hand (bar)
+    // over rows 46..50 from the left edge to the square's middle.
+    const F: usize = 96;
+    let square = |x: usize, y: usize| (40..56).contains(&x) && (40..56).contains(&y);
+    let bar = |x: usize, y: usize| (46..50).contains(&y) && x < 48;
+    let f = Frame {
+        index: 0,
+        width: F,
+        height: F,
+        rgb: vec![0.5; 3 * F * F],
+        mask: (0..F * F)
+            .map(|i| square(i % F, i / F) && !bar(i % F, i / F))
+            .collect(),
+        occluder: Some((0..F * F).map(|i| bar(i % F, i / F)).collect()),
+        intrinsics: Pinhole::new(40.0, 40.0, 48.0, 48.0),
+        depth: None,
+    };
+    // The crop is [32, 64)^2 at scale 1; the surround the whole frame at a
+    // third of that.
+    let v = View::of(&f, [32, 32], 0.5).unwrap();
+    assert_eq!((v.crop.x0, v.crop.y0, v.crop.scale), (32.0, 32.0, 1.0));
+    let s = Surround::of(&f, &v.crop, 3.0);
+    assert_eq!((s.crop.x0, s.crop.y0, s.crop.width), (0.0, 0.0, 32));
+    assert!((s.crop.scale - 1.0 / 3.0).abs() < 1e-12);
+    // Crop pixel (-12.5, -1.5) is frame pixel (19.5, 30.5), surround pixel (6, 10).
+    assert_eq!(s.crop.pixel_from(&v.crop, -12.5, -1.5), Some(10 * 32 + 6));
+    assert_eq!(s.crop.pixel_from(&v.crop, 70.0, 0.0), None);
+    let n = v.pixels();
+    let pose = SE3::from_translation(Vector3::new(0.0, 0.0, 0.5));
+    let store = |surround: Option<Surround>| {
+        let kf = Keyframe {
+            view: v.clone(),
+            cam_from_obj: pose,
+            depth: vec![0.0; n],
+            confidence: vec![1.0; n],
+            surround,
+        };
+        KeyframeStore::from_vec(vec![kf.clone(), kf])
+    };
+    // Object-frame points (camera depth 0.5) seen at frame pixel (u, v).
+    let at = |u: f64, y: f64| [((u - 48.0) / 80.0) as f32, ((y - 48.0) / 80.0) as f32, 0.0];
+    let named = [
+        ("object", at(44.5, 42.5)),
+        (
+            "beyond the crop, on background beside the hand",
+            at(20.5, 30.5),
+        ),
+        ("beyond the crop, on the hand", at(20.5, 47.5)),
+        ("beyond the crop, below the hand", at(20.5, 62.5)),
+    ];
+    let kept = |store: &KeyframeStore| kept_by_pruning(&named, store, &RULE);
+    // Without the surround the hand reaches the crop's border, so nothing
+    // beyond the crop is judged.
+    assert_eq!(kept(&store(None)).len(), 4);
+    // With it: background beside and below the hand goes, the hand stays.
+    assert_eq!(
+        kept(&store(Some(s))),
+        ["object", "beyond the crop, on the hand"]
+    );
 }

@@ -54,6 +54,7 @@ fn keyframe(frame: usize, cam_from_obj: SE3<f64>) -> Keyframe {
         cam_from_obj,
         depth: vec![0.5; n],
         confidence: vec![5.0; n],
+        surround: None,
     }
 }
 

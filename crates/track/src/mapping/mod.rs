@@ -414,6 +414,7 @@ pub fn map_keyframe<R: Renderer>(
             majority: m.prune_majority,
             unsupported: m.prune_unsupported,
             beyond_crop_by_border: m.prune_beyond_crop_by_border,
+            majority_of_judged: m.prune_majority_of_judged,
         },
         &cfg.occlusion,
     );
@@ -579,6 +580,21 @@ pub struct MappingConfig {
     /// (ours); off, only keyframes whose crop border no unknown region
     /// reaches count it.
     pub prune_beyond_crop_by_border: bool,
+    /// Mask-based pruning beyond a keyframe's crop reads the frame's masks
+    /// over a window this many times the crop about its centre
+    /// ([`crate::Surround`]; ours; 0 or 1: off, beyond the crop is then
+    /// judged by `prune_beyond_crop_by_border`'s rule). The crop ends a
+    /// margin past the visible mask, so Gaussians that drift further meet
+    /// no loss, and with an occluder reaching the crop's border they were
+    /// never pruned either: on a held object the hand reaches it in nearly
+    /// every frame (docs/RESULTS.md "Floaters beyond the crop").
+    pub prune_surround: f64,
+    /// With `prune_majority`, only the keyframes that see a Gaussian on
+    /// background or near the mask vote (ours); a keyframe that sees it on
+    /// an unknown pixel abstains. Off, those keyframes vote to keep it, so
+    /// what hides behind a held object's hand in most views stays
+    /// (docs/RESULTS.md "Floaters beyond the crop").
+    pub prune_majority_of_judged: bool,
     /// Keyframe refinement's L1 photometric loss inside the mask only
     /// (ours; default off). Outside the visible mask is background *or an
     /// occluder*: a black target there teaches the model that the part of
@@ -681,6 +697,8 @@ impl Default for MappingConfig {
             prune_majority: true,
             prune_unsupported: false,
             prune_beyond_crop_by_border: false,
+            prune_surround: 3.0,
+            prune_majority_of_judged: true,
             photometric_in_mask: false,
             ignore_occluded: false,
             insert_from_prior: false,

@@ -4,9 +4,10 @@
 use gsgtrack_lie::Action;
 use gsgtrack_structure::point_f64;
 
+use crate::frame::Surround;
 use crate::keyframes::KeyframeStore;
 use crate::map::GaussianMap;
-use crate::occlusion::{OcclusionConfig, PixelClass, classify, dilate};
+use crate::occlusion::{OcclusionConfig, PixelClass, classify, classify_masks, dilate};
 
 /// When mask-based pruning removes a Gaussian.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -25,6 +26,12 @@ pub struct PruneRule {
     /// the projection is unknown; otherwise beyond a crop is background
     /// only when no unknown pixel reaches the crop's border.
     pub beyond_crop_by_border: bool,
+    /// With `majority`, the keyframes that judge it are only those where
+    /// it falls on background or on the (dilated) mask: one that sees it
+    /// on an unknown pixel (under the hand) says nothing about it either
+    /// way. Without, every keyframe whose crop it falls in counts, so a
+    /// Gaussian that hides behind the hand in most views is never removed.
+    pub majority_of_judged: bool,
 }
 
 /// Removes the Gaussians (those tagged `tag`, or all with `None`) whose
@@ -32,11 +39,16 @@ pub struct PruneRule {
 /// keyframes: outside the mask dilated by `rule.margin_px` and, under the
 /// occlusion rule, not on an unknown pixel (where an occluder may hide
 /// it), and (with `rule.majority`) onto the background of more than half
-/// of the keyframes whose crop it falls in. Beyond a crop counts as
+/// of the keyframes whose crop it falls in (with `rule.majority_of_judged`,
+/// of those where it falls on background or near the mask). Beyond a crop counts as
 /// background when no unknown region (an occluder, under which the object
 /// may go on) reaches the crop's border, or with
 /// `rule.beyond_crop_by_border` unless the border pixel nearest to the
-/// projection is unknown. With `rule.unsupported`, Gaussians seen by
+/// projection is unknown; a keyframe that holds a [`crate::Surround`]
+/// (under the occlusion rule) classifies projections beyond its crop but
+/// inside the surround by the surround's masks instead, as inside the
+/// crop (margin and dilation in the surround's coarser pixels, rounded
+/// up). With `rule.unsupported`, Gaussians seen by
 /// `rule.need` keyframes and on none of their masks go too. Nothing
 /// happens with fewer keyframes than `rule.need`.
 pub fn prune_outside_masks(
@@ -55,7 +67,13 @@ pub fn prune_outside_masks(
     // mask with a margin, so beyond it is not the object unless an unknown
     // region reaching the border, an occluder, goes on there).
     // The dilated mask is also where a Gaussian has support.
-    let background: Vec<(Vec<bool>, Vec<bool>, Vec<bool>)> = keyframes
+    type Classified<'a> = (
+        Vec<bool>,
+        Vec<bool>,
+        Vec<bool>,
+        Option<(&'a Surround, Vec<bool>, Vec<bool>)>,
+    );
+    let background: Vec<Classified<'_>> = keyframes
         .as_slice()
         .iter()
         .map(|k| {
@@ -88,7 +106,28 @@ pub fn prune_outside_masks(
                     vec![touches; k.view.pixels()]
                 }
             };
-            (bg, open, near)
+            // The surround's background, the mask's margin and the unknown
+            // region's dilation in its coarser pixels (rounded up).
+            let surround = k.surround.as_ref().filter(|_| occlusion.enabled).map(|s| {
+                let factor = (k.view.crop.scale / s.crop.scale).max(1.0);
+                let coarse = |px: usize| (px as f64 / factor).ceil() as usize;
+                let (sw, sh) = (s.crop.width, s.crop.height);
+                let near = dilate(&s.mask, sw, sh, coarse(rule.margin_px));
+                let classes = classify_masks(
+                    &s.mask,
+                    s.occluder.as_deref(),
+                    (sw, sh),
+                    occlusion,
+                    coarse(occlusion.dilate_px),
+                );
+                let bg: Vec<bool> = near
+                    .iter()
+                    .zip(&classes)
+                    .map(|(&n, &c)| !n && c == PixelClass::Background)
+                    .collect();
+                (s, bg, near)
+            });
+            (bg, open, near, surround)
         })
         .collect();
     let mut keep = vec![true; map.len()];
@@ -97,20 +136,35 @@ pub fn prune_outside_masks(
             continue;
         }
         let p = point_f64(&map.model().means[g]);
-        let (mut outside, mut seen, mut on_object) = (0usize, 0usize, 0usize);
-        for (k, (bg, open, obj)) in keyframes.as_slice().iter().zip(&background) {
+        // Keyframes with it on background, whose crop it falls in, with it
+        // near the mask, and with it on background or near the mask.
+        let (mut outside, mut seen, mut on_object, mut judged) = (0usize, 0usize, 0usize, 0usize);
+        for (k, (bg, open, obj, surround)) in keyframes.as_slice().iter().zip(&background) {
             let q = k.cam_from_obj.act(&p);
             let Some(uv) = k.view.intrinsics.project(&q) else {
                 continue;
             };
             let (w, h) = (k.view.width() as isize, k.view.height() as isize);
             let (x, y) = (uv.x.floor() as isize, uv.y.floor() as isize);
+            // In the surround: (on background, near the mask).
+            let in_surround = || {
+                let (s, sbg, snear) = surround.as_ref()?;
+                let j = s.crop.pixel_from(&k.view.crop, uv.x, uv.y)?;
+                Some((sbg[j], snear[j]))
+            };
             if x < 0 || y < 0 || x >= w || y >= h {
+                // Beyond the crop, inside the surround: as in the crop.
+                if let Some((b, near)) = (q.z > 0.0).then(in_surround).flatten() {
+                    seen += 1;
+                    outside += usize::from(b);
+                    judged += usize::from(b || near);
+                    continue;
+                }
                 // Beyond the crop: background unless the border pixel
                 // nearest to it is unknown (an occluder leaving the crop).
                 let (bx, by) = (x.clamp(0, w - 1), y.clamp(0, h - 1));
                 let beyond = usize::from(q.z > 0.0 && !open[(by * w + bx) as usize]);
-                (outside, seen) = (outside + beyond, seen + beyond);
+                (outside, seen, judged) = (outside + beyond, seen + beyond, judged + beyond);
                 continue;
             }
             seen += 1;
@@ -121,6 +175,7 @@ pub fn prune_outside_masks(
             if obj[i] {
                 on_object += 1;
             }
+            judged += usize::from(bg[i] || obj[i]);
         }
         // Never on the object in any keyframe that sees it: nothing
         // supports it (a Gaussian grown into an occluder's volume, which
@@ -132,7 +187,12 @@ pub fn prune_outside_masks(
         // On the background of `need` keyframes and of most of those that
         // see it: one view's pose error alone does not remove the object's
         // edge.
-        if outside >= need && (!rule.majority || 2 * outside > seen) {
+        let voters = if rule.majority_of_judged {
+            judged
+        } else {
+            seen
+        };
+        if outside >= need && (!rule.majority || 2 * outside > voters) {
             *kp = false;
         }
     }
