@@ -285,10 +285,7 @@ impl<R: Renderer> Tracker<R> {
                 FrameResult::new(frame.index, pose, FrameStatus::Lost, self.map.len())
             }
             (Some(view), true) => self.initialise(frame, view, &mut timings)?,
-            (Some(view), false) => {
-                let surround = self.surround_of(frame, &view);
-                self.track(view, surround, &mut timings)?
-            }
+            (Some(view), false) => self.track(frame, view, &mut timings)?,
         };
         result.seconds = timings;
         result.seconds.total = t0.elapsed().as_secs_f64();
@@ -337,7 +334,6 @@ impl<R: Renderer> Tracker<R> {
         })
     }
 
-    /// Steps 4-9 on a frame after the first.
     /// The masks around `view`'s crop that its keyframe keeps for
     /// mask-based pruning (`mapping.prune_surround`), under the occlusion
     /// rule.
@@ -347,10 +343,11 @@ impl<R: Renderer> Tracker<R> {
             .then(|| Surround::of(frame, &view.crop, factor))
     }
 
+    /// Steps 4-9 on a frame after the first (`view` its crop).
     fn track(
         &mut self,
+        frame: &Frame,
         view: View,
-        surround: Option<Surround>,
         timings: &mut Timings,
     ) -> Result<FrameResult, TrackError> {
         let t = Instant::now();
@@ -511,6 +508,7 @@ impl<R: Renderer> Tracker<R> {
             n.cam_from_obj = pose;
             n.confidence = target.confidence.clone();
         }
+        let surround = self.surround_of(frame, &view);
         self.store_keyframe(view, surround, pose, target.depth, target.confidence)?;
         timings.mapping = t.elapsed().as_secs_f64();
         result.cam_from_obj = pose;
