@@ -156,6 +156,14 @@ pub struct KeyframeConfig {
     /// 1 MB at the 128 x 128 working size) while keeping the viewpoints
     /// spread out for relocalisation and graph connections.
     pub max_keyframes: usize,
+    /// A keyframe's correction (the graph's and mapping's pose over the
+    /// tracked one) is carried back over the frames tracked since the
+    /// previous keyframe, each by its share of the way from there
+    /// ([`crate::carry_back_correction`]; ours). Tracking's drift grows
+    /// from keyframe to keyframe, so the frames just before a keyframe
+    /// were the worst (docs/RESULTS.md "The keyframe's correction, carried
+    /// back"). The pose `step` returned stays in `online_cam_from_obj`.
+    pub carry_back_correction: bool,
 }
 
 impl KeyframeConfig {
@@ -185,6 +193,7 @@ impl Default for KeyframeConfig {
             rotation_threshold_deg: 10.0,
             max_interval: 3,
             max_keyframes: 64,
+            carry_back_correction: true,
         }
     }
 }

@@ -52,7 +52,8 @@ pub use frame::{Frame, Surround, View};
 pub use keyframes::{Keyframe, KeyframeStore};
 pub use map::GaussianMap;
 pub use result::{
-    FrameResult, FrameStatus, Reconstruction, Timings, TrackerState, carry_keyframe_poses,
+    FrameResult, FrameStatus, Reconstruction, Timings, TrackerState, carry_back_correction,
+    carry_keyframe_poses,
 };
 pub use structure::GeometricSummary;
 pub use tracker::{Tracker, TrackerBuilder};

@@ -172,6 +172,48 @@ pub fn carry_keyframe_poses(
     moved
 }
 
+/// Carries the newest keyframe's correction back over the frames tracked
+/// since the keyframe before it (`keyframe.carry_back_correction`, ours).
+/// The last result must be a keyframe `b` whose pose the graph and mapping
+/// moved from the tracked one, `T_b = T_b^track C_b` (`C_b` in the object
+/// frame). Tracking drifts from the previous keyframe `a` to `b` (its
+/// error grows with the distance from `a`), so each frame `i` between them
+/// takes the share `(i - a) / (b - a)` of `C_b`, geodesically:
+/// `T'_i = T_i C_b^t`, the online pose going to `online_cam_from_obj`.
+/// Nothing moves unless `a` exists and every frame from `a + 1` to `b` was
+/// tracked (a relocalisation or a lost frame breaks the chain). Returns how
+/// many frames moved.
+pub fn carry_back_correction(results: &mut [FrameResult]) -> usize {
+    let Some((last, earlier)) = results.split_last_mut() else {
+        return 0;
+    };
+    if !last.keyframe || last.status != FrameStatus::Tracked {
+        return 0;
+    }
+    let Some(a) = earlier.iter().rposition(|r| r.keyframe) else {
+        return 0;
+    };
+    let a_frame = earlier[a].frame;
+    let between = &mut earlier[a + 1..];
+    if between.iter().any(|r| r.status != FrameStatus::Tracked) {
+        return 0;
+    }
+    let correction = last.tracked_cam_from_obj.between(&last.cam_from_obj);
+    if correction.log().norm() < 1e-12 {
+        return 0;
+    }
+    let span = (last.frame - a_frame) as f64;
+    for r in between.iter_mut() {
+        let t = (r.frame - a_frame) as f64 / span;
+        let online = r.online_cam_from_obj.unwrap_or(r.cam_from_obj);
+        r.cam_from_obj = r
+            .cam_from_obj
+            .compose(&SE3::identity().interpolate(&correction, t));
+        r.online_cam_from_obj = Some(online);
+    }
+    between.len()
+}
+
 /// Everything needed to continue a run (checkpoints).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TrackerState {
@@ -279,6 +321,66 @@ mod tests {
             assert!(close(&was, &now) < 1e-12, "frame {i}");
             assert_eq!(r[i].online_cam_from_obj, Some(before[i].cam_from_obj));
         }
+    }
+
+    /// Frames 0 and 3 are keyframes; 3's pose was corrected from the
+    /// tracked one by `c`.
+    fn corrected_at_3(c: &SE3<f64>) -> Vec<FrameResult> {
+        let mut r = results(4);
+        r[0].keyframe = true;
+        r[3].keyframe = true;
+        r[3].tracked_cam_from_obj = r[3].cam_from_obj;
+        r[3].cam_from_obj = r[3].cam_from_obj.compose(c);
+        r
+    }
+
+    #[test]
+    fn a_keyframes_correction_is_carried_back_by_each_frames_share() {
+        let c = SE3::exp(&Vector6::new(0.004, -0.002, 0.003, 0.03, -0.02, 0.01));
+        let mut r = corrected_at_3(&c);
+        let before = r.clone();
+        assert_eq!(carry_back_correction(&mut r), 2);
+        // The keyframes keep their poses; frames 1 and 2 take a third and
+        // two thirds of the correction.
+        for i in [0, 3] {
+            assert_eq!(r[i], before[i], "frame {i}");
+        }
+        for (i, t) in [(1, 1.0 / 3.0), (2, 2.0 / 3.0)] {
+            let want = before[i]
+                .cam_from_obj
+                .compose(&SE3::identity().interpolate(&c, t));
+            assert!(close(&r[i].cam_from_obj, &want) < 1e-12, "frame {i}");
+            assert_eq!(r[i].online_cam_from_obj, Some(before[i].cam_from_obj));
+        }
+        // Frame 2 takes two of frame 1's steps: the share is geodesic.
+        let step = before[1].cam_from_obj.between(&r[1].cam_from_obj);
+        let twice = before[2].cam_from_obj.compose(&step).compose(&step);
+        assert!(close(&r[2].cam_from_obj, &twice) < 1e-12);
+    }
+
+    #[test]
+    fn nothing_is_carried_back_across_a_broken_chain_or_from_a_frame_that_is_no_keyframe() {
+        let c = SE3::exp(&Vector6::new(0.004, -0.002, 0.003, 0.03, -0.02, 0.01));
+        // A relocalised frame between the keyframes.
+        let mut r = corrected_at_3(&c);
+        r[1].status = FrameStatus::Relocalised;
+        let before = r.clone();
+        assert_eq!(carry_back_correction(&mut r), 0);
+        assert_eq!(r, before);
+        // The newest result is not a keyframe.
+        let mut r = corrected_at_3(&c);
+        r[3].keyframe = false;
+        let before = r.clone();
+        assert_eq!(carry_back_correction(&mut r), 0);
+        assert_eq!(r, before);
+        // No earlier keyframe.
+        let mut r = corrected_at_3(&c);
+        r[0].keyframe = false;
+        assert_eq!(carry_back_correction(&mut r), 0);
+        // No correction.
+        let mut r = corrected_at_3(&SE3::identity());
+        assert_eq!(carry_back_correction(&mut r), 0);
+        assert_eq!(carry_back_correction(&mut []), 0);
     }
 
     #[test]

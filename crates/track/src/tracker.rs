@@ -17,7 +17,8 @@ use crate::keyframes::{Keyframe, KeyframeStore};
 use crate::map::GaussianMap;
 use crate::prior::{PairPrior, infer_timed};
 use crate::result::{
-    FrameResult, FrameStatus, Reconstruction, Timings, TrackerState, carry_keyframe_poses,
+    FrameResult, FrameStatus, Reconstruction, Timings, TrackerState, carry_back_correction,
+    carry_keyframe_poses,
 };
 use crate::structure::node_of;
 use crate::{init, mapping, reloc, structure, tracking};
@@ -294,6 +295,9 @@ impl<R: Renderer> Tracker<R> {
         }
         self.last_pose = Some(result.cam_from_obj);
         self.results.push(result.clone());
+        if self.cfg.keyframe.carry_back_correction {
+            carry_back_correction(&mut self.results);
+        }
         Ok(result)
     }
 

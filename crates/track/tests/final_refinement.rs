@@ -129,7 +129,13 @@ fn refined_final_poses_are_reported_fit_the_model_better_and_keep_the_gauge() {
     let mut free = tracker_posed(300, 1.0, true);
     // The switch acts in the final refinement only.
     assert_eq!(all_poses(&fixed), all_poses(&free));
-    let online: Vec<SE3<f64>> = free.results().iter().map(|r| r.cam_from_obj).collect();
+    // The poses `step` returned (the frames between keyframes have taken
+    // their keyframe's correction since: `keyframe.carry_back_correction`).
+    let online: Vec<SE3<f64>> = free
+        .results()
+        .iter()
+        .map(|r| r.online_cam_from_obj.unwrap_or(r.cam_from_obj))
+        .collect();
     fixed.refine_final().unwrap();
     free.refine_final().unwrap();
     let (reported, stored) = all_poses(&free);
@@ -152,4 +158,54 @@ fn refined_final_poses_are_reported_fit_the_model_better_and_keep_the_gauge() {
     let (a, b) = (keyframes_psnr(&fixed), keyframes_psnr(&free));
     eprintln!("poses fixed {a:.2} dB, refined {b:.2} dB");
     assert!(b > a + 0.2, "poses fixed {a:.2} dB, refined {b:.2} dB");
+}
+
+/// `keyframe.carry_back_correction` moves only the reported poses of the
+/// frames between keyframes: tracking, the keyframes and the model are the
+/// same with it off, and each moved frame keeps the pose `step` returned
+/// beside the new one.
+#[test]
+fn carrying_a_keyframes_correction_back_moves_only_the_frames_between() {
+    let run = |carry: bool| {
+        let mut cfg = common::small_config();
+        cfg.keyframe.max_interval = 3;
+        cfg.keyframe.carry_back_correction = carry;
+        cfg.mapping.final_iterations = 0;
+        let (frames, prior) = common::mustard(8, 2, true, &cfg);
+        let mut t = Tracker::new(cfg, Box::new(prior), CpuRenderer::new()).unwrap();
+        let stepped: Vec<SE3<f64>> = frames
+            .iter()
+            .map(|f| t.step(f).unwrap().cam_from_obj)
+            .collect();
+        (t, stepped)
+    };
+    let (off, off_stepped) = run(false);
+    let (on, on_stepped) = run(true);
+    assert_eq!(on_stepped, off_stepped, "tracking changed");
+    assert_eq!(all_poses(&on).1, all_poses(&off).1, "keyframes changed");
+    assert_eq!(on.map().model().means, off.map().model().means);
+    let mut moved = 0;
+    for (r, stepped) in on.results().iter().zip(&on_stepped) {
+        assert_eq!(r.online_cam_from_obj.unwrap_or(r.cam_from_obj), *stepped);
+        if r.keyframe {
+            assert_eq!(r.cam_from_obj, *stepped, "keyframe {}", r.frame);
+        } else if r.cam_from_obj != *stepped {
+            moved += 1;
+        }
+    }
+    // Frames 1, 2, 4 and 5 lie between keyframes 0, 3 and 6; 7 follows
+    // the last one.
+    let keyframes: Vec<usize> = on
+        .results()
+        .iter()
+        .filter(|r| r.keyframe)
+        .map(|r| r.frame)
+        .collect();
+    assert_eq!(keyframes, [0, 3, 6]);
+    assert_eq!(moved, 4);
+    assert!(
+        off.results()
+            .iter()
+            .all(|r| r.online_cam_from_obj.is_none())
+    );
 }

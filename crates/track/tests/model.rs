@@ -369,6 +369,7 @@ const RULE: gsgtrack_track::mapping::PruneRule = gsgtrack_track::mapping::PruneR
     unsupported: false,
     beyond_crop_by_border: false,
     majority_of_judged: false,
+    far_px: 0,
 };
 
 /// Mask-based pruning, rule by rule, on two keyframes of the occluded
@@ -552,4 +553,53 @@ fn pruning_beyond_the_crop_reads_the_surround_masks() {
         kept(&store(Some(s))),
         ["object", "beyond the crop, on the hand"]
     );
+}
+
+/// A keyframe that sees a Gaussian on background far from its mask decides
+/// without the majority (`far_px`): a floater in front of the object lands
+/// on the mask from three views and far beside it from two (its parallax is
+/// large), while the object's edge lands just beyond the mask in the same
+/// two (a pose error's few pixels) and stays.
+#[test]
+fn a_keyframe_that_sees_a_gaussian_far_from_its_mask_decides_without_the_majority() {
+    use gsgtrack_track::keyframes::Keyframe;
+    use gsgtrack_track::mapping::PruneRule;
+    let v = view_of(&frame(false));
+    let n = v.pixels();
+    // Three keyframes at the pose, two moved 2.5 cm sideways: a point on
+    // the object's plane (camera depth 0.5) moves 2 pixels, one at camera
+    // depth 0.08 moves 12.5.
+    let kf = |tx: f64| Keyframe {
+        view: v.clone(),
+        cam_from_obj: SE3::from_translation(Vector3::new(tx, 0.0, 0.5)),
+        depth: vec![0.0; n],
+        confidence: vec![1.0; n],
+        surround: None,
+    };
+    let store = KeyframeStore::from_vec(vec![kf(0.0), kf(0.0), kf(0.0), kf(0.025), kf(0.025)]);
+    // The object-frame point seen at column u, row 16.5 of the unmoved
+    // keyframes, at camera depth z there.
+    let at = |u: f64, z: f64| [((u - 16.0) * z / 40.0) as f32, 0.0, (z - 0.5) as f32];
+    let named = [
+        ("object", at(16.5, 0.5)),
+        // Column 23.5 (the mask's last), moved to 25.5: 2 beyond the mask.
+        ("edge", at(23.5, 0.5)),
+        // Column 16 of the mask, moved to 28.5: 5 beyond the mask.
+        ("floater", at(16.0, 0.08)),
+    ];
+    let kept = |far_px: usize| {
+        let rule = PruneRule {
+            far_px,
+            majority_of_judged: true,
+            ..RULE
+        };
+        kept_by_pruning(&named, &store, &rule)
+    };
+    // On background in two of five: the majority keeps both.
+    assert_eq!(kept(0), ["object", "edge", "floater"]);
+    // Within 4 pixels of the mask the majority still decides; beyond, the
+    // two views that see the floater there remove it.
+    assert_eq!(kept(4), ["object", "edge"]);
+    // With 6 pixels the floater is near enough again.
+    assert_eq!(kept(6), ["object", "edge", "floater"]);
 }

@@ -119,6 +119,7 @@ fn the_keyframe_test_needs_rotation_or_an_interval() {
         rotation_threshold_deg: 10.0,
         max_interval: 0,
         max_keyframes: 0,
+        carry_back_correction: true,
     };
     let mut store = KeyframeStore::new();
     assert!(

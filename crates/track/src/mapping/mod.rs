@@ -415,6 +415,7 @@ pub fn map_keyframe<R: Renderer>(
             unsupported: m.prune_unsupported,
             beyond_crop_by_border: m.prune_beyond_crop_by_border,
             majority_of_judged: m.prune_majority_of_judged,
+            far_px: m.prune_far_px,
         },
         &cfg.occlusion,
     );
@@ -595,6 +596,10 @@ pub struct MappingConfig {
     /// what hides behind a held object's hand in most views stays
     /// (docs/RESULTS.md "Floaters beyond the crop").
     pub prune_majority_of_judged: bool,
+    /// Mask-based pruning: a keyframe that sees a Gaussian on background
+    /// farther than this many crop pixels from its mask decides without
+    /// the majority (ours; 0: off). [`PruneRule::far_px`].
+    pub prune_far_px: usize,
     /// Keyframe refinement's L1 photometric loss inside the mask only
     /// (ours; default off). Outside the visible mask is background *or an
     /// occluder*: a black target there teaches the model that the part of
@@ -699,6 +704,7 @@ impl Default for MappingConfig {
             prune_beyond_crop_by_border: false,
             prune_surround: 3.0,
             prune_majority_of_judged: true,
+            prune_far_px: 4,
             photometric_in_mask: false,
             ignore_occluded: false,
             insert_from_prior: false,
