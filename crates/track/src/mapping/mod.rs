@@ -625,7 +625,8 @@ pub struct MappingConfig {
     /// Highest spherical-harmonics degree of the model's colour (0 to 3;
     /// 3DGS: 3). Above 0 the colour depends on the viewing direction, so
     /// shading under a light that moves with the camera is not baked into
-    /// the colours.
+    /// the colours. Ours: 1 (PSNR +0.05 to +0.29 dB per benchmark group,
+    /// docs/RESULTS.md "SH degree 1, again").
     pub sh_degree: usize,
     /// The degree rises by one every this many keyframes, up to
     /// `sh_degree` (3DGS raises it every 1000 iterations, so that the
@@ -708,7 +709,7 @@ impl Default for MappingConfig {
             photometric_in_mask: false,
             ignore_occluded: false,
             insert_from_prior: false,
-            sh_degree: 0,
+            sh_degree: 1,
             sh_raise_every: 3,
             lr_sh: 1.25e-4,
             density: DensityParams {
