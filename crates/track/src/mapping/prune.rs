@@ -57,7 +57,9 @@ pub struct PruneRule {
 /// (under the occlusion rule) classifies projections beyond its crop but
 /// inside the surround by the surround's masks instead, as inside the
 /// crop (margin and dilation in the surround's coarser pixels, rounded
-/// up). With `rule.unsupported`, Gaussians seen by
+/// up). With `rule.far_px`, `rule.need` keyframes that see a centre on
+/// background farther than that from their mask remove it whatever the
+/// majority says. With `rule.unsupported`, Gaussians seen by
 /// `rule.need` keyframes and on none of their masks go too. Nothing
 /// happens with fewer keyframes than `rule.need`.
 pub fn prune_outside_masks(
