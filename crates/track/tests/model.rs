@@ -9,7 +9,7 @@ use gsgtrack_lie::{SE3, Sim3};
 use gsgtrack_splat::{CpuRenderer, LearningRates};
 use gsgtrack_structure::{Edge, Pinhole, Pointmaps, StructureGraph};
 use gsgtrack_track::insert::candidates;
-use gsgtrack_track::keyframes::KeyframeStore;
+use gsgtrack_track::keyframes::{Keyframe, KeyframeStore};
 use gsgtrack_track::map::GaussianMap;
 use gsgtrack_track::mapping::map_keyframe;
 use gsgtrack_track::occlusion::{OcclusionConfig, PixelClass, alpha_loss, classify};
@@ -331,6 +331,23 @@ fn step_9_inserts_gaussians_where_the_model_leaves_the_mask_uncovered() {
     );
 }
 
+/// A keyframe of `view` at `cam_from_obj` as mask-based pruning reads it
+/// (pruning looks at the view's masks, the pose and the surround only).
+fn pruning_keyframe(
+    view: View,
+    cam_from_obj: SE3<f64>,
+    surround: Option<gsgtrack_track::Surround>,
+) -> Keyframe {
+    let n = view.pixels();
+    Keyframe {
+        view,
+        cam_from_obj,
+        depth: vec![0.0; n],
+        confidence: vec![1.0; n],
+        surround,
+    }
+}
+
 /// The names of the Gaussians (one per named object-frame point) that
 /// mask-based pruning under `rule` keeps with `store`.
 fn kept_by_pruning<'a>(
@@ -377,19 +394,11 @@ const RULE: gsgtrack_track::mapping::PruneRule = gsgtrack_track::mapping::PruneR
 /// crop's border on both sides).
 #[test]
 fn mask_based_pruning_removes_background_and_by_its_switches_more() {
-    use gsgtrack_track::keyframes::Keyframe;
     use gsgtrack_track::mapping::PruneRule;
     let f = frame(true);
     let v = view_of(&f);
-    let n = v.pixels();
     let pose = SE3::from_translation(Vector3::new(0.0, 0.0, 0.5));
-    let kf = || Keyframe {
-        view: v.clone(),
-        cam_from_obj: pose,
-        depth: vec![0.0; n],
-        confidence: vec![1.0; n],
-        surround: None,
-    };
+    let kf = || pruning_keyframe(v.clone(), pose, None);
     let store = KeyframeStore::from_vec(vec![kf(), kf()]);
     // Object-frame points (camera depth 0.5) seen at pixel (u, v).
     let at = |u: f64, y: f64| [((u - 16.0) / 80.0) as f32, ((y - 16.0) / 80.0) as f32, 0.0];
@@ -442,20 +451,9 @@ fn mask_based_pruning_removes_background_and_by_its_switches_more() {
 /// to keep it, so what hides behind the hand in most views stays.
 #[test]
 fn keyframes_that_see_a_gaussian_under_the_hand_abstain_from_the_majority() {
-    use gsgtrack_track::keyframes::Keyframe;
     use gsgtrack_track::mapping::PruneRule;
     let pose = SE3::from_translation(Vector3::new(0.0, 0.0, 0.5));
-    let kf = |occluded: bool| {
-        let v = view_of(&frame(occluded));
-        let n = v.pixels();
-        Keyframe {
-            view: v,
-            cam_from_obj: pose,
-            depth: vec![0.0; n],
-            confidence: vec![1.0; n],
-            surround: None,
-        }
-    };
+    let kf = |occluded: bool| pruning_keyframe(view_of(&frame(occluded)), pose, None);
     // Three keyframes with the hand's bar over rows 14..18, two without.
     let store = KeyframeStore::from_vec(vec![kf(true), kf(true), kf(true), kf(false), kf(false)]);
     let at = |u: f64, y: f64| [((u - 16.0) / 80.0) as f32, ((y - 16.0) / 80.0) as f32, 0.0];
@@ -493,7 +491,6 @@ fn keyframes_that_see_a_gaussian_under_the_hand_abstain_from_the_majority() {
 #[test]
 fn pruning_beyond_the_crop_reads_the_surround_masks() {
     use gsgtrack_track::Surround;
-    use gsgtrack_track::keyframes::Keyframe;
     // A 96 x 96 frame, the object the square [40, 56)^2, a hand (bar)
     // over rows 46..50 from the left edge to the square's middle.
     const F: usize = 96;
@@ -521,16 +518,9 @@ fn pruning_beyond_the_crop_reads_the_surround_masks() {
     // Crop pixel (-12.5, -1.5) is frame pixel (19.5, 30.5), surround pixel (6, 10).
     assert_eq!(s.crop.pixel_from(&v.crop, -12.5, -1.5), Some(10 * 32 + 6));
     assert_eq!(s.crop.pixel_from(&v.crop, 70.0, 0.0), None);
-    let n = v.pixels();
     let pose = SE3::from_translation(Vector3::new(0.0, 0.0, 0.5));
     let store = |surround: Option<Surround>| {
-        let kf = Keyframe {
-            view: v.clone(),
-            cam_from_obj: pose,
-            depth: vec![0.0; n],
-            confidence: vec![1.0; n],
-            surround,
-        };
+        let kf = pruning_keyframe(v.clone(), pose, surround);
         KeyframeStore::from_vec(vec![kf.clone(), kf])
     };
     // Object-frame points (camera depth 0.5) seen at frame pixel (u, v).
@@ -562,19 +552,14 @@ fn pruning_beyond_the_crop_reads_the_surround_masks() {
 /// two (a pose error's few pixels) and stays.
 #[test]
 fn a_keyframe_that_sees_a_gaussian_far_from_its_mask_decides_without_the_majority() {
-    use gsgtrack_track::keyframes::Keyframe;
     use gsgtrack_track::mapping::PruneRule;
     let v = view_of(&frame(false));
-    let n = v.pixels();
     // Three keyframes at the pose, two moved 2.5 cm sideways: a point on
     // the object's plane (camera depth 0.5) moves 2 pixels, one at camera
     // depth 0.08 moves 12.5.
-    let kf = |tx: f64| Keyframe {
-        view: v.clone(),
-        cam_from_obj: SE3::from_translation(Vector3::new(tx, 0.0, 0.5)),
-        depth: vec![0.0; n],
-        confidence: vec![1.0; n],
-        surround: None,
+    let kf = |tx: f64| {
+        let pose = SE3::from_translation(Vector3::new(tx, 0.0, 0.5));
+        pruning_keyframe(v.clone(), pose, None)
     };
     let store = KeyframeStore::from_vec(vec![kf(0.0), kf(0.0), kf(0.0), kf(0.025), kf(0.025)]);
     // The object-frame point seen at column u, row 16.5 of the unmoved

@@ -5,7 +5,7 @@ use gsgtrack_lie::Action;
 use gsgtrack_structure::point_f64;
 
 use crate::frame::Surround;
-use crate::keyframes::KeyframeStore;
+use crate::keyframes::{Keyframe, KeyframeStore};
 use crate::map::GaussianMap;
 use crate::occlusion::{OcclusionConfig, PixelClass, classify, classify_masks, dilate};
 
@@ -182,11 +182,7 @@ struct JudgedSurround<'a> {
 impl<'a> Judged<'a> {
     /// Classifies keyframe `k`'s crop (and its surround, under the
     /// occlusion rule) for `rule`.
-    fn of(
-        k: &'a crate::keyframes::Keyframe,
-        rule: &PruneRule,
-        occlusion: &OcclusionConfig,
-    ) -> Self {
+    fn of(k: &'a Keyframe, rule: &PruneRule, occlusion: &OcclusionConfig) -> Self {
         let (w, h) = (k.view.width(), k.view.height());
         let near = dilate(&k.view.mask, w, h, rule.margin_px);
         let within = |m: &[bool], w: usize, h: usize, px: usize| {
