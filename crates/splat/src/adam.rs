@@ -1,8 +1,13 @@
 //! Adam over the parameter groups of a [`GaussianModel`], with per-group
 //! learning rates (3DGS's defaults).
 
+use rayon::prelude::*;
+
 use crate::sh::C0;
 use crate::{GaussianModel, Gradients, SplatError};
+
+/// Parameters a parallel task of [`Adam::step_with`] updates.
+const CHUNK: usize = 8192;
 
 /// Learning rate of each parameter group (0 freezes a group).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -159,16 +164,19 @@ impl Adam {
             if lr == 0.0 || g.len() != p.len() {
                 continue;
             }
-            for (((x, &gi), m), v) in p
-                .iter_mut()
-                .zip(g)
-                .zip(mom.m.iter_mut())
-                .zip(mom.v.iter_mut())
-            {
-                *m = b1 * *m + (1.0 - b1) * gi;
-                *v = b2 * *v + (1.0 - b2) * gi * gi;
-                *x -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
-            }
+            // Element by element, so the chunks (run in parallel) give the
+            // same bits as one serial loop.
+            p.par_chunks_mut(CHUNK)
+                .zip(g.par_chunks(CHUNK))
+                .zip(mom.m.par_chunks_mut(CHUNK))
+                .zip(mom.v.par_chunks_mut(CHUNK))
+                .for_each(|(((p, g), m), v)| {
+                    for (((x, &gi), m), v) in p.iter_mut().zip(g).zip(m).zip(v) {
+                        *m = b1 * *m + (1.0 - b1) * gi;
+                        *v = b2 * *v + (1.0 - b2) * gi * gi;
+                        *x -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
+                    }
+                });
         }
         Ok(())
     }

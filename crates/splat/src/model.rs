@@ -151,12 +151,12 @@ impl GaussianModel {
                 self.sh_degree
             )));
         }
-        let finite = self.means.iter().flatten().all(|v| v.is_finite())
-            && self.rotations.iter().flatten().all(|v| v.is_finite())
-            && self.log_scales.iter().flatten().all(|v| v.is_finite())
-            && self.opacity_logits.iter().all(|v| v.is_finite())
-            && self.colors.iter().flatten().all(|v| v.is_finite())
-            && self.sh_rest.iter().all(|v| v.is_finite());
+        let finite = all_finite(self.means.as_flattened())
+            && all_finite(self.rotations.as_flattened())
+            && all_finite(self.log_scales.as_flattened())
+            && all_finite(&self.opacity_logits)
+            && all_finite(self.colors.as_flattened())
+            && all_finite(&self.sh_rest);
         if !finite {
             return Err(SplatError::Model("a parameter is NaN or infinite".into()));
         }
@@ -209,5 +209,60 @@ impl GaussianModel {
                 .collect();
             self.sh_rest = rest;
         }
+    }
+}
+
+/// Whether every value is finite, without a branch per value (the check
+/// runs on every render): `v * 0` is 0 for a finite `v` and NaN otherwise,
+/// summed lane by lane.
+fn all_finite(x: &[f32]) -> bool {
+    let mut acc = [0.0f32; 8];
+    let mut chunks = x.chunks_exact(8);
+    for c in &mut chunks {
+        for (a, v) in acc.iter_mut().zip(c) {
+            *a += v * 0.0;
+        }
+    }
+    acc.iter().all(|a| *a == 0.0) && chunks.remainder().iter().all(|v| v.is_finite())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validate_finds_a_non_finite_value_anywhere() {
+        let mut m = GaussianModel::new(3).expect("degree 3");
+        for i in 0..5 {
+            m.push(
+                [i as f32, 0.0, 1.0],
+                [1.0, 0.0, 0.0, 0.0],
+                [0.01; 3],
+                0.5,
+                [0.2; 3],
+            );
+        }
+        assert!(m.validate().is_ok());
+        // 5 x 45 SH values: index 3 lies in a chunk of eight, 224 in the
+        // remainder; of the 15 mean coordinates, 3 in the chunk, 14 in the
+        // remainder.
+        for (k, bad) in [
+            (3, f32::NAN),
+            (224, f32::INFINITY),
+            (100, f32::NEG_INFINITY),
+        ] {
+            let mut b = m.clone();
+            b.sh_rest[k] = bad;
+            let e = b.validate().expect_err("non-finite SH value accepted");
+            assert!(e.to_string().contains("NaN or infinite"), "{e}");
+        }
+        for k in [3, 14] {
+            let mut b = m.clone();
+            b.means.as_flattened_mut()[k] = f32::NAN;
+            assert!(b.validate().is_err(), "NaN mean {k} accepted");
+        }
+        let mut b = m.clone();
+        b.opacity_logits[4] = f32::INFINITY;
+        assert!(b.validate().is_err());
     }
 }

@@ -25,59 +25,87 @@ const C3: [f32; 7] = [
 /// the stored RGB colour) and their gradients with respect to the unit
 /// direction `d = (x, y, z)`, for bands up to `degree`.
 pub fn basis(degree: usize, d: [f32; 3]) -> ([f32; 16], [[f32; 3]; 16]) {
-    let [x, y, z] = d;
     let mut v = [0.0; 16];
     let mut g = [[0.0; 3]; 16];
+    eval(degree, d, &mut v, Some(&mut g));
+    (v, g)
+}
+
+/// The values of [`basis`] alone (what a forward render needs).
+pub fn values(degree: usize, d: [f32; 3]) -> [f32; 16] {
+    let mut v = [0.0; 16];
+    eval(degree, d, &mut v, None);
+    v
+}
+
+/// Writes the basis values into `v` and, when asked for, their gradients
+/// into `g`.
+#[inline(always)]
+fn eval(degree: usize, d: [f32; 3], v: &mut [f32; 16], mut g: Option<&mut [[f32; 3]; 16]>) {
+    let [x, y, z] = d;
+    // `set!(k, value, gradient)`: the gradient is only computed when wanted.
+    macro_rules! set {
+        ($k:expr, $value:expr, $grad:expr) => {{
+            v[$k] = $value;
+            if let Some(g) = g.as_deref_mut() {
+                g[$k] = $grad;
+            }
+        }};
+    }
     if degree >= 1 {
-        v[1] = -C1 * y;
-        g[1] = [0.0, -C1, 0.0];
-        v[2] = C1 * z;
-        g[2] = [0.0, 0.0, C1];
-        v[3] = -C1 * x;
-        g[3] = [-C1, 0.0, 0.0];
+        set!(1, -C1 * y, [0.0, -C1, 0.0]);
+        set!(2, C1 * z, [0.0, 0.0, C1]);
+        set!(3, -C1 * x, [-C1, 0.0, 0.0]);
     }
     if degree >= 2 {
         let (xx, yy, zz) = (x * x, y * y, z * z);
-        v[4] = C2[0] * x * y;
-        g[4] = [C2[0] * y, C2[0] * x, 0.0];
-        v[5] = C2[1] * y * z;
-        g[5] = [0.0, C2[1] * z, C2[1] * y];
-        v[6] = C2[2] * (2.0 * zz - xx - yy);
-        g[6] = [-2.0 * C2[2] * x, -2.0 * C2[2] * y, 4.0 * C2[2] * z];
-        v[7] = C2[3] * x * z;
-        g[7] = [C2[3] * z, 0.0, C2[3] * x];
-        v[8] = C2[4] * (xx - yy);
-        g[8] = [2.0 * C2[4] * x, -2.0 * C2[4] * y, 0.0];
+        set!(4, C2[0] * x * y, [C2[0] * y, C2[0] * x, 0.0]);
+        set!(5, C2[1] * y * z, [0.0, C2[1] * z, C2[1] * y]);
+        set!(6, C2[2] * (2.0 * zz - xx - yy), {
+            [-2.0 * C2[2] * x, -2.0 * C2[2] * y, 4.0 * C2[2] * z]
+        });
+        set!(7, C2[3] * x * z, [C2[3] * z, 0.0, C2[3] * x]);
+        set!(
+            8,
+            C2[4] * (xx - yy),
+            [2.0 * C2[4] * x, -2.0 * C2[4] * y, 0.0]
+        );
         if degree >= 3 {
-            v[9] = C3[0] * y * (3.0 * xx - yy);
-            g[9] = [6.0 * C3[0] * x * y, C3[0] * (3.0 * xx - 3.0 * yy), 0.0];
-            v[10] = C3[1] * x * y * z;
-            g[10] = [C3[1] * y * z, C3[1] * x * z, C3[1] * x * y];
-            v[11] = C3[2] * y * (4.0 * zz - xx - yy);
-            g[11] = [
-                -2.0 * C3[2] * x * y,
-                C3[2] * (4.0 * zz - xx - 3.0 * yy),
-                8.0 * C3[2] * y * z,
-            ];
-            v[12] = C3[3] * z * (2.0 * zz - 3.0 * xx - 3.0 * yy);
-            g[12] = [
-                -6.0 * C3[3] * x * z,
-                -6.0 * C3[3] * y * z,
-                C3[3] * (6.0 * zz - 3.0 * xx - 3.0 * yy),
-            ];
-            v[13] = C3[4] * x * (4.0 * zz - xx - yy);
-            g[13] = [
-                C3[4] * (4.0 * zz - 3.0 * xx - yy),
-                -2.0 * C3[4] * x * y,
-                8.0 * C3[4] * x * z,
-            ];
-            v[14] = C3[5] * z * (xx - yy);
-            g[14] = [2.0 * C3[5] * x * z, -2.0 * C3[5] * y * z, C3[5] * (xx - yy)];
-            v[15] = C3[6] * x * (xx - 3.0 * yy);
-            g[15] = [C3[6] * (3.0 * xx - 3.0 * yy), -6.0 * C3[6] * x * y, 0.0];
+            set!(9, C3[0] * y * (3.0 * xx - yy), {
+                [6.0 * C3[0] * x * y, C3[0] * (3.0 * xx - 3.0 * yy), 0.0]
+            });
+            set!(10, C3[1] * x * y * z, {
+                [C3[1] * y * z, C3[1] * x * z, C3[1] * x * y]
+            });
+            set!(11, C3[2] * y * (4.0 * zz - xx - yy), {
+                [
+                    -2.0 * C3[2] * x * y,
+                    C3[2] * (4.0 * zz - xx - 3.0 * yy),
+                    8.0 * C3[2] * y * z,
+                ]
+            });
+            set!(12, C3[3] * z * (2.0 * zz - 3.0 * xx - 3.0 * yy), {
+                [
+                    -6.0 * C3[3] * x * z,
+                    -6.0 * C3[3] * y * z,
+                    C3[3] * (6.0 * zz - 3.0 * xx - 3.0 * yy),
+                ]
+            });
+            set!(13, C3[4] * x * (4.0 * zz - xx - yy), {
+                [
+                    C3[4] * (4.0 * zz - 3.0 * xx - yy),
+                    -2.0 * C3[4] * x * y,
+                    8.0 * C3[4] * x * z,
+                ]
+            });
+            set!(14, C3[5] * z * (xx - yy), {
+                [2.0 * C3[5] * x * z, -2.0 * C3[5] * y * z, C3[5] * (xx - yy)]
+            });
+            set!(15, C3[6] * x * (xx - 3.0 * yy), {
+                [C3[6] * (3.0 * xx - 3.0 * yy), -6.0 * C3[6] * x * y, 0.0]
+            });
         }
     }
-    (v, g)
 }
 
 #[cfg(test)]
@@ -87,7 +115,8 @@ mod tests {
     #[test]
     fn gradients_match_finite_differences() {
         let d = [0.3f32, -0.5, 0.81];
-        let (_, g) = basis(3, d);
+        let (v, g) = basis(3, d);
+        assert_eq!(values(3, d), v, "values() and basis() disagree");
         for k in 1..16 {
             for a in 0..3 {
                 let h = 1e-3f32;

@@ -2,7 +2,7 @@
 //! directional light fixed in the camera frame (the `ho3d` preset's
 //! lighting: the shading of a surface point changes as the object turns)
 //! is fitted better by SH degree 1 than by degree 0, on views held out of
-//! the fit, by more than 1 dB. Geometry is fixed; only the colours (and the SH bands) are
+//! the fit, by more than 1 dB, and better still by degree 2. Geometry is fixed; only the colours (and the SH bands) are
 //! optimised, through the real renderer's gradients and Adam.
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
@@ -93,12 +93,7 @@ fn psnr(a: &[f32], b: &[f32]) -> f64 {
 
 /// Fits the colours of a degree-`degree` model to the training views and
 /// returns its mean PSNR on the held-out ones.
-fn fit(
-    degree: usize,
-    points: &[([f32; 3], [f32; 3])],
-    train: &[(Camera, Vec<f32>)],
-    test: &[(Camera, Vec<f32>)],
-) -> f64 {
+fn fit(degree: usize, points: &[([f32; 3], [f32; 3])], train: &[View], test: &[View]) -> f64 {
     let mut r = CpuRenderer::new();
     let mut m = model(points, &vec![[0.5; 3]; points.len()], degree);
     let mut adam = Adam::new(LearningRates {
@@ -142,26 +137,53 @@ fn fit(
         / test.len() as f64
 }
 
-#[test]
-fn sh_degree_one_fits_a_camera_fixed_light_better_than_degree_zero() {
-    let points = sphere(900, 0.06);
+/// A camera and its true image.
+type View = (Camera, Vec<f32>);
+
+/// Views `cams`, split into the fitted ones and the held-out ones.
+fn views(
+    points: &[([f32; 3], [f32; 3])],
+    cams: impl Iterator<Item = (usize, Camera)>,
+    held_out: impl Fn(usize) -> bool,
+) -> (Vec<View>, Vec<View>) {
     let mut r = CpuRenderer::new();
-    let views: Vec<(Camera, Vec<f32>)> = (0..24)
-        .map(|v| {
-            let cam = camera(v);
-            let img = target(&points, &cam, &mut r);
-            (cam, img)
-        })
-        .collect();
-    let (train, test): (Vec<_>, Vec<_>) =
-        views.into_iter().enumerate().partition(|(i, _)| i % 4 != 3);
-    let train: Vec<_> = train.into_iter().map(|(_, v)| v).collect();
-    let test: Vec<_> = test.into_iter().map(|(_, v)| v).collect();
-    let p0 = fit(0, &points, &train, &test);
-    let p1 = fit(1, &points, &train, &test);
-    eprintln!("held-out PSNR: degree 0 {p0:.2} dB, degree 1 {p1:.2} dB");
-    // Measured 21.6 and 23.1 dB. Degree 1 cannot fit all of it: turning the
-    // object about the viewing axis moves the light over the surface
-    // without changing the viewing direction, which is all SH sees.
-    assert!(p1 > p0 + 1.0, "degree 1 {p1:.2} dB, degree 0 {p0:.2} dB");
+    let (mut train, mut test) = (Vec::new(), Vec::new());
+    for (i, cam) in cams {
+        let img = target(points, &cam, &mut r);
+        if held_out(i) {
+            test.push((cam, img));
+        } else {
+            train.push((cam, img));
+        }
+    }
+    (train, test)
+}
+
+#[test]
+fn sh_degrees_one_and_two_fit_a_camera_fixed_light_better_than_degree_zero() {
+    let points = sphere(900, 0.06);
+    // Far-apart views (0.9 rad between neighbours), every fourth held out.
+    let (train, test) = views(&points, (0..24).map(|v| (v, camera(v))), |i| i % 4 == 3);
+    let p: Vec<f64> = (0..4).map(|d| fit(d, &points, &train, &test)).collect();
+    eprintln!(
+        "far views, held-out PSNR by degree 0-3: {:.2} {:.2} {:.2} {:.2} dB",
+        p[0], p[1], p[2], p[3]
+    );
+    // Measured 21.6, 23.1, 23.4 and 21.4 dB. Degree 1 cannot fit all of it:
+    // turning the object about the viewing axis moves the light over the
+    // surface without changing the viewing direction, which is all SH sees.
+    // Degree 3 has more coefficients than the views constrain, and
+    // extrapolates worse than degree 0 to directions between them.
+    assert!(
+        p[1] > p[0] + 1.0,
+        "degree 1 {:.2} dB, degree 0 {:.2} dB",
+        p[1],
+        p[0]
+    );
+    assert!(
+        p[2] > p[1],
+        "degree 2 {:.2} dB, degree 1 {:.2} dB",
+        p[2],
+        p[1]
+    );
 }

@@ -201,7 +201,7 @@ pub(crate) fn project(model: &GaussianModel, i: usize, cam: &CamParams) -> Optio
     if !(x1 > x0 && y1 > y0) {
         return None;
     }
-    let color = color_of(model, i, cam).0;
+    let color = color_of(model, i, cam);
     Some(Splat {
         mean2d,
         conic,
@@ -249,32 +249,50 @@ fn cov2d(j: &[[f32; 3]; 2], s: &M3) -> [f32; 3] {
     [dot(js0, j[0]), dot(js0, j[1]), dot(js1, j[1])]
 }
 
-/// Colour of Gaussian `i` seen from the camera, the unclamped value per
-/// channel (for the clamp's gradient), the SH basis and the view direction
-/// (unit, with the distance) when the model has SH bands.
-fn color_of(
-    model: &GaussianModel,
-    i: usize,
-    cam: &CamParams,
-) -> ([f32; 3], [bool; 3], Option<ShView>) {
+/// Colour of Gaussian `i` seen from the camera (the clamped value).
+fn color_of(model: &GaussianModel, i: usize, cam: &CamParams) -> [f32; 3] {
+    let mut c = model.colors[i];
+    if model.sh_degree > 0 {
+        let (dir, _) = view_dir(model, i, cam);
+        add_sh(model, i, &sh::values(model.sh_degree, dir), &mut c);
+    }
+    c.map(|x| x.max(0.0))
+}
+
+/// The unit direction from the camera centre to Gaussian `i`'s mean, and
+/// the distance.
+fn view_dir(model: &GaussianModel, i: usize, cam: &CamParams) -> ([f32; 3], f32) {
+    let m = model.means[i];
+    let d = [
+        m[0] - cam.center[0],
+        m[1] - cam.center[1],
+        m[2] - cam.center[2],
+    ];
+    let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
+    ([d[0] / len, d[1] / len, d[2] / len], len)
+}
+
+/// Adds Gaussian `i`'s SH bands, weighted by `basis`, to `c`.
+fn add_sh(model: &GaussianModel, i: usize, basis: &[f32; 16], c: &mut [f32; 3]) {
+    let k = model.sh_rest_len();
+    let rest = &model.sh_rest[i * k..(i + 1) * k];
+    for (b, coeffs) in rest.chunks_exact(3).enumerate() {
+        for ch in 0..3 {
+            c[ch] += basis[b + 1] * coeffs[ch];
+        }
+    }
+}
+
+/// Colour of Gaussian `i` seen from the camera for the backward pass: the
+/// unclamped value's sign per channel (for the clamp's gradient), the SH
+/// basis with its gradient and the view direction (unit, with the
+/// distance) when the model has SH bands.
+fn color_grad_of(model: &GaussianModel, i: usize, cam: &CamParams) -> ([bool; 3], Option<ShView>) {
     let mut c = model.colors[i];
     let view = if model.sh_degree > 0 {
-        let m = model.means[i];
-        let d = [
-            m[0] - cam.center[0],
-            m[1] - cam.center[1],
-            m[2] - cam.center[2],
-        ];
-        let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
-        let dir = [d[0] / len, d[1] / len, d[2] / len];
+        let (dir, len) = view_dir(model, i, cam);
         let (basis, grad) = sh::basis(model.sh_degree, dir);
-        let k = model.sh_rest_len();
-        let rest = &model.sh_rest[i * k..(i + 1) * k];
-        for (b, coeffs) in rest.chunks_exact(3).enumerate() {
-            for ch in 0..3 {
-                c[ch] += basis[b + 1] * coeffs[ch];
-            }
-        }
+        add_sh(model, i, &basis, &mut c);
         Some(ShView {
             dir,
             len,
@@ -284,12 +302,7 @@ fn color_of(
     } else {
         None
     };
-    let positive = [c[0] > 0.0, c[1] > 0.0, c[2] > 0.0];
-    (
-        [c[0].max(0.0), c[1].max(0.0), c[2].max(0.0)],
-        positive,
-        view,
-    )
+    (c.map(|x| x > 0.0), view)
 }
 
 struct ShView {
@@ -481,7 +494,7 @@ pub(crate) fn project_backward(
     let qd = q[0] * vq_hat[0] + q[1] * vq_hat[1] + q[2] * vq_hat[2] + q[3] * vq_hat[3];
     let rotation = [0, 1, 2, 3].map(|k| (vq_hat[k] - q[k] * qd) / qnorm);
     // Colour: clamp, SH coefficients and the view direction.
-    let (_, positive, view) = color_of(model, i, cam);
+    let (positive, view) = color_grad_of(model, i, cam);
     let v_color = [0, 1, 2].map(|ch| if positive[ch] { g.color[ch] } else { 0.0 });
     if let Some(view) = view {
         let mut v_dir = [0.0f32; 3];
