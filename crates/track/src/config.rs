@@ -229,11 +229,13 @@ impl TrackerConfig {
                 "mapping.final_lr_means_fraction must be in (0, 1], got {f}"
             ));
         }
-        if self.mapping.sh_degree > 3 {
-            return Err(format!(
-                "mapping.sh_degree must be 0 to 3, got {}",
-                self.mapping.sh_degree
-            ));
+        for (key, d) in [
+            ("mapping.sh_degree", self.mapping.sh_degree),
+            ("mapping.final_sh_degree", self.mapping.final_sh_degree),
+        ] {
+            if d > 3 {
+                return Err(format!("{key} must be 0 to 3, got {d}"));
+            }
         }
         if self.mapping.sh_raise_every == 0 {
             return Err("mapping.sh_raise_every must be positive".into());

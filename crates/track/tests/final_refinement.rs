@@ -92,6 +92,38 @@ fn the_final_refinement_fits_every_keyframe_better_and_moves_no_pose() {
 }
 
 #[test]
+fn the_final_refinement_raises_the_sh_degree_and_leaves_the_online_model_alone() {
+    let run = |final_degree: usize| {
+        let mut cfg = common::small_config();
+        cfg.keyframe.max_interval = 1;
+        cfg.mapping.final_iterations = 300;
+        cfg.mapping.sh_degree = 1;
+        cfg.mapping.final_sh_degree = final_degree;
+        let (frames, prior) = common::mustard(10, 2, true, &cfg);
+        let mut t = Tracker::new(cfg, Box::new(prior), CpuRenderer::new()).unwrap();
+        for f in &frames {
+            t.step(f).unwrap();
+        }
+        let online = t.model().clone();
+        t.refine_final().unwrap();
+        (online, t)
+    };
+    let (online1, t1) = run(1);
+    let (online3, t3) = run(3);
+    // Online the degree is `sh_degree`'s whatever the final one.
+    assert_eq!(online1, online3);
+    assert_eq!(online1.sh_degree, 1);
+    assert_eq!(t1.model().sh_degree, 1);
+    assert_eq!(t3.model().sh_degree, 3);
+    assert_eq!(t3.model().sh_rest.len(), t3.model().len() * 45);
+    let (a, b) = (keyframes_psnr(&t1), keyframes_psnr(&t3));
+    eprintln!("keyframes after the final refinement: degree 1 {a:.2} dB, degree 3 {b:.2} dB");
+    // Measured 28.18 and 28.42 dB (on the 100-frame benchmark the final
+    // model gains about 0.5 dB, docs/RESULTS.md "SH degree 3").
+    assert!(b > a, "degree 1 {a:.2} dB, degree 3 {b:.2} dB");
+}
+
+#[test]
 fn no_final_iterations_leave_the_model_as_it_is() {
     let mut t = tracker(0);
     let model = t.model().clone();

@@ -450,6 +450,7 @@ pub fn refine_final<R: Renderer>(
     if m.final_iterations == 0 || keyframes.is_empty() || map.is_empty() {
         return Ok(None);
     }
+    map.raise_sh_degree(m.final_sh_degree)?;
     let given = cfg.tracking.method == TrackingMethod::Given;
     let gauge = keyframes.as_slice().first().map(|k| k.view.frame);
     let views: Vec<MapView<'_>> = keyframes
@@ -625,9 +626,15 @@ pub struct MappingConfig {
     /// Highest spherical-harmonics degree of the model's colour (0 to 3;
     /// 3DGS: 3). Above 0 the colour depends on the viewing direction, so
     /// shading under a light that moves with the camera is not baked into
-    /// the colours. Ours: 1 (PSNR +0.05 to +0.29 dB per benchmark group,
-    /// docs/RESULTS.md "SH degree 1, again").
+    /// the colours. Ours: 1 online (PSNR +0.05 to +0.29 dB per benchmark
+    /// group over degree 0, docs/RESULTS.md "SH degree 1, again"; higher
+    /// degrees forget the views that are not revisited, "SH degree 3"),
+    /// raised to `final_sh_degree` for the final refinement.
     pub sh_degree: usize,
+    /// The SH degree the final refinement fits (never below `sh_degree`):
+    /// it revisits every keyframe, so the higher bands cannot forget a
+    /// view there. Ours: 3, as 3DGS (docs/RESULTS.md "SH degree 3").
+    pub final_sh_degree: usize,
     /// The degree rises by one every this many keyframes, up to
     /// `sh_degree` (3DGS raises it every 1000 iterations, so that the
     /// view-independent colour settles first).
@@ -710,6 +717,7 @@ impl Default for MappingConfig {
             ignore_occluded: false,
             insert_from_prior: false,
             sh_degree: 1,
+            final_sh_degree: 3,
             sh_raise_every: 3,
             lr_sh: 1.25e-4,
             density: DensityParams {
