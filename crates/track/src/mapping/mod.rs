@@ -631,9 +631,10 @@ pub struct MappingConfig {
     /// degrees forget the views that are not revisited, "SH degree 3"),
     /// raised to `final_sh_degree` for the final refinement.
     pub sh_degree: usize,
-    /// The SH degree the final refinement fits (never below `sh_degree`):
-    /// it revisits every keyframe, so the higher bands cannot forget a
-    /// view there. Ours: 3, as 3DGS (docs/RESULTS.md "SH degree 3").
+    /// The SH degree the final refinement raises the model to (0 to 3; a
+    /// value below the online degree leaves that degree): it revisits
+    /// every keyframe, so the higher bands cannot forget a view there.
+    /// Ours: 3, as 3DGS (docs/RESULTS.md "SH degree 3").
     pub final_sh_degree: usize,
     /// The degree rises by one every this many keyframes, up to
     /// `sh_degree` (3DGS raises it every 1000 iterations, so that the
