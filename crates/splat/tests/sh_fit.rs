@@ -2,8 +2,9 @@
 //! directional light fixed in the camera frame (the `ho3d` preset's
 //! lighting: the shading of a surface point changes as the object turns)
 //! is fitted better by SH degree 1 than by degree 0, on views held out of
-//! the fit, by more than 1 dB, and better still by degree 2. Geometry is fixed; only the colours (and the SH bands) are
-//! optimised, through the real renderer's gradients and Adam.
+//! the fit, by more than 1 dB, and better still by degree 2. Geometry is
+//! fixed; only the colours (and the SH bands) are optimised, through the
+//! real renderer's gradients and Adam.
 
 #![allow(clippy::unwrap_used)] // test code: a panic is the failure report
 
