@@ -662,7 +662,12 @@ pub struct GraphConfig {
 /// alone gives good pairs 2-5%; PnP inliers within 2 crop pixels. The
 /// pointwise pruner (ours) is not in it: measured, it was no clear gain
 /// (docs/RESULTS.md "A pointwise pruner and a steadier rate";
-/// `configs/ablations/with_pointwise_pruner.toml` adds it).
+/// `configs/ablations/with_pointwise_pruner.toml` adds it). Pose
+/// consistency judges the object's position by consensus
+/// (`translation_consensus`, ours): a tracked distance that drifted no
+/// longer drops every edge that disagrees with it (docs/RESULTS.md
+/// "Translation by consensus, again";
+/// `configs/ablations/no_translation_consensus.toml` turns it off).
 pub fn tracker_chain() -> ChainConfig {
     use gsgtrack_prune::{ChamferPruner, ConfidencePruner, PoseConsistencyPruner, PrunerConfig};
     ChainConfig {
@@ -677,6 +682,7 @@ pub fn tracker_chain() -> ChainConfig {
             }),
             PrunerConfig::PoseConsistency(PoseConsistencyPruner {
                 max_rotation_deg: 30.0,
+                translation_consensus: true,
                 pnp: gsgtrack_geom::pnp::PnpParams {
                     reprojection_threshold_px: 2.0,
                     ..gsgtrack_geom::pnp::PnpParams::default()

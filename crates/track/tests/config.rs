@@ -130,8 +130,8 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
         assert_eq!(switched, 1, "{file}");
         assert_eq!(t, want, "{file}");
     };
-    one_switch("with_translation_consensus.toml", |pc| {
-        pc.translation_consensus = true
+    one_switch("no_translation_consensus.toml", |pc| {
+        pc.translation_consensus = false
     });
     one_switch("with_rotation_explained_translation.toml", |pc| {
         pc.translation_allows_rotation = true
