@@ -213,6 +213,10 @@ impl TrackerConfig {
         }
         pos("mapping.lr_means", f64::from(self.mapping.lr_means))?;
         nonneg("mapping.depth_weight", self.mapping.depth_weight)?;
+        let f = self.graph.distance_share;
+        if !(0.0..=1.0).contains(&f) {
+            return Err(format!("graph.distance_share must be in [0, 1], got {f}"));
+        }
         let f = self.mapping.prune_surround;
         if !(0.0..=100.0).contains(&f) {
             return Err(format!(

@@ -10,7 +10,7 @@ use gsgtrack_structure::point_f64;
 use gsgtrack_structure::{
     Edge, GeometricReport, Node, StructureGraph, align_edge_to_source, optimize_current,
 };
-use nalgebra::DVector;
+use nalgebra::{DVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::TrackError;
@@ -98,6 +98,21 @@ pub fn beyond_edges(
 ) -> bool {
     farthest_edge_deg(pruning)
         .is_some_and(|f| optimised.rotation_distance(tracked).to_degrees() > f + margin_deg)
+}
+
+/// The tracked object position `tracked` (camera frame) moved along its
+/// own viewing ray by `share` of the way to the distance that `graph`
+/// (the geometric optimisation's position) has along that ray: its
+/// direction, and so its place across the image, stays the tracked one.
+/// `share` 0 gives `tracked`, 1 the graph's distance; a position at the
+/// camera centre is returned as it is.
+pub fn distance_towards(tracked: &Vector3<f64>, graph: &Vector3<f64>, share: f64) -> Vector3<f64> {
+    let d = tracked.norm();
+    if share == 0.0 || d == 0.0 {
+        return *tracked;
+    }
+    let ray = tracked / d;
+    ray * (d + share * (graph.dot(&ray) - d))
 }
 
 /// What the structure graph makes of a new keyframe.
@@ -309,8 +324,12 @@ pub fn add_keyframe(
                 // object distance), which photometric tracking measures far
                 // better: keep the tracked object position, re-oriented
                 // about the object centre.
-                out.cam_from_obj =
-                    SE3::from_parts(*out.cam_from_obj.rotation(), *tracked.translation());
+                let position = distance_towards(
+                    tracked.translation(),
+                    out.cam_from_obj.translation(),
+                    cfg.distance_share,
+                );
+                out.cam_from_obj = SE3::from_parts(*out.cam_from_obj.rotation(), position);
             }
         }
     }
@@ -622,6 +641,15 @@ pub struct GraphConfig {
     /// tracked translation (the object centre's position in the camera)
     /// (ours; see the README).
     pub keep_tracked_translation: bool,
+    /// With `keep_tracked_translation`: the share of the way the kept
+    /// position moves along its viewing ray towards the geometric
+    /// optimisation's distance (ours; 0, the default: the tracked
+    /// distance; 1: the graph's; see [`distance_towards`]). Photometric
+    /// tracking measures the distance worst and lets it drift; the graph's
+    /// scatters without drifting. 0.3 raised ADD AUC@10cm in the three
+    /// cases measured so far, not yet every benchmark group
+    /// (docs/RESULTS.md "Translation by consensus, again").
+    pub distance_share: f64,
     /// The keyframe's depth target, and its graph node's depth, re-expressed
     /// at the pose the keyframe is given (see [`reexpress_depth`]) rather
     /// than left at the geometric optimisation's pose (ours). With
@@ -707,9 +735,38 @@ impl Default for GraphConfig {
             seed_whole_neighbourhood: false,
             fit_depth_to_model: DepthFit::None,
             keep_tracked_translation: true,
+            distance_share: 0.0,
             depth_follows_pose: false,
             refuse_beyond_edges_deg: 3.0,
             rotation_averaging: RotationAveragingParams::default(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The position moves along its own ray only, by the share of the way
+    /// to the graph's distance along that ray.
+    #[test]
+    fn the_kept_position_moves_along_its_ray_towards_the_graphs_distance() {
+        let tracked: Vector3<f64> = Vector3::new(0.03, -0.04, 0.6);
+        let d = tracked.norm();
+        let ray: Vector3<f64> = tracked / d;
+        // The graph's position: 5 cm further along the ray and 2 cm off it.
+        let side = ray.cross(&Vector3::x()).normalize();
+        let graph = ray * (d + 0.05) + side * 0.02;
+        assert_eq!(distance_towards(&tracked, &graph, 0.0), tracked);
+        for (share, moved) in [(0.3, 0.015), (1.0, 0.05)] {
+            let p = distance_towards(&tracked, &graph, share);
+            assert!((p.norm() - (d + moved)).abs() < 1e-12, "{share}: {p}");
+            assert!(
+                p.normalize().cross(&ray).norm() < 1e-12,
+                "{share}: off the ray"
+            );
+        }
+        let origin = Vector3::zeros();
+        assert_eq!(distance_towards(&origin, &graph, 0.5), origin);
     }
 }

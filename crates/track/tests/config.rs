@@ -283,6 +283,11 @@ fn bad_overrides_are_refused_naming_the_override() {
         e.contains("mapping.prune_surround must be in [0, 100]"),
         "{e}"
     );
+    let e = err("graph.distance_share=1.5");
+    assert!(
+        e.contains("graph.distance_share must be in [0, 1], got 1.5"),
+        "{e}"
+    );
     let e = err("tracking.silhouette_truncate_px=-1.0");
     assert!(
         e.contains("tracking.silhouette_truncate_px must be >= 0, got -1"),
