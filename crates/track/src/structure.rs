@@ -323,7 +323,9 @@ pub fn add_keyframe(
                 // prior's relative-translation error (a few percent of the
                 // object distance), which photometric tracking measures far
                 // better: keep the tracked object position, re-oriented
-                // about the object centre.
+                // about the object centre (with `distance_share`, moved
+                // that share of the way to the graph's distance along its
+                // ray: tracking's distance drifts, the graph's does not).
                 let position = distance_towards(
                     tracked.translation(),
                     out.cam_from_obj.translation(),
