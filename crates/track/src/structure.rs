@@ -648,7 +648,7 @@ pub struct GraphConfig {
     /// optimisation's distance (ours; 0, the default: the tracked
     /// distance; 1: the graph's; see [`distance_towards`]). Photometric
     /// tracking measures the distance worst and lets it drift; the graph's
-    /// scatters without drifting. 0.3 raised ADD AUC@10cm in the three
+    /// scatters without drifting. 0.3 raised ADD AUC@10cm in the four
     /// cases measured so far, not yet every benchmark group
     /// (docs/RESULTS.md "Translation by consensus, again").
     pub distance_share: f64,
