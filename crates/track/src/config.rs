@@ -172,6 +172,13 @@ impl TrackerConfig {
                 Err(format!("{name} must be >= 0, got {v}"))
             }
         };
+        let unit = |name: &str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{name} must be in [0, 1], got {v}"))
+            }
+        };
         if self.crop.size[0] < 16 || self.crop.size[1] < 16 {
             return Err(format!(
                 "crop.size must be at least 16 x 16, got {:?}",
@@ -213,20 +220,14 @@ impl TrackerConfig {
         }
         pos("mapping.lr_means", f64::from(self.mapping.lr_means))?;
         nonneg("mapping.depth_weight", self.mapping.depth_weight)?;
-        let f = self.graph.distance_share;
-        if !(0.0..=1.0).contains(&f) {
-            return Err(format!("graph.distance_share must be in [0, 1], got {f}"));
-        }
+        unit("graph.distance_share", self.graph.distance_share)?;
         let f = self.mapping.prune_surround;
         if !(0.0..=100.0).contains(&f) {
             return Err(format!(
                 "mapping.prune_surround must be in [0, 100] (0 or 1: off), got {f}"
             ));
         }
-        let w = self.mapping.ssim_weight;
-        if !(0.0..=1.0).contains(&w) {
-            return Err(format!("mapping.ssim_weight must be in [0, 1], got {w}"));
-        }
+        unit("mapping.ssim_weight", self.mapping.ssim_weight)?;
         let f = self.mapping.final_lr_means_fraction;
         if !(f > 0.0 && f <= 1.0) {
             return Err(format!(
