@@ -72,6 +72,28 @@ fn worker_command(py: &std::ffi::OsStr, dir: &Path, extra: &str) -> String {
     )
 }
 
+/// The ids of running processes whose command line names `dir` and
+/// `flag` (read from /proc; zombies, which have an empty command line,
+/// do not count).
+#[cfg(target_os = "linux")]
+fn processes_naming(dir: &Path, flag: &str) -> Vec<u32> {
+    let dir = dir.display().to_string();
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if cmdline.contains(&dir) && cmdline.contains(flag) {
+            found.push(pid);
+        }
+    }
+    found
+}
+
 fn tmpdir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("gsg-worker-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -147,6 +169,21 @@ fn worker_failures_name_the_pair() {
         e.contains("pair (0, 1)") && e.contains("no answer within 2 s"),
         "{e}"
     );
+    // Stopping the hung worker stops the Python program that `sh -c`
+    // started, not only the shell.
+    #[cfg(target_os = "linux")]
+    {
+        // A killed process leaves /proc a moment after the signal.
+        let mut alive = processes_naming(&dir, "--hang-at");
+        for _ in 0..100 {
+            if alive.is_empty() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+            alive = processes_naming(&dir, "--hang-at");
+        }
+        assert!(alive.is_empty(), "left running: {alive:?}");
+    }
     let e = ask("--garbage-at 0,1", 60);
     assert!(
         e.contains("pair (0, 1)") && e.contains("'pts_u' has shape"),

@@ -26,7 +26,13 @@
 //!    (`H x W`, confidences >= 1), or `{"pair": [U, V], "ok": false,
 //!    "error": "..."}` and no arrays.
 //! 4. The tracker closes the worker's stdin when it is done; the worker
-//!    exits.
+//!    exits. One still running a second later is killed.
+//!
+//! The command runs through `sh -c` in its own process group (on Unix),
+//! and a worker that must be stopped is stopped as a group, so a program
+//! that the shell started does not outlive the run. The group also means
+//! that a terminal's Ctrl-C reaches the tracker, not the worker; the
+//! worker sees its stdin close when the tracker exits.
 //!
 //! A worker that exits, answers late (`timeout`), answers another pair or
 //! sends malformed data fails the run with an error naming the pair and
@@ -250,12 +256,17 @@ impl WorkerPrior {
     /// Starts `command` (through `sh -c`) and waits up to `timeout` for its
     /// greeting.
     pub fn spawn(command: &str, timeout: Duration) -> Result<Self, TrackError> {
-        let mut child = Command::new("sh")
-            .arg("-c")
+        let mut cmd = Command::new("sh");
+        cmd.arg("-c")
             .arg(command)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
+            .stderr(Stdio::piped());
+        // Its own process group, so that stopping the worker also stops
+        // the programs that `sh -c` started (see `stop`).
+        #[cfg(unix)]
+        std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        let mut child = cmd
             .spawn()
             .map_err(|e| TrackError::Prior(format!("cannot start the worker `{command}`: {e}")))?;
         let (Some(stdin), Some(stdout), Some(stderr)) =
@@ -306,7 +317,7 @@ impl WorkerPrior {
             Ok(Ok(m)) => Ok(m),
             Ok(Err(e)) => Err(self.fail(what, e)),
             Err(RecvTimeoutError::Timeout) => {
-                let _ = self.child.kill();
+                self.stop();
                 Err(self.fail(
                     what,
                     format!(
@@ -319,6 +330,24 @@ impl WorkerPrior {
                 Err(self.fail(what, "the worker's output reader stopped".into()))
             }
         }
+    }
+
+    /// Kills the worker: on Unix its whole process group (`sh` and what it
+    /// started; killing `sh` alone would leave a hung program behind),
+    /// elsewhere the shell.
+    fn stop(&mut self) {
+        #[cfg(unix)]
+        {
+            // std has no killpg; the POSIX `kill` utility signals a group
+            // given as a negative id.
+            let _ = Command::new("kill")
+                .args(["-KILL", "--", &format!("-{}", self.child.id())])
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status();
+        }
+        let _ = self.child.kill();
     }
 
     /// Records the failure (later calls repeat it) and builds its error,
@@ -539,7 +568,7 @@ impl Drop for WorkerPrior {
             }
             std::thread::sleep(Duration::from_millis(20));
         }
-        let _ = self.child.kill();
+        self.stop();
         let _ = self.child.wait();
     }
 }
