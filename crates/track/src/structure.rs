@@ -645,12 +645,12 @@ pub struct GraphConfig {
     pub keep_tracked_translation: bool,
     /// With `keep_tracked_translation`: the share of the way the kept
     /// position moves along its viewing ray towards the geometric
-    /// optimisation's distance (ours; 0, the default: the tracked
-    /// distance; 1: the graph's; see [`distance_towards`]). Photometric
-    /// tracking measures the distance worst and lets it drift; the graph's
-    /// scatters without drifting. 0.3 raised ADD AUC@10cm in the four
-    /// cases measured so far, not yet every benchmark group
-    /// (docs/RESULTS.md "Translation by consensus, again").
+    /// optimisation's distance (ours; 0: the tracked distance; 1: the
+    /// graph's; see [`distance_towards`]). Photometric tracking measures
+    /// the distance worst and lets it drift; the graph's scatters without
+    /// drifting. The default, 0.3, raised ADD AUC@10cm in every benchmark
+    /// group and Table 3 under both prior profiles (docs/RESULTS.md "A
+    /// share of the graph's distance, the default").
     pub distance_share: f64,
     /// The keyframe's depth target, and its graph node's depth, re-expressed
     /// at the pose the keyframe is given (see [`reexpress_depth`]) rather
@@ -737,7 +737,7 @@ impl Default for GraphConfig {
             seed_whole_neighbourhood: false,
             fit_depth_to_model: DepthFit::None,
             keep_tracked_translation: true,
-            distance_share: 0.0,
+            distance_share: 0.3,
             depth_follows_pose: false,
             refuse_beyond_edges_deg: 3.0,
             rotation_averaging: RotationAveragingParams::default(),

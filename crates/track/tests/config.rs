@@ -156,6 +156,12 @@ fn demo_and_ablation_configs_parse_and_differ_where_they_say() {
     assert!(want.graph.rotation_averaging.dropped_on_translation);
     want.graph.rotation_averaging.dropped_on_translation = false;
     assert_eq!(o, want);
+    // The tracked distance kept whole: the defaults with that one value.
+    let d = TrackerConfig::load(&dir.join("no_distance_share.toml")).unwrap();
+    let mut want = TrackerConfig::default();
+    assert!(want.graph.distance_share > 0.0);
+    want.graph.distance_share = 0.0;
+    assert_eq!(d, want);
     // Pruning as before the surround: the defaults with those two switches.
     let s = TrackerConfig::load(&dir.join("no_surround_pruning.toml")).unwrap();
     let mut want = TrackerConfig::default();
