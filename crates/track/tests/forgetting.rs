@@ -73,13 +73,14 @@ fn the_first_view_stays_within_1_db_after_30_keyframes() {
 /// Open (issue 17): seed 3's first view is lost even at the true poses,
 /// 27.2 -> 15.2 dB over the 30 keyframes (30.5 at the third, then down
 /// by about 0.5 dB a keyframe).
-/// Not pruning, SH, the occlusion rule, the depth weight, the means
+/// Not pruning, SH degree 0, the occlusion rule, the depth weight, the means
 /// learning rate or the iteration count (each changed alone, 2026-12-25);
 /// not growth either (insertion where the rendered depth is 2-5% off the
 /// target filled the cap, 3,000 Gaussians, and lost as much); six random
-/// past keyframes instead of two kept 1 dB more (docs/RESULTS.md "The
-/// forgetting test, at the true poses"). Run with
-/// `--ignored` to see it.
+/// past keyframes instead of two kept 1 dB more. The cause is the
+/// camera-fixed light's shading, which later views repaint: with ambient
+/// light only the first view loses 3 dB (docs/RESULTS.md "The forgetting
+/// test, at the true poses"). Run with `--ignored` to see it.
 #[test]
 #[ignore = "open: issue 17, the first view of seed 3 is forgotten at true poses"]
 fn seed_3s_first_view_stays_within_1_db_after_30_keyframes() {
