@@ -19,39 +19,18 @@ use std::path::{Path, PathBuf};
 
 use gsgtrack_eval::io::Sequence;
 use gsgtrack_eval::io::text::read_pose;
-use gsgtrack_lie::{LieGroup, SE3, SO3};
+use gsgtrack_lie::{LieGroup, SE3};
 use gsgtrack_pipeline::error::{Context, PipelineError, Result};
+use gsgtrack_pipeline::outputs::RunReport;
 use gsgtrack_pipeline::sequence::load_frame;
 use gsgtrack_splat::{CpuRenderer, RenderSettings, Renderer, loss};
-use gsgtrack_track::occlusion::{PixelClass, classify, masked_target};
-use gsgtrack_track::tracking::{TrackingPhotometric, track_pose};
+use gsgtrack_track::occlusion::{classify, masked_target};
+use gsgtrack_track::tracking::{TrackingPhotometric, covered_pixels, track_pose};
 use gsgtrack_track::{TrackerConfig, View};
-use nalgebra::Vector3;
 
 /// Bad input, said in words.
 fn bad(message: impl Into<String>) -> PipelineError {
     PipelineError::Invalid(message.into())
-}
-
-/// A `cam_from_obj` of `run.json`'s per-frame list.
-fn pose_of(v: &serde_json::Value) -> Result<SE3<f64>> {
-    let nums = |key: &str, n: usize| -> Result<Vec<f64>> {
-        let a: Vec<f64> = v[key]
-            .as_array()
-            .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
-            .unwrap_or_default();
-        if a.len() != n {
-            return Err(bad(format!(
-                "run.json: a pose's `{key}` is not {n} numbers"
-            )));
-        }
-        Ok(a)
-    };
-    let (q, t) = (nums("quat_wxyz", 4)?, nums("translation", 3)?);
-    Ok(SE3::from_parts(
-        SO3::from_quat_wxyz([q[0], q[1], q[2], q[3]]).map_err(|e| bad(format!("run.json: {e}")))?,
-        Vector3::new(t[0], t[1], t[2]),
-    ))
 }
 
 fn main() -> std::process::ExitCode {
@@ -86,13 +65,7 @@ fn basin() -> Result<()> {
         )));
     }
     let model = gsgtrack_splat::ply::read(run_dir.join("model.ply"))?;
-    let run: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(run_dir.join("run.json"))
-            .with_context(|| format!("{}/run.json", run_dir.display()))?,
-    )?;
-    let per_frame = run["per_frame"]
-        .as_array()
-        .context("run.json has no per_frame list")?;
+    let per_frame = RunReport::read(&run_dir.join("run.json"))?.per_frame;
     if per_frame.len() < i {
         return Err(bad(format!(
             "the run tracked {} frames, fewer than FRAME",
@@ -106,9 +79,9 @@ fn basin() -> Result<()> {
         )?)
     };
     // obj_model_from_obj_truth, from frame 0.
-    let align = pose_of(&per_frame[0]["cam_from_obj"])?.inverse() * truth(0)?;
+    let align = per_frame[0].cam_from_obj.inverse() * truth(0)?;
     let gt = truth(i)? * align.inverse();
-    let previous = pose_of(&per_frame[i - 1]["cam_from_obj"])?;
+    let previous = per_frame[i - 1].cam_from_obj;
     let cfg = TrackerConfig::default();
     let frame = load_frame(&seq, i, seq.rgb(i)?, false, None)?;
     let view =
@@ -144,17 +117,14 @@ fn basin() -> Result<()> {
     }
     // The covered-at-start loss along the geodesic from the previous pose
     // to the truth, its pixels and targets fixed at the previous pose.
-    let classes = classify(&view, &cfg.occlusion);
-    let target = masked_target(&view);
     let settings = RenderSettings::default();
     let at_start = r.render(&model, &view.camera(&previous)?, &settings)?;
-    let (mut w, mut premul) = (vec![0.0f32; classes.len()], target.clone());
-    for (p, (c, &a)) in classes.iter().zip(&at_start.alpha).enumerate() {
-        if *c == PixelClass::Object && a > cfg.tracking.cover_alpha {
-            w[p] = 1.0;
-            premul[3 * p..3 * p + 3].iter_mut().for_each(|v| *v *= a);
-        }
-    }
+    let (w, premul) = covered_pixels(
+        &classify(&view, &cfg.occlusion),
+        &at_start.alpha,
+        &masked_target(&view),
+        cfg.tracking.cover_alpha,
+    );
     let step = (previous.inverse() * gt).log();
     print!("covered_at_start loss from the previous pose (0) to the truth (1):");
     for k in 0..=12 {

@@ -331,8 +331,10 @@ pub fn track_coarse_to_fine<R: Renderer>(
 }
 
 /// The object pixels a render covers (alpha above `cover_alpha`) as
-/// weights, and `target` premultiplied by the render's alpha there.
-fn covered_pixels(
+/// weights, and `target` premultiplied by the render's alpha there: the
+/// pixels and targets of [`TrackingPhotometric::CoveredAtStart`] when
+/// `alpha` is the render at the starting pose.
+pub fn covered_pixels(
     classes: &[PixelClass],
     alpha: &[f32],
     target: &[f32],
